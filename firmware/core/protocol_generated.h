@@ -6,6 +6,9 @@
 
 #define SG_PROTOCOL_VERSION 1u
 #define SG_SCHEMA_HASH 0xD2D5BD98ul
+#define SG_FIRMWARE_MAJOR 0u
+#define SG_FIRMWARE_MINOR 1u
+#define SG_FIRMWARE_PATCH 0u
 #define SG_MAX_PAYLOAD 252u
 #define SG_MAX_BODY 256u
 // COBS adds one byte per started 254-byte block.

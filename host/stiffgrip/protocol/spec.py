@@ -113,6 +113,7 @@ class ProtocolSpec:
     messages: tuple[Message, ...]
     records: tuple[Record, ...]
     schema_hash: int
+    firmware_version: tuple[int, int, int]
 
     @property
     def max_body(self) -> int:
@@ -244,7 +245,15 @@ def parse_spec(data: dict, origin: str = "<spec>") -> ProtocolSpec:
         messages=tuple(messages),
         records=records,
         schema_hash=binascii.crc32(canonical_text(data).encode()),
+        firmware_version=_parse_version(_require(data, "firmware", origin)["version"], origin),
     )
+
+
+def _parse_version(text: str, origin: str) -> tuple[int, int, int]:
+    parts = str(text).split(".")
+    if len(parts) != 3 or not all(p.isdigit() and int(p) < 256 for p in parts):
+        raise SpecError(f"{origin}: [firmware] version must be MAJOR.MINOR.PATCH, got {text!r}")
+    return int(parts[0]), int(parts[1]), int(parts[2])
 
 
 def load_spec(path: Path | None = None) -> ProtocolSpec:
