@@ -42,3 +42,11 @@ def require_paths(*paths: Path) -> None:
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return REPO_ROOT
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--board-port",
+        default=None,
+        help="also run the conformance suite against a real board on this serial port",
+    )

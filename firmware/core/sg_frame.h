@@ -1,0 +1,53 @@
+// Framing: COBS(body) 0x00 with body = msg_id | seq | payload | crc16le (PROTOCOL.md section 1).
+#pragma once
+#include <stdint.h>
+
+#include "protocol_generated.h"
+#include "sg_cobs.h"
+
+// Outcome of feeding one byte. The reject names match stiffgrip.protocol.codec REJECT_*.
+enum sg_frame_result_t : uint8_t {
+    SG_FRAME_NONE = 0,  // byte consumed, no frame finished
+    SG_FRAME_OK,
+    SG_FRAME_REJECT_EMPTY,
+    SG_FRAME_REJECT_OVERSIZE,
+    SG_FRAME_REJECT_COBS,
+    SG_FRAME_REJECT_SHORT,
+    SG_FRAME_REJECT_CRC,
+    SG_FRAME_REJECT_UNKNOWN_ID,
+    SG_FRAME_REJECT_BAD_LENGTH,
+};
+
+const char* sg_frame_result_name(sg_frame_result_t result);
+
+// Payload length bounds of a message id; false for an id the spec does not define.
+bool sg_frame_payload_bounds(uint8_t msg_id, uint8_t* min_length, uint8_t* max_length);
+bool sg_frame_is_command(uint8_t msg_id);
+
+// Streaming decoder. Memory is one SG_MAX_ENCODED buffer: COBS is decoded in place.
+struct sg_frame_decoder_t {
+    uint8_t buffer[SG_MAX_ENCODED];
+    uint16_t length;      // encoded bytes held (body bytes after a frame completes)
+    bool discarding;      // an oversize run is being skipped up to the next delimiter
+};
+
+void sg_frame_decoder_init(sg_frame_decoder_t* decoder);
+// After SG_FRAME_OK the body is decoder->buffer[0 .. body_length) and stays valid until the next
+// call. After a reject, body_length says how much body was recovered (for NACK addressing).
+sg_frame_result_t sg_frame_decoder_feed(sg_frame_decoder_t* decoder, uint8_t byte,
+                                        uint16_t* body_length);
+
+// Frame view over a decoded body.
+static inline uint8_t sg_frame_msg_id(const uint8_t* body) { return body[0]; }
+static inline uint8_t sg_frame_seq(const uint8_t* body) { return body[1]; }
+static inline const uint8_t* sg_frame_payload(const uint8_t* body) { return body + 2; }
+
+// Wire bytes (COBS + delimiter) of a frame with `payload_length` bytes of payload: an upper
+// bound that is exact below 250 payload bytes, which covers every device-to-host message.
+static inline uint16_t sg_frame_wire_size(uint16_t payload_length) {
+    return (uint16_t)(sg_cobs_max_encoded((uint16_t)(payload_length + 4u)) + 1u);
+}
+
+// Writes COBS(msg_id | seq | payload | crc) 0x00 into sink; returns the bytes written.
+uint16_t sg_frame_encode(uint8_t msg_id, uint8_t seq, const uint8_t* payload,
+                         uint8_t payload_length, const sg_sink_t* sink);

@@ -1,0 +1,38 @@
+// Sample-rate arithmetic shared by the Timer1 glue and the host harness (PROTOCOL.md section 3,
+// "The sampler and the MCU clock").
+#pragma once
+#include <stdint.h>
+
+#include "sg_config.h"
+
+struct sg_sampler_config_t {
+    uint32_t period_cycles;  // p * floor(F_CPU / rate / p)
+    uint16_t prescaler;      // 1, 8, 64, 256 or 1024
+    uint8_t clock_select;    // Timer1 CS1[2:0] bits for that prescaler
+    uint16_t ocr;            // OCR1A = period_cycles / p - 1 (CTC counts 0..OCR1A)
+};
+
+// Fills cfg for rate_hz (> 0); false when no prescaler reaches (never for rate_hz >= 1).
+bool sg_sampler_configure(uint16_t rate_hz, sg_sampler_config_t* cfg);
+
+// round(16e9 / period_cycles): the rate actually set, in millihertz (the SET_RATE ACK value).
+uint32_t sg_sampler_millihertz(uint32_t period_cycles);
+
+// The integer cycle accumulator behind t_us: each sample advances the clock by period_cycles
+// and t_us by the whole microseconds in it, carrying the remainder, so 1 kHz gives exactly
+// 1000 us steps and non-integer periods do not drift.
+struct sg_clock_t {
+    uint32_t t_us;
+    uint8_t cycle_remainder;  // < SG_CYCLES_PER_US
+};
+
+static inline void sg_clock_init(sg_clock_t* clock) {
+    clock->t_us = 0;
+    clock->cycle_remainder = 0;
+}
+static inline uint32_t sg_clock_advance(sg_clock_t* clock, uint32_t period_cycles) {
+    const uint32_t cycles = period_cycles + clock->cycle_remainder;
+    clock->t_us += cycles / SG_CYCLES_PER_US;
+    clock->cycle_remainder = (uint8_t)(cycles % SG_CYCLES_PER_US);
+    return clock->t_us;
+}
