@@ -45,8 +45,9 @@ class Board:
         (line,) = self.h.call("tx")
         data = b"" if line == "tx -" else bytes.fromhex(line.split()[1])
         out = list(self.decoder.feed(data))
-        assert not [f for f in out if isinstance(f, FrameRejected)]
-        return out
+        # The lone delimiter sent at boot reads as one empty frame; nothing else may be rejected.
+        assert not [f for f in out if isinstance(f, FrameRejected) and f.reason != "empty"]
+        return [f for f in out if not isinstance(f, FrameRejected)]
 
     def counters(self) -> dict[str, int]:
         (line,) = self.h.call("counters")

@@ -20,7 +20,7 @@ class SimulatedPort(Protocol):
     def close(self) -> None: ...
 
 
-class UnknownSimulatedDevice(ValueError):  # noqa: N818
+class UnknownSimulatedDevice(ValueError):
     pass
 
 

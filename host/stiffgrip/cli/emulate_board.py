@@ -1,0 +1,104 @@
+"""`stiffgrip emulate board`: the real firmware ELF in simavr, behind a pty.
+
+    stiffgrip emulate board --voltage-mv 2500
+    stiffgrip emulate board --waveform squeeze.txt --eeprom runs/board-eeprom.bin
+
+The first line of stdout is the pty path; open it like a serial port (the simulated Uno
+resets when a program opens it, as a real one does). Runs until Ctrl-C or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+
+from ..emulators.simavr import SimavrBoard, SimavrError, SimavrNotBuiltError
+from .errors import CliError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "board",
+        help="run the firmware ELF in simavr behind a pty (prints the pty path first)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--elf",
+        type=Path,
+        default=None,
+        help="firmware ELF (default: firmware/build/uno/firmware.elf)",
+    )
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument(
+        "--voltage-mv",
+        type=float,
+        default=None,
+        metavar="V",
+        help="constant voltage at ADC0, millivolts (0..5000 reads 0..1023)",
+    )
+    source.add_argument(
+        "--waveform",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="ADC0 voltage from 't_seconds millivolts' lines, piecewise constant",
+    )
+    parser.add_argument(
+        "--eeprom",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="EEPROM image kept across runs (loaded at start, saved on every change)",
+    )
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.waveform is not None and not args.waveform.is_file():
+        raise CliError(
+            f"waveform file {args.waveform} not found; give a file of 't_seconds millivolts' lines"
+        )
+    if args.voltage_mv is not None and not 0 <= args.voltage_mv <= 65535:
+        raise CliError(f"--voltage-mv {args.voltage_mv:g} is out of range; use 0..65535 mV")
+    try:
+        board = SimavrBoard(
+            args.elf,
+            voltage_mv=args.voltage_mv,
+            waveform=args.waveform,
+            eeprom_path=args.eeprom,
+            echo_stderr=True,
+        )
+    except SimavrNotBuiltError as error:
+        raise CliError(str(error)) from error
+    except SimavrError as error:
+        raise CliError(
+            f"{error}\nCheck that --elf names an ATmega328P ELF built by `make -C firmware`."
+        ) from error
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(board.path, flush=True)
+        print(f"simavr: {board.elf} on {board.path}; Ctrl-C stops", file=sys.stderr, flush=True)
+        while not stop.is_set() and board.running:
+            stop.wait(0.2)
+        if not board.running and not stop.is_set():
+            board.close()
+            raise CliError(
+                f"the simulation stopped by itself ({(board.final_stats or {}).get('exit')}); "
+                "the firmware ended its run (cli; sleep) or crashed, see the messages above"
+            )
+    finally:
+        board.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0

@@ -1,0 +1,666 @@
+"""The Python twin of the force-board firmware: a pure, clocked DeviceCore (PROTOCOL.md section 3).
+
+It speaks the wire protocol byte for byte and keeps the firmware's state machine: boot and
+HELLO, a Timer1 sampler on an exact integer MCU cycle clock, a bounded control queue served before
+samples, a UART that drains its 256-byte transmit buffer at baud/10 bytes per second (and
+delivers received bytes one byte time apart), the receive/NACK rules, every command, and
+EEPROM records with version and CRC.
+
+Time. `advance(now_s)` runs the MCU up to host time now_s. The MCU clock starts (cycle 0) at the
+first `advance` after construction or `reset()`, which is when the board boots and sends HELLO.
+Everything inside runs on integer CPU cycles (16 MHz); the UART runs on integer "baud-cycles"
+(1/baud of a cycle), so no timing rounds off, however long the run.
+
+Where the twin departs from a real AVR, on purpose: `loop()` takes no time, so the ISR ring and
+the receive ring never overflow (`sample_overruns` and `rx_overflows` stay 0), and EEPROM writes
+are instantaneous.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from cobs import cobs
+
+from stiffgrip.protocol import Codec, ProtocolSpec, crc16, load_spec
+from stiffgrip.protocol.spec import Message
+from stiffgrip.sim.force_sensor import SensorChain, adc_counts
+
+from .twin_calibration import RecordStore, calibration_usable, force_table_mn
+
+F_CPU_HZ = 16_000_000
+CYCLES_PER_US = F_CPU_HZ // 1_000_000
+TIMER1_PRESCALERS = (1, 8, 64, 256, 1024)
+TIMER1_MAX_COUNT = 65536
+UNLOCKED_MAX_RATE_HZ = 10_000  # the firmware's UNLOCK_RATE benchmark build
+EEPROM_SIZE = 1024
+TX_BUFFER_BYTES = 256
+CONTROL_QUEUE_FRAMES = 8
+BITS_PER_BYTE = 10  # start, 8 data, stop
+U32_MASK = 0xFFFFFFFF
+RESET_POWER_ON = 1
+RESET_EXTERNAL = 2
+NEVER = math.inf
+# A guard against float error when host seconds become cycles (0.001 * 16e6 = 15999.999...).
+CYCLE_EPSILON = 1e-3
+
+VoltageSource = Callable[[float], float]  # host time t_s -> millivolts at ADC0
+ForceSource = Callable[[float], float]  # host time t_s -> newtons on the FlexiForce
+
+
+def timer1_period_cycles(rate_hz: int) -> int:
+    """CPU cycles per sample at rate_hz, as Timer1 in CTC mode can count it (PROTOCOL.md 3)."""
+    for prescaler in TIMER1_PRESCALERS:
+        if TIMER1_MAX_COUNT * rate_hz * prescaler >= F_CPU_HZ:
+            return prescaler * (F_CPU_HZ // (rate_hz * prescaler))
+    raise ValueError(f"{rate_hz} Hz is too slow for Timer1 at 16 MHz")
+
+
+def actual_rate_mhz(period_cycles: int) -> int:
+    """The rate SET_RATE acknowledges, in millihertz: round(16e9 / period_cycles), half up."""
+    return (F_CPU_HZ * 1000 + period_cycles // 2) // period_cycles
+
+
+def _as_source(value: float | Callable[[float], float]) -> Callable[[float], float]:
+    if callable(value):
+        return value
+    constant = float(value)
+    return lambda _t_s: constant
+
+
+class FirmwareTwin:
+    """The firmware as a DeviceCore: `receive(bytes)`, `advance(now_s) -> bytes`.
+
+    voltage_source: millivolts at ADC0, a constant or a callable of host time t_s (seconds).
+    force_source:   instead of a voltage, newtons on the FlexiForce (constant or callable of
+                    t_s), turned into millivolts by `sensor` (a default SensorChain if None).
+    eeprom:         the 1024-byte EEPROM; pass your own bytearray to keep it across twins and
+                    resets (a new one is blank, all 0xFF).
+    baud:           the baud the firmware is "built for": HELLO reports it, it caps SET_RATE
+                    (the spec's max_rate_hz for it) and the modelled UART drains at baud/10 B/s.
+    unlock_rate:    accept rates up to 10 kHz whatever the baud, like the firmware's
+                    UNLOCK_RATE benchmark build (to drive the link past its ceiling).
+    """
+
+    def __init__(
+        self,
+        voltage_source: float | VoltageSource | None = None,
+        *,
+        force_source: float | ForceSource | None = None,
+        sensor: SensorChain | None = None,
+        eeprom: bytearray | None = None,
+        baud: int | None = None,
+        unlock_rate: bool = False,
+        avcc_mv: int = 5000,
+        control_queue_frames: int = CONTROL_QUEUE_FRAMES,
+        tx_buffer_bytes: int = TX_BUFFER_BYTES,
+        spec: ProtocolSpec | None = None,
+    ) -> None:
+        self.spec = spec or load_spec()
+        self.codec = Codec(self.spec)
+        if eeprom is None:
+            eeprom = bytearray(b"\xff" * EEPROM_SIZE)
+        if len(eeprom) != EEPROM_SIZE:
+            raise ValueError(f"the EEPROM must be {EEPROM_SIZE} bytes, got {len(eeprom)}")
+        self.eeprom = eeprom
+        self._store = RecordStore(self.codec, eeprom)
+        self._calibration_record = self.spec.record("calibration_record")
+        self._settings_record = self.spec.record("settings_record")
+        self.baud = baud or self.spec.default_baud
+        self.max_rate_hz = UNLOCKED_MAX_RATE_HZ if unlock_rate else self.spec.max_rate_hz(self.baud)
+        if not self.spec.min_rate_hz <= self.spec.default_rate_hz <= self.max_rate_hz:
+            # The firmware refuses to build for such a baud (#error in sg_config.h); so do we.
+            raise ValueError(
+                f"the default rate {self.spec.default_rate_hz} Hz exceeds the "
+                f"{self.max_rate_hz} Hz that {self.baud} baud carries; "
+                "use unlock_rate=True or a faster baud"
+            )
+        self.avcc_mv = avcc_mv
+        self.control_queue_frames = control_queue_frames
+        self.tx_buffer_bytes = tx_buffer_bytes
+        self._byte_time = BITS_PER_BYTE * F_CPU_HZ  # one byte on the wire, in baud-cycles
+        status = self.spec.message("STATUS")
+        self._counter_names = tuple(
+            f.name for f in status.fields
+            if f.name not in ("uptime_ms", "sample_rate_hz", "streaming", "calibration_valid")
+        )
+        self._handlers: dict[str, Callable[[int, dict[str, Any]], None]] = {
+            "HELLO_REQUEST": self._on_hello_request,
+            "PING": self._on_ping,
+            "START_STREAM": self._on_start_stream,
+            "STOP_STREAM": self._on_stop_stream,
+            "SET_RATE": self._on_set_rate,
+            "TARE": self._on_tare,
+            "GET_CALIBRATION": self._on_get_calibration,
+            "SET_CALIBRATION": self._on_set_calibration,
+            "RESET_COUNTERS": self._on_reset_counters,
+            "CLEAR_CALIBRATION": self._on_clear_calibration,
+        }
+        self._result_codes = {r.name: r.code for r in self.spec.results}
+        self._corrupt_next_write = False
+        self._source: VoltageSource = lambda _t_s: 0.0
+        if voltage_source is not None and force_source is not None:
+            raise ValueError("give a voltage source or a force source, not both")
+        if force_source is not None:
+            self.set_force_source(force_source, sensor)
+        elif voltage_source is not None:
+            self.set_voltage_source(voltage_source)
+        else:
+            self.set_force_source(0.0, sensor)
+        self.reset(RESET_POWER_ON)
+
+    # ------------------------------------------------------------------ the outside world
+    def set_voltage_source(self, source: float | VoltageSource) -> None:
+        """Millivolts at ADC0: a constant, or a callable of host time t_s (seconds)."""
+        self._source = _as_source(source)
+
+    def set_force_source(
+        self, source: float | ForceSource, sensor: SensorChain | None = None
+    ) -> None:
+        """Newtons on the FlexiForce (constant or callable of t_s) through the analogue chain."""
+        force = _as_source(source)
+        chain = sensor or SensorChain()
+        self._source = lambda t_s: chain.voltage_mv(t_s, force(t_s))
+
+    def corrupt_next_eeprom_write(self) -> None:
+        """Make the next verified EEPROM write (calibration, tare or settings) read back wrong."""
+        self._corrupt_next_write = True
+
+    def reset(self, reset_cause: int = RESET_EXTERNAL, boot_delay_s: float = 0.0) -> None:
+        """Reboot: RAM state is lost, the EEPROM is kept; HELLO (seq 0) at the next advance.
+
+        boot_delay_s: time in the bootloader before the sketch starts, counted from the next
+        advance; bytes received meanwhile are lost, as the bootloader eats them.
+        """
+        self._reset_cause = reset_cause
+        self._boot_delay_s = boot_delay_s
+        self._boot_at_s: float | None = None
+        self._booted = False
+        self._boot_s = 0.0
+        self._cycle = 0
+        self._seq = 0
+        self._counters = dict.fromkeys(self._counter_names, 0)
+        self._control: deque[tuple[str, dict[str, Any]]] = deque()
+        self._tx_pending = bytearray()
+        self._tx_head_done = 0  # baud-cycle at which the first pending byte has left the wire
+        self._out = bytearray()
+        self._rx_bytes = bytearray()
+        self._rx_line = bytearray()  # on the wire, not yet arrived
+        self._rx_line_head_done = 0  # baud-cycle at which the first of them has arrived
+        self._rx_frame = bytearray()
+        self._rx_discarding = False
+        self._tare: dict[str, int] | None = None
+        self._pending_sample: tuple[int, int] | None = None
+        # Until boot (the first advance) nothing is scheduled.
+        self._next_sample: float = NEVER
+        self._next_status: float = NEVER
+        self._status_period_cycles = self.spec.status_period_ms * F_CPU_HZ // 1000
+        self._rate_hz = self.spec.default_rate_hz
+        self._period_cycles = timer1_period_cycles(self._rate_hz)
+        self._streaming = False
+        self._settings: dict[str, int] = {}
+        self._set_calibration(None, 0)
+
+    # ------------------------------------------------------------------ read-only views
+    @property
+    def counters(self) -> dict[str, int]:
+        """The STATUS counters (a copy)."""
+        return dict(self._counters)
+
+    @property
+    def streaming(self) -> bool:
+        return self._streaming
+
+    @property
+    def rate_hz(self) -> int:
+        return self._rate_hz
+
+    @property
+    def period_cycles(self) -> int:
+        return self._period_cycles
+
+    @property
+    def calibration(self) -> dict[str, Any] | None:
+        """The calibration record in force (None when uncalibrated)."""
+        return dict(self._calibration) if self._calibration else None
+
+    @property
+    def mcu_cycles(self) -> int:
+        return self._cycle
+
+    # ------------------------------------------------------------------ DeviceCore
+    def receive(self, data: bytes) -> None:
+        self._rx_bytes += data
+
+    def advance(self, now_s: float) -> bytes:
+        if not self._booted:
+            if self._boot_at_s is None:
+                self._boot_at_s = now_s + self._boot_delay_s
+            if now_s < self._boot_at_s:
+                self._rx_bytes.clear()
+                return b""
+            self._boot(self._boot_at_s)
+        target = max(self._cycle, int((now_s - self._boot_s) * F_CPU_HZ + CYCLE_EPSILON))
+        if self._rx_bytes:
+            self._rx_line_put(bytes(self._rx_bytes))
+            self._rx_bytes.clear()
+        self._serve_control()
+        while True:
+            next_event = min(
+                self._next_sample, self._next_status, self._next_rx_frame_cycle(),
+                self._control_room_cycle(),
+            )
+            if next_event > target:
+                break
+            self._cycle = int(next_event)
+            self._run_events()
+        self._cycle = target
+        self._rx_line_deliver_arrived()
+        self._drain_tx()
+        out = bytes(self._out)
+        self._out.clear()
+        return out
+
+    def _run_events(self) -> None:
+        """What loop() does at one cycle, in the firmware's order: received frames, the
+        sample (after any waiting control frame), then the heartbeat."""
+        if self._cycle == self._next_rx_frame_cycle():
+            self._rx_line_deliver_frame()
+        self._serve_control()
+        if self._cycle == self._next_sample:
+            self._sample()
+            self._serve_control()
+            if self._pending_sample is not None:
+                self._send_sample()
+        if self._cycle == self._next_status:
+            self._next_status += self._status_period_cycles
+            self._queue("STATUS", self._status_fields())
+            self._serve_control()
+
+    # ------------------------------------------------------------------ boot
+    def _boot(self, now_s: float) -> None:
+        self._booted = True
+        self._boot_s = now_s
+        settings = self._store.read(self._settings_record).fields
+        if settings is None or not self.spec.min_rate_hz <= settings["rate_hz"] <= self.max_rate_hz:
+            settings = {"rate_hz": self.spec.default_rate_hz, "stream_at_boot": 1}
+        self._settings = settings
+        self._rate_hz = settings["rate_hz"]
+        self._streaming = bool(settings["stream_at_boot"])
+        self._load_calibration()
+        # A lone delimiter first, as the firmware sends: a host that saw half a frame before
+        # the reset drops that part instead of gluing it to HELLO.
+        self._tx_write(b"\x00", takes_seq=False)
+        self._queue("HELLO", self._hello_fields())
+        self._next_status = self._status_period_cycles
+        self._start_sampler(self._rate_hz)
+
+    def _load_calibration(self) -> None:
+        stored = self._store.read(self._calibration_record)
+        usable = stored.fields is not None and calibration_usable(
+            stored.fields, self.spec.calibration_models
+        )
+        self._set_calibration(stored.fields if usable else None, stored.crc if usable else 0)
+
+    def _set_calibration(self, fields: dict[str, Any] | None, crc: int) -> None:
+        self._calibration = fields
+        self._calibration_crc = crc
+        self._force_mn = force_table_mn(fields, self.spec.calibration_models)
+
+    def _start_sampler(self, rate_hz: int) -> None:
+        """Start Timer1 now: the first compare match is one period later."""
+        self._period_cycles = timer1_period_cycles(rate_hz)
+        self._next_sample = self._cycle + self._period_cycles
+
+    # ------------------------------------------------------------------ sampler
+    def _sample(self) -> None:
+        """Timer1 compare match: one conversion of ADC0 at the scheduled instant."""
+        cycle = self._next_sample
+        self._next_sample += self._period_cycles
+        counts = adc_counts(self._source(self._boot_s + cycle / F_CPU_HZ), self.avcc_mv)
+        counters = self._counters
+        counters["samples_taken"] += 1
+        if counts in (0, 1023):
+            counters["adc_saturations"] += 1
+        if self._tare is not None:
+            self._tare_step(counts)
+        if self._streaming:
+            self._pending_sample = ((cycle // CYCLES_PER_US) & U32_MASK, counts)
+
+    def _send_sample(self) -> None:
+        t_us, counts = self._pending_sample  # type: ignore[misc]
+        self._pending_sample = None
+        # Control frames go first: while one waits for room, samples are dropped.
+        if not self._control:
+            frame = self.codec.encode(
+                "FORCE_SAMPLE", self._seq, t_us=t_us, raw_counts=counts,
+                force_mn=self._force_mn[counts],
+            )
+            if self._tx_fits(frame):
+                self._tx_write(frame)
+                return
+        self._counters["samples_dropped_tx"] += 1
+
+    # ------------------------------------------------------------------ UART transmit
+    def _queue(self, name: str, fields: dict[str, Any]) -> None:
+        if len(self._control) >= self.control_queue_frames:
+            self._counters["control_overflows"] += 1
+            return
+        self._control.append((name, fields))
+
+    def _encode_control_head(self) -> bytes:
+        name, fields = self._control[0]
+        return self.codec.encode(name, self._seq, **fields)
+
+    def _serve_control(self) -> None:
+        self._drain_tx()
+        while self._control:
+            frame = self._encode_control_head()
+            if not self._tx_fits(frame):
+                return
+            self._control.popleft()
+            self._tx_write(frame)
+
+    def _control_room_cycle(self) -> float:
+        """The cycle at which the waiting control frame fits in the transmit buffer."""
+        if not self._control:
+            return NEVER
+        must_leave = len(self._tx_pending) + len(self._encode_control_head()) - self.tx_buffer_bytes
+        done = self._tx_head_done + (must_leave - 1) * self._byte_time
+        return -(-done // self.baud)
+
+    def _tx_fits(self, frame: bytes) -> bool:
+        return len(self._tx_pending) + len(frame) <= self.tx_buffer_bytes
+
+    def _tx_write(self, frame: bytes, takes_seq: bool = True) -> None:
+        if not self._tx_pending:
+            self._tx_head_done = self._cycle * self.baud + self._byte_time
+        self._tx_pending += frame
+        if takes_seq:
+            self._seq = (self._seq + 1) & 0xFF
+
+    def _drain_tx(self) -> None:
+        """Move the bytes that have finished leaving the UART by now into the output."""
+        now = self._cycle * self.baud
+        if not self._tx_pending or now < self._tx_head_done:
+            return
+        count = min(len(self._tx_pending), (now - self._tx_head_done) // self._byte_time + 1)
+        self._out += self._tx_pending[:count]
+        del self._tx_pending[:count]
+        self._tx_head_done += count * self._byte_time
+
+    # ------------------------------------------------------------------ UART receive
+    # Bytes handed to receive() arrive one byte time apart, as on the wire, so a burst from the
+    # host is parsed (and answered) at the pace a real UART would deliver it.
+    def _rx_line_put(self, data: bytes) -> None:
+        if not self._rx_line:
+            self._rx_line_head_done = self._cycle * self.baud + self._byte_time
+        self._rx_line += data
+
+    def _next_rx_frame_cycle(self) -> float:
+        """The cycle at which the next delimiter has fully arrived."""
+        index = self._rx_line.find(0)
+        if index < 0:
+            return NEVER
+        arrived = self._rx_line_head_done + index * self._byte_time
+        return -(-arrived // self.baud)
+
+    def _rx_line_deliver_frame(self) -> None:
+        count = self._rx_line.index(0) + 1
+        data = bytes(self._rx_line[:count])
+        del self._rx_line[:count]
+        self._rx_line_head_done += count * self._byte_time
+        self._receive_bytes(data)
+
+    def _rx_line_deliver_arrived(self) -> None:
+        """Parse bytes already on board that hold no delimiter, so the line stays short."""
+        now = self._cycle * self.baud
+        if not self._rx_line or now < self._rx_line_head_done:
+            return
+        count = min(len(self._rx_line), (now - self._rx_line_head_done) // self._byte_time + 1)
+        data = bytes(self._rx_line[:count])
+        del self._rx_line[:count]
+        self._rx_line_head_done += count * self._byte_time
+        self._receive_bytes(data)
+
+    def _receive_bytes(self, data: bytes) -> None:
+        limit = self.codec.max_encoded
+        pieces = data.split(b"\x00")
+        unfinished = pieces.pop()
+        for piece in pieces:
+            oversize = self._rx_discarding or len(self._rx_frame) + len(piece) > limit
+            encoded = bytes(self._rx_frame) + piece
+            self._rx_frame.clear()
+            self._rx_discarding = False
+            self._receive_frame(encoded, oversize)
+        if not self._rx_discarding:
+            self._rx_frame += unfinished
+            if len(self._rx_frame) > limit:
+                # The rest is discarded up to the next delimiter, which then rejects the run.
+                self._rx_frame.clear()
+                self._rx_discarding = True
+
+    def _receive_frame(self, encoded: bytes, oversize: bool) -> None:
+        if oversize or not encoded:
+            self._reject(0, 0, "frame_error")
+            return
+        try:
+            body = cobs.decode(encoded)
+        except cobs.DecodeError:
+            self._reject(0, 0, "frame_error")
+            return
+        if len(body) < 4 or crc16(body[:-2]) != struct.unpack_from("<H", body, len(body) - 2)[0]:
+            self._reject(body[0] if body else 0, body[1] if len(body) > 1 else 0, "bad_crc")
+            return
+        message_id, seq = body[0], body[1]
+        message = self.spec.message_by_id(message_id)
+        if message is None:
+            self._reject(message_id, seq, "unknown_message")
+        elif message.direction != "host_to_device":
+            self._reject(message_id, seq, "not_a_command")
+        elif not self._length_ok(message, len(body) - 4):
+            self._reject(message_id, seq, "bad_length")
+        else:
+            self._counters["rx_frames_ok"] += 1
+            fields = self.codec.decode_body(body).fields
+            self._handlers[message.name](seq, fields)
+
+    @staticmethod
+    def _length_ok(message: Message, payload_length: int) -> bool:
+        if message.has_bytes_tail:
+            return payload_length >= message.fixed_size
+        return payload_length == message.fixed_size
+
+    def _reject(self, command: int, seq: int, result: str) -> None:
+        self._counters["rx_frames_rejected"] += 1
+        self._nack(command, seq, result)
+
+    def _ack(self, command: str, seq: int, value: int) -> None:
+        command_id = self.spec.message(command).id
+        self._queue("ACK", {"command": command_id, "command_seq": seq, "value": value & U32_MASK})
+
+    def _nack(self, command: int | str, seq: int, result: str) -> None:
+        command_id = self.spec.message(command).id if isinstance(command, str) else command
+        self._queue(
+            "NACK",
+            {"command": command_id, "command_seq": seq, "result": self._result_codes[result]},
+        )
+
+    # ------------------------------------------------------------------ frames the board sends
+    def _hello_fields(self) -> dict[str, Any]:
+        major, minor, patch = self.spec.firmware_version
+        return {
+            "protocol_version": self.spec.version,
+            "schema_hash": self.spec.schema_hash,
+            "firmware_major": major,
+            "firmware_minor": minor,
+            "firmware_patch": patch,
+            "board": self.spec.boards["twin"],
+            "sample_rate_hz": self._rate_hz,
+            "baud": self.baud,
+            "streaming": int(self._streaming),
+            "calibration_valid": int(self._calibration is not None),
+            "calibration_crc": self._calibration_crc,
+            "reset_cause": self._reset_cause,
+        }
+
+    def _status_fields(self) -> dict[str, Any]:
+        fields: dict[str, Any] = {name: value & U32_MASK for name, value in self._counters.items()}
+        fields.update(
+            uptime_ms=(self._cycle * 1000 // F_CPU_HZ) & U32_MASK,
+            sample_rate_hz=self._rate_hz,
+            streaming=int(self._streaming),
+            calibration_valid=int(self._calibration is not None),
+        )
+        return fields
+
+    def _calibration_fields(self) -> dict[str, Any]:
+        record_fields = [f.name for f in self._calibration_record.fields]
+        if self._calibration is None:
+            fields: dict[str, Any] = dict.fromkeys(record_fields, 0)
+            fields.update(valid=0, crc=0)
+            return fields
+        return {**self._calibration, "valid": 1, "crc": self._calibration_crc}
+
+    # ------------------------------------------------------------------ EEPROM
+    def _write_verified(self, image: bytes, record_name: str) -> bool:
+        """Write a record image, read it back and compare (the fault hook corrupts one byte)."""
+        record = self.spec.record(record_name)
+        written = bytearray(image)
+        if self._corrupt_next_write:
+            self._corrupt_next_write = False
+            written[len(written) // 2] ^= 0x01
+        self._store.write(record, bytes(written))
+        start = record.eeprom_address
+        return bytes(self.eeprom[start : start + len(image)]) == image
+
+    def _persist_settings(self, **changes: int) -> bool:
+        settings = {**self._settings, **changes}
+        image = self._store.image(self._settings_record, settings)
+        if not self._write_verified(image, self._settings_record.name):
+            return False
+        self._settings = settings
+        return True
+
+    def _commit_calibration(self, fields: dict[str, Any]) -> int | None:
+        """Write, verify and only then put a calibration in force; its CRC, or None on failure."""
+        image = self._store.image(self._calibration_record, fields)
+        if not self._write_verified(image, self._calibration_record.name):
+            return None
+        crc = struct.unpack("<H", image[-2:])[0]
+        self._set_calibration(dict(fields), crc)
+        return crc
+
+    # ------------------------------------------------------------------ commands
+    def _on_hello_request(self, seq: int, _fields: dict[str, Any]) -> None:
+        self._ack("HELLO_REQUEST", seq, 0)
+        self._queue("HELLO", self._hello_fields())
+
+    def _on_ping(self, seq: int, fields: dict[str, Any]) -> None:
+        self._ack("PING", seq, len(fields["data"]))
+
+    def _refuse_persist(self, command: str, seq: int, persist: int) -> bool:
+        """NACK persist values other than 0/1, and EEPROM writes while a TARE runs."""
+        if persist > 1:
+            self._nack(command, seq, "out_of_range")
+        elif persist and self._tare is not None:
+            self._nack(command, seq, "busy")
+        else:
+            return False
+        return True
+
+    def _refuse_while_taring(self, command: str, seq: int) -> bool:
+        if self._tare is None:
+            return False
+        self._nack(command, seq, "busy")
+        return True
+
+    def _on_start_stream(self, seq: int, fields: dict[str, Any]) -> None:
+        if self._refuse_persist("START_STREAM", seq, fields["persist"]):
+            return
+        if fields["persist"] and not self._persist_settings(stream_at_boot=1):
+            self._nack("START_STREAM", seq, "eeprom_verify_failed")
+            return
+        self._streaming = True
+        self._ack("START_STREAM", seq, self._rate_hz)
+
+    def _on_stop_stream(self, seq: int, fields: dict[str, Any]) -> None:
+        if self._refuse_persist("STOP_STREAM", seq, fields["persist"]):
+            return
+        if fields["persist"] and not self._persist_settings(stream_at_boot=0):
+            self._nack("STOP_STREAM", seq, "eeprom_verify_failed")
+            return
+        self._streaming = False
+        self._ack("STOP_STREAM", seq, 0)
+
+    def _on_set_rate(self, seq: int, fields: dict[str, Any]) -> None:
+        rate_hz = fields["rate_hz"]
+        if not self.spec.min_rate_hz <= rate_hz <= self.max_rate_hz or fields["persist"] > 1:
+            self._nack("SET_RATE", seq, "out_of_range")
+            return
+        if self._refuse_persist("SET_RATE", seq, fields["persist"]):
+            return
+        if fields["persist"] and not self._persist_settings(rate_hz=rate_hz):
+            self._nack("SET_RATE", seq, "eeprom_verify_failed")
+            return
+        self._rate_hz = rate_hz
+        # Like the firmware, the new period starts at the next compare match, which keeps its
+        # old schedule: t_us stays the exact scheduled instant throughout.
+        self._period_cycles = timer1_period_cycles(rate_hz)
+        self._ack("SET_RATE", seq, actual_rate_mhz(self._period_cycles))
+
+    def _on_tare(self, seq: int, fields: dict[str, Any]) -> None:
+        if self._calibration is None:
+            self._nack("TARE", seq, "not_calibrated")
+        elif self._tare is not None:
+            self._nack("TARE", seq, "busy")
+        else:
+            wanted = fields["samples"] or self.spec.tare_default_samples
+            self._tare = {"seq": seq, "remaining": wanted, "count": wanted, "sum": 0}
+
+    def _tare_step(self, counts: int) -> None:
+        tare = self._tare
+        assert tare is not None
+        tare["sum"] += counts
+        tare["remaining"] -= 1
+        if tare["remaining"]:
+            return
+        self._tare = None
+        mean = (tare["sum"] + tare["count"] // 2) // tare["count"]
+        if self._calibration is None:  # cleared while the tare ran
+            self._nack("TARE", tare["seq"], "not_calibrated")
+        elif self._commit_calibration({**self._calibration, "tare_counts": mean}) is None:
+            self._nack("TARE", tare["seq"], "eeprom_verify_failed")
+        else:
+            self._ack("TARE", tare["seq"], mean)
+
+    def _on_get_calibration(self, seq: int, _fields: dict[str, Any]) -> None:
+        self._ack("GET_CALIBRATION", seq, self._calibration_crc)
+        self._queue("CALIBRATION", self._calibration_fields())
+
+    def _on_set_calibration(self, seq: int, fields: dict[str, Any]) -> None:
+        if not calibration_usable(fields, self.spec.calibration_models):
+            self._nack("SET_CALIBRATION", seq, "invalid_calibration")
+            return
+        if self._refuse_while_taring("SET_CALIBRATION", seq):
+            return
+        crc = self._commit_calibration(fields)
+        if crc is None:
+            self._nack("SET_CALIBRATION", seq, "eeprom_verify_failed")
+        else:
+            self._ack("SET_CALIBRATION", seq, crc)
+
+    def _on_reset_counters(self, seq: int, _fields: dict[str, Any]) -> None:
+        self._counters = dict.fromkeys(self._counter_names, 0)
+        self._ack("RESET_COUNTERS", seq, 0)
+
+    def _on_clear_calibration(self, seq: int, _fields: dict[str, Any]) -> None:
+        if self._refuse_while_taring("CLEAR_CALIBRATION", seq):
+            return
+        self._store.erase(self._calibration_record)
+        self._set_calibration(None, 0)
+        self._ack("CLEAR_CALIBRATION", seq, 0)

@@ -1,0 +1,87 @@
+"""The firmware twin behind a pty in real time: what `sim:firmware` opens."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+from typing import Any
+
+from stiffgrip.sim.clock import Clock
+
+from .firmware_twin import FirmwareTwin
+from .pty_bridge import PtyBridge
+
+Source = float | Callable[[float], float]
+DEFAULT_BOOT_DELAY_S = 0.1  # a real Uno's bootloader waits longer; the link allows 2.5 s
+
+
+class TwinPort:
+    """A running twin on a pty. `path` is the serial device; touch `twin` only under `lock`."""
+
+    def __init__(self, twin: FirmwareTwin, bridge: PtyBridge) -> None:
+        self.twin = twin
+        self.bridge = bridge
+        self.path = bridge.path
+
+    @property
+    def lock(self) -> AbstractContextManager[Any]:
+        """The bridge's lock (a threading.RLock)."""
+        return self.bridge.lock
+
+    def reset(self) -> None:
+        """Reboot the twin (HELLO follows), keeping its EEPROM."""
+        with self.lock:
+            self.twin.reset()
+
+    def set_voltage_mv(self, source: Source) -> None:
+        with self.lock:
+            self.twin.set_voltage_source(source)
+
+    def set_force_n(self, source: Source) -> None:
+        with self.lock:
+            self.twin.set_force_source(source)
+
+    def close(self) -> None:
+        self.bridge.close()
+
+    def __enter__(self) -> TwinPort:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def open_twin_port(
+    force_n: Source | None = None,
+    voltage_mv: Source | None = None,
+    eeprom: bytearray | None = None,
+    *,
+    reset_on_open: bool = True,
+    boot_delay_s: float = DEFAULT_BOOT_DELAY_S,
+    clock: Clock | None = None,
+    **twin_options: Any,
+) -> TwinPort:
+    """Start a FirmwareTwin behind a PtyBridge and return a handle with `.path`.
+
+    force_n / voltage_mv: newtons on the sensor or millivolts at ADC0, constant or a callable of
+    time in seconds (on `clock`); neither means 0 N. reset_on_open: reboot the twin whenever a
+    client opens the port, like an Arduino whose DTR line resets it; the sketch then starts
+    boot_delay_s later (the bootloader's wait; pyserial flushes its input while it opens, so a
+    HELLO sent at once would be lost). twin_options go to
+    FirmwareTwin (baud, unlock_rate, sensor, ...).
+    """
+    if force_n is not None and voltage_mv is not None:
+        raise ValueError("give force_n or voltage_mv, not both")
+    twin = FirmwareTwin(
+        voltage_mv, force_source=force_n if voltage_mv is None else None, eeprom=eeprom,
+        **twin_options,
+    )
+
+    def reboot_on_open() -> None:
+        twin.reset(boot_delay_s=boot_delay_s)
+
+    bridge = PtyBridge(
+        twin, clock, on_client_open=reboot_on_open if reset_on_open else None,
+        name="firmware-twin",
+    )
+    return TwinPort(twin, bridge)

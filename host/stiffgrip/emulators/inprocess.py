@@ -1,0 +1,66 @@
+"""A DeviceCore as a Transport in the same process, on a simulated clock: no threads, no ptys.
+
+Reads move simulated time forward in small steps until the core has sent something or the
+timeout (in simulated seconds) has passed, so a test runs as fast as the core computes and the
+same inputs always give the same bytes.
+"""
+
+from __future__ import annotations
+
+from stiffgrip.link.transport import Transport
+from stiffgrip.sim.clock import SimulatedClock
+
+from .core import DeviceCore
+
+DEFAULT_STEP_S = 100e-6  # fine enough that a 1 kHz sample is read within a tenth of its period
+
+
+class InProcessTransport(Transport):
+    """Bytes written go to `core.receive`; reads run `core.advance` on `clock`.
+
+    step_s: the simulated time, in seconds, the clock moves per step while a read waits.
+    """
+
+    def __init__(
+        self,
+        core: DeviceCore,
+        clock: SimulatedClock | None = None,
+        step_s: float = DEFAULT_STEP_S,
+        name: str = "in-process",
+    ) -> None:
+        super().__init__(name)
+        if step_s <= 0:
+            raise ValueError(f"step_s must be positive, got {step_s}")
+        self.core = core
+        self.clock = clock or SimulatedClock()
+        self.step_s = step_s
+        self._received = bytearray()
+
+    @property
+    def pending(self) -> int:
+        """Bytes the core has sent that no read has returned yet."""
+        return len(self._received)
+
+    def advance(self, seconds: float) -> None:
+        """Let `seconds` of simulated time pass; what the core sends is kept for later reads."""
+        deadline = self.clock.now() + seconds
+        while (remaining := deadline - self.clock.now()) > 0:
+            self._step(min(self.step_s, remaining))
+        self._step(0.0)
+
+    def _step(self, seconds: float) -> None:
+        self.clock.advance(seconds)
+        self._received += self.core.advance(self.clock.now())
+
+    def _read(self, max_bytes: int, timeout_s: float) -> bytes:
+        deadline = self.clock.now() + max(timeout_s, 0.0)
+        self._step(0.0)
+        while not self._received and (remaining := deadline - self.clock.now()) > 0:
+            self._step(min(self.step_s, remaining))
+        data = bytes(self._received[:max_bytes])
+        del self._received[:max_bytes]
+        return data
+
+    def _write(self, data: bytes) -> None:
+        # The core sees the bytes at the time of its last advance, i.e. now on this clock.
+        self.core.receive(bytes(data))

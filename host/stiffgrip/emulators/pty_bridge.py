@@ -1,0 +1,182 @@
+"""Put any DeviceCore behind a pseudo-terminal, in real time, so unmodified serial code can open it.
+
+A thread selects on the pty master with a short timeout, hands what the client wrote to
+`core.receive`, calls `core.advance(clock.now())` and writes what the core sent back. Nothing
+here knows what the core emulates (the firmware twin, a Dynamixel bus, ...).
+
+A client may close and reopen the slave at will. While no client has it open, the master reads
+EIO; the bridge then keeps the core running but discards its output, as a USB-serial adapter
+does with a closed port (and so that a new client does not read kilobytes of stale frames).
+`on_client_open` is called each time a client appears; the firmware twin uses it to reboot, as
+an Arduino does when the port opening toggles DTR. A pty reports no open or close events, only
+EIO while nobody has it open, so a close followed by a reopen within one poll interval goes
+unnoticed.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import termios
+import threading
+import tty
+from collections.abc import Callable
+
+from stiffgrip.sim.clock import Clock, MonotonicClock
+
+from .core import DeviceCore
+
+DEFAULT_POLL_INTERVAL_S = 0.0005
+DEFAULT_MAX_PENDING_BYTES = 1 << 16
+READ_CHUNK_BYTES = 4096
+JOIN_TIMEOUT_S = 2.0
+
+
+class PtyBridge:
+    """A DeviceCore served on a pty; `path` is the slave device for the client to open.
+
+    clock:               the core's time base (wall clock by default).
+    poll_interval_s:     how long the thread waits for input before advancing the core anyway,
+                         in seconds; it bounds the latency of the core's output.
+    on_client_open:      called (with `lock` held) whenever a client opens the slave.
+    max_pending_bytes:   output kept while the client does not read; beyond it bytes are
+                         discarded and counted in `bytes_discarded`.
+
+    Code on other threads that touches the core must hold `lock`.
+    """
+
+    def __init__(
+        self,
+        core: DeviceCore,
+        clock: Clock | None = None,
+        *,
+        poll_interval_s: float = DEFAULT_POLL_INTERVAL_S,
+        on_client_open: Callable[[], None] | None = None,
+        max_pending_bytes: int = DEFAULT_MAX_PENDING_BYTES,
+        name: str = "pty-bridge",
+    ) -> None:
+        self.core = core
+        self.clock = clock or MonotonicClock()
+        self.poll_interval_s = poll_interval_s
+        self.on_client_open = on_client_open
+        self.max_pending_bytes = max_pending_bytes
+        self.lock = threading.RLock()
+        self.bytes_discarded = 0
+        self.client_opens = 0
+        self.error: BaseException | None = None
+        self._master, slave = os.openpty()
+        try:
+            tty.setraw(slave)  # no echo, no line discipline: the settings outlive this fd
+            self.path = os.ttyname(slave)
+        finally:
+            # Holding the slave open would hide the client's open/close from us (no EIO).
+            os.close(slave)
+        os.set_blocking(self._master, False)
+        self._connected = False
+        self._pending_out = bytearray()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"{name} {self.path}", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ public
+    @property
+    def client_connected(self) -> bool:
+        return self._connected
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def close(self) -> None:
+        """Stop the thread, close the pty; re-raise what the core raised, if it did."""
+        if not self._stop.is_set():
+            self._stop.set()
+            self._thread.join(JOIN_TIMEOUT_S)
+            os.close(self._master)
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise RuntimeError(f"the emulator behind {self.path} failed") from error
+
+    def __enter__(self) -> PtyBridge:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ the thread
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._poll_once()
+        except BaseException as error:  # kept, and re-raised by close()
+            self.error = error
+
+    def _poll_once(self) -> None:
+        if self._connected:
+            want_write = [self._master] if self._pending_out else []
+            readable, writable, _ = select.select(
+                [self._master], want_write, [], self.poll_interval_s
+            )
+        else:
+            # The master stays "readable" (EIO) while nobody has the slave open: don't spin.
+            self._stop.wait(self.poll_interval_s)
+            readable, writable = [self._master], []
+        incoming = self._read_input() if readable else b""
+        with self.lock:
+            if incoming:
+                self.core.receive(incoming)
+            outgoing = self.core.advance(self.clock.now())
+        if not self._connected:
+            self.bytes_discarded += len(outgoing)
+            return
+        self._pending_out += outgoing
+        excess = len(self._pending_out) - self.max_pending_bytes
+        if excess > 0:
+            del self._pending_out[:excess]
+            self.bytes_discarded += excess
+        if self._pending_out and (writable or outgoing):
+            self._write_output()
+
+    def _read_input(self) -> bytes:
+        data = bytearray()
+        while True:
+            try:
+                chunk = os.read(self._master, READ_CHUNK_BYTES)
+            except BlockingIOError:
+                break
+            except OSError as error:
+                if error.errno != errno.EIO:
+                    raise
+                self._set_connected(False)
+                return b""
+            if not chunk:
+                break
+            data += chunk
+        self._set_connected(True)
+        return bytes(data)
+
+    def _write_output(self) -> None:
+        try:
+            written = os.write(self._master, self._pending_out)
+        except BlockingIOError:
+            return
+        except OSError as error:
+            if error.errno != errno.EIO:
+                raise
+            self._set_connected(False)
+            return
+        del self._pending_out[:written]
+
+    def _set_connected(self, connected: bool) -> None:
+        if connected == self._connected:
+            return
+        self._connected = connected
+        self._pending_out.clear()
+        if not connected:
+            return
+        self.client_opens += 1
+        termios.tcflush(self._master, termios.TCIOFLUSH)  # nothing stale for the new client
+        if self.on_client_open is not None:
+            with self.lock:
+                self.on_client_open()

@@ -1,0 +1,334 @@
+"""One conformance suite, run unchanged over every implementation of the firmware:
+
+- `twin`: the Python twin in-process, on a simulated clock;
+- `twin-pty`: the Python twin behind a pty, through pyserial, in real time;
+- `simavr`: the real firmware ELF in simavr, behind a pty, paced to the wall clock;
+- `board`: a real board, when `--board-port PORT` is given (voltage-injection tests skip).
+
+So the twin cannot drift from the firmware: handshake, streaming, rates, commands, NACKs,
+calibration persistence and garbage input are checked the same way on each.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import struct
+from itertools import pairwise
+
+import pytest
+from cobs import cobs
+
+from conformance_backends import BACKENDS, DeviceUnderTest, open_backend
+from stiffgrip.protocol import INT32_MIN, Codec, crc16, load_spec
+
+SPEC = load_spec()
+CODEC = Codec(SPEC)
+RESULT = {r.name: r.code for r in SPEC.results}
+MSG = {m.name: m.id for m in SPEC.messages}
+CYCLES_PER_S = 16_000_000
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def device(request) -> DeviceUnderTest:
+    backend = open_backend(request.param, request.config)
+    yield backend
+    backend.close()
+
+
+@pytest.fixture
+def fresh(device: DeviceUnderTest) -> DeviceUnderTest:
+    """The device with factory settings, no calibration, just rebooted, HELLO consumed."""
+    client = device.client
+    client.skip_pending()
+    assert client.command("SET_RATE", rate_hz=SPEC.default_rate_hz, persist=1).name == "ACK"
+    assert client.command("START_STREAM", persist=1).name == "ACK"
+    assert client.command("CLEAR_CALIBRATION").name == "ACK"
+    device.set_voltage_mv(2500)
+    device.reboot()
+    return device
+
+
+def _samples(frames):
+    return [f for f in frames if f.name == "FORCE_SAMPLE"]
+
+
+def _gaps_us(samples) -> list[int]:
+    return [(b.fields["t_us"] - a.fields["t_us"]) % 2**32 for a, b in pairwise(samples)]
+
+
+def _period_cycles(rate_hz: int) -> int:
+    for prescaler in (1, 8, 64, 256, 1024):
+        if CYCLES_PER_S // rate_hz // prescaler <= 65536:
+            return prescaler * (CYCLES_PER_S // rate_hz // prescaler)
+    raise AssertionError("rate too low for Timer1")
+
+
+def _calibration(kind: str = "counts_polynomial", **overrides) -> dict:
+    fields = {"model": SPEC.calibration_models[kind], "tare_counts": 0, "c0": 0.0,
+              "c1": 0.01, "c2": 0.0, "c3": 0.0, "sensor_id": 77, "created_unix": 1_800_000_000}
+    fields.update(overrides)
+    return fields
+
+
+def _expected_force_mn(fields: dict, counts: int) -> int:
+    """PROTOCOL.md's calibration law, evaluated independently in float32 via struct rounding."""
+
+    def f32(value: float) -> float:
+        return struct.unpack("<f", struct.pack("<f", value))[0]
+
+    def g(c: int) -> float:
+        return f32(f32(float(c)) / f32(float(1024 - c)))
+
+    if fields["model"] == SPEC.calibration_models["counts_polynomial"]:
+        x = f32(float(counts - fields["tare_counts"]))
+    else:
+        x = f32(g(counts) - g(fields["tare_counts"]))
+    c0, c1, c2, c3 = (f32(fields[k]) for k in ("c0", "c1", "c2", "c3"))
+    force_n = f32(f32(f32(f32(f32(f32(c3 * x) + c2) * x) + c1) * x) + c0)
+    return int(math.copysign(math.floor(abs(force_n) * 1000 + 0.5), force_n))
+
+
+# ------------------------------------------------------------------------- handshake
+def test_hello_after_reset(device: DeviceUnderTest) -> None:
+    hello = device.reboot()
+    fields = hello.fields
+    assert hello.seq == 0
+    assert fields["protocol_version"] == SPEC.version
+    assert fields["schema_hash"] == SPEC.schema_hash
+    assert (fields["firmware_major"], fields["firmware_minor"],
+            fields["firmware_patch"]) == SPEC.firmware_version
+    assert fields["board"] == device.board_id
+    assert fields["baud"] == SPEC.default_baud
+
+
+def test_hello_request(fresh: DeviceUnderTest) -> None:
+    ack = fresh.client.command("HELLO_REQUEST")
+    assert ack.name == "ACK" and ack.fields["value"] == 0
+    hello = fresh.client.wait_for(lambda f: f.name == "HELLO")
+    assert hello.fields["sample_rate_hz"] == SPEC.default_rate_hz
+    assert hello.fields["streaming"] == 1 and hello.fields["calibration_valid"] == 0
+
+
+def test_ping_echoes_length(fresh: DeviceUnderTest) -> None:
+    for length in (0, 1, 100, SPEC.max_payload):
+        ack = fresh.client.command("PING", data=bytes(range(length % 256))[:length] or b"")
+        assert ack.name == "ACK" and ack.fields["value"] == length
+
+
+# ------------------------------------------------------------------------- streaming
+def test_streams_at_boot_exactly_1000_us_apart(fresh: DeviceUnderTest) -> None:
+    frames = fresh.client.collect(fresh.stream_seconds)
+    samples = _samples(frames)
+    assert len(samples) >= 0.95 * 1000 * fresh.stream_seconds
+    assert set(_gaps_us(samples)) == {1000}
+    seqs = [f.seq for f in frames]
+    assert all((b - a) % 256 == 1 for a, b in pairwise(seqs)), "a frame was lost"
+    # The lone delimiter sent at boot reads as one empty frame; nothing else may be rejected.
+    assert {r.reason for r in fresh.client.rejections} <= {"empty"}, "a frame failed its check"
+    assert all(s.fields["force_mn"] == INT32_MIN for s in samples)  # uncalibrated
+
+
+def test_status_heartbeat(fresh: DeviceUnderTest) -> None:
+    frames = fresh.client.collect(1.0)
+    statuses = [f for f in frames if f.name == "STATUS"]
+    assert 4 <= len(statuses) <= 6
+    last = statuses[-1].fields
+    assert last["sample_rate_hz"] == 1000 and last["streaming"] == 1
+    assert last["samples_dropped_tx"] == 0 and last["sample_overruns"] == 0
+    assert last["calibration_valid"] == 0
+
+
+@pytest.mark.parametrize("millivolts", [1250, 2500, 3333])
+def test_injected_voltage_gives_expected_counts(fresh: DeviceUnderTest, millivolts: int) -> None:
+    if not fresh.can_inject_voltage:
+        pytest.skip("a real board's input voltage cannot be set from the test")
+    fresh.set_voltage_mv(millivolts)
+    fresh.client.collect(0.05)  # the RC filter is upstream; the ADC sees the new value at once
+    counts = {s.fields["raw_counts"] for s in _samples(fresh.client.collect(0.1))}
+    expected = fresh.expected_counts(millivolts)
+    assert counts and all(abs(c - expected) <= 1 for c in counts), (counts, expected)
+
+
+def test_saturation_is_counted(fresh: DeviceUnderTest) -> None:
+    if not fresh.can_inject_voltage:
+        pytest.skip("a real board's input voltage cannot be set from the test")
+    assert fresh.client.command("RESET_COUNTERS").name == "ACK"
+    fresh.set_voltage_mv(5000)
+    frames = fresh.client.collect(0.5)
+    status = [f for f in frames if f.name == "STATUS"][-1].fields
+    assert status["adc_saturations"] >= 0.9 * status["samples_taken"] > 0
+
+
+def test_stop_and_start(fresh: DeviceUnderTest) -> None:
+    client = fresh.client
+    assert client.command("STOP_STREAM", persist=0).fields["value"] == 0
+    client.collect(0.05)
+    assert not _samples(client.collect(0.3))
+    ack = client.command("START_STREAM", persist=0)
+    assert ack.name == "ACK" and ack.fields["value"] == 1000
+    assert len(_samples(client.collect(0.3))) > 200
+
+
+@pytest.mark.parametrize("rate_hz", [10, 500, 3000, 5000])
+def test_set_rate_spacing_and_ack(fresh: DeviceUnderTest, rate_hz: int) -> None:
+    client = fresh.client
+    ack = client.command("SET_RATE", rate_hz=rate_hz, persist=0)
+    period_cycles = _period_cycles(rate_hz)
+    assert ack.name == "ACK"
+    assert ack.fields["value"] == round(16e9 / period_cycles)
+    client.collect(0.05)
+    samples = _samples(client.collect(max(0.5, 30 / rate_hz)))
+    assert len(samples) >= 3
+    gaps = _gaps_us(samples)
+    # The clock carries the fractional microsecond, so gaps are floor or ceil of the period.
+    assert set(gaps) <= {period_cycles // 16, -(-period_cycles // 16)}
+    span_cycles = 16 * (samples[-1].fields["t_us"] - samples[0].fields["t_us"])
+    assert abs(span_cycles - period_cycles * (len(samples) - 1)) < 16
+
+
+@pytest.mark.parametrize("rate_hz", [0, 9, 5001, 65535])
+def test_set_rate_out_of_range(fresh: DeviceUnderTest, rate_hz: int) -> None:
+    nack = fresh.client.command("SET_RATE", rate_hz=rate_hz, persist=0)
+    assert nack.name == "NACK" and nack.fields["result"] == RESULT["out_of_range"]
+
+
+def test_rate_setting_persists(fresh: DeviceUnderTest) -> None:
+    assert fresh.client.command("SET_RATE", rate_hz=250, persist=1).name == "ACK"
+    hello = fresh.reboot()
+    assert hello.fields["sample_rate_hz"] == 250
+    samples = _samples(fresh.client.collect(0.2))
+    assert set(_gaps_us(samples)) == {4000}
+
+
+def test_quiet_boot_setting(fresh: DeviceUnderTest) -> None:
+    assert fresh.client.command("STOP_STREAM", persist=1).name == "ACK"
+    hello = fresh.reboot()
+    assert hello.fields["streaming"] == 0
+    assert not _samples(fresh.client.collect(0.3))
+
+
+def test_reset_counters(fresh: DeviceUnderTest) -> None:
+    fresh.client.collect(0.3)
+    assert fresh.client.command("RESET_COUNTERS").name == "ACK"
+    status = fresh.client.wait_for(lambda f: f.name == "STATUS").fields
+    assert status["samples_taken"] <= 250 and status["rx_frames_rejected"] == 0
+
+
+# ------------------------------------------------------------------------- garbage
+def _framed(body: bytes) -> bytes:
+    return cobs.encode(body) + b"\x00"
+
+
+def _with_crc(head: bytes) -> bytes:
+    return head + struct.pack("<H", crc16(head))
+
+
+GARBAGE = [
+    ("bad_crc", _framed(bytes([MSG["PING"], 3, 1, 2, 0xAA, 0xBB])), "bad_crc", MSG["PING"], 3),
+    ("unknown_id", _framed(_with_crc(bytes([0x7E, 4]))), "unknown_message", 0x7E, 4),
+    ("device_id", _framed(_with_crc(bytes([MSG["HELLO"], 5]))), "not_a_command", MSG["HELLO"], 5),
+    ("bad_length", _framed(_with_crc(bytes([MSG["SET_RATE"], 6, 1]))), "bad_length",
+     MSG["SET_RATE"], 6),
+    ("empty", b"\x00", "frame_error", 0, 0),
+    ("bad_cobs", b"\x09\x01\x02\x00", "frame_error", 0, 0),
+    ("oversize", bytes([0x33]) * 400 + b"\x00", "frame_error", 0, 0),
+    ("short", _framed(bytes([MSG["PING"], 7, 1])), "bad_crc", MSG["PING"], 7),
+]
+
+
+@pytest.mark.parametrize(("label", "wire", "result", "command", "seq"), GARBAGE,
+                         ids=[g[0] for g in GARBAGE])
+def test_garbage_is_counted_and_nacked(fresh: DeviceUnderTest, label, wire, result, command,
+                                       seq) -> None:
+    client = fresh.client
+    assert client.command("RESET_COUNTERS").name == "ACK"
+    client.send_raw(wire)
+    nack = client.wait_for(lambda f: f.name == "NACK")
+    assert nack.fields == {"command": command, "command_seq": seq, "result": RESULT[result]}
+    status = client.wait_for(lambda f: f.name == "STATUS").fields
+    assert status["rx_frames_rejected"] == 1
+    # The board survives and still answers.
+    assert client.command("PING", data=b"ok").name == "ACK"
+    assert _samples(client.collect(0.1))
+
+
+def test_random_garbage_never_stops_the_board(fresh: DeviceUnderTest) -> None:
+    rng = random.Random(7)
+    noise = bytes(rng.randrange(256) for _ in range(2000))
+    fresh.client.send_raw(noise + b"\x00")
+    fresh.client.collect(0.2)
+    assert fresh.client.command("PING", data=b"alive").name == "ACK"
+    assert len(_samples(fresh.client.collect(0.2))) > 150
+
+
+# ------------------------------------------------------------------------- calibration
+def test_uncalibrated_board_reports_invalid_force(fresh: DeviceUnderTest) -> None:
+    ack = fresh.client.command("GET_CALIBRATION")
+    assert ack.name == "ACK" and ack.fields["value"] == 0
+    calibration = fresh.client.wait_for(lambda f: f.name == "CALIBRATION").fields
+    assert calibration["valid"] == 0
+    nack = fresh.client.command("TARE", samples=4)
+    assert nack.name == "NACK" and nack.fields["result"] == RESULT["not_calibrated"]
+
+
+@pytest.mark.parametrize("model", ["counts_polynomial", "conductance_polynomial"])
+def test_set_calibration_applies_and_survives_reset(fresh: DeviceUnderTest, model: str) -> None:
+    client = fresh.client
+    fields = _calibration(model, tare_counts=100, c0=0.125, c1=0.02, c2=-1e-5, c3=2e-8)
+    if model == "conductance_polynomial":
+        fields.update(c1=3.0, c2=0.5, c3=-0.01)
+    ack = client.command("SET_CALIBRATION", **fields)
+    record = CODEC.spec.record("calibration_record")
+    stored = {f.name: fields[f.name] for f in record.fields}
+    expected_crc = CODEC.record_crc(record, stored)
+    assert ack.name == "ACK" and ack.fields["value"] == expected_crc
+    hello = fresh.reboot()
+    assert hello.fields["calibration_valid"] == 1
+    assert hello.fields["calibration_crc"] == expected_crc
+    samples = _samples(client.collect(0.2))
+    assert samples
+    for sample in samples:
+        expected = _expected_force_mn(fields, sample.fields["raw_counts"])
+        assert abs(sample.fields["force_mn"] - expected) <= 1
+    client.command("GET_CALIBRATION")
+    readback = client.wait_for(lambda f: f.name == "CALIBRATION").fields
+    assert readback["valid"] == 1 and readback["crc"] == expected_crc
+    assert readback["model"] == fields["model"] and readback["tare_counts"] == 100
+    assert readback["sensor_id"] == 77
+
+
+def test_tare_survives_reset(fresh: DeviceUnderTest) -> None:
+    client = fresh.client
+    assert client.command("SET_CALIBRATION", **_calibration()).name == "ACK"
+    counts = [s.fields["raw_counts"] for s in _samples(client.collect(0.1))]
+    ack = client.command("TARE", samples=16, timeout_s=3.0)
+    assert ack.name == "ACK" and abs(ack.fields["value"] - counts[-1]) <= 1
+    tare = ack.fields["value"]
+    hello = fresh.reboot()
+    assert hello.fields["calibration_valid"] == 1
+    client.command("GET_CALIBRATION")
+    assert client.wait_for(lambda f: f.name == "CALIBRATION").fields["tare_counts"] == tare
+    forces = [s.fields["force_mn"] for s in _samples(client.collect(0.1))]
+    assert forces and all(abs(f) <= 20 for f in forces)  # about zero after the tare
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{"model": 0}, {"model": 9}, {"c1": math.nan}, {"c3": math.inf}, {"tare_counts": 1024}],
+    ids=["none", "unknown", "nan", "inf", "tare_too_big"],
+)
+def test_invalid_calibration_refused_and_old_kept(fresh: DeviceUnderTest, overrides) -> None:
+    client = fresh.client
+    good = client.command("SET_CALIBRATION", **_calibration())
+    nack = client.command("SET_CALIBRATION", **_calibration(**overrides))
+    assert nack.name == "NACK" and nack.fields["result"] == RESULT["invalid_calibration"]
+    hello = fresh.reboot()
+    assert hello.fields["calibration_crc"] == good.fields["value"]
+
+
+def test_clear_calibration(fresh: DeviceUnderTest) -> None:
+    assert fresh.client.command("SET_CALIBRATION", **_calibration()).name == "ACK"
+    assert fresh.client.command("CLEAR_CALIBRATION").name == "ACK"
+    hello = fresh.reboot()
+    assert hello.fields["calibration_valid"] == 0 and hello.fields["calibration_crc"] == 0
