@@ -176,7 +176,7 @@ def test_set_rate_spacing_and_ack(fresh: DeviceUnderTest, rate_hz: int) -> None:
     ack = client.command("SET_RATE", rate_hz=rate_hz, persist=0)
     period_cycles = _period_cycles(rate_hz)
     assert ack.name == "ACK"
-    assert ack.fields["value"] == round(16e9 / period_cycles)
+    assert ack.fields["value"] == (16_000_000_000 + period_cycles // 2) // period_cycles
     client.collect(0.05)
     samples = _samples(client.collect(max(0.5, 30 / rate_hz)))
     assert len(samples) >= 3

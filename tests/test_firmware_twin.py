@@ -582,9 +582,12 @@ def test_control_queue_overflow_is_counted() -> None:
     assert len(replies) + status["control_overflows"] == 20
 
 
-def test_baud_without_headroom_for_the_default_rate_is_refused() -> None:
-    with pytest.raises(ValueError, match="115200"):
-        FirmwareTwin(baud=115_200)
+def test_baud_without_headroom_for_the_default_rate_boots_at_its_ceiling() -> None:
+    twin = FirmwareTwin(baud=115_200)
+    c = Client(twin)
+    hello = c.wait_for(lambda f: f.name == "HELLO")
+    assert hello.fields["sample_rate_hz"] == SPEC.max_rate_hz(115_200) == 500
+    assert hello.fields["baud"] == 115_200
 
 
 # ------------------------------------------------------------------------- the analogue input

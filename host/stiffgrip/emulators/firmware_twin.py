@@ -112,13 +112,9 @@ class FirmwareTwin:
         self._settings_record = self.spec.record("settings_record")
         self.baud = baud or self.spec.default_baud
         self.max_rate_hz = UNLOCKED_MAX_RATE_HZ if unlock_rate else self.spec.max_rate_hz(self.baud)
-        if not self.spec.min_rate_hz <= self.spec.default_rate_hz <= self.max_rate_hz:
-            # The firmware refuses to build for such a baud (#error in sg_config.h); so do we.
-            raise ValueError(
-                f"the default rate {self.spec.default_rate_hz} Hz exceeds the "
-                f"{self.max_rate_hz} Hz that {self.baud} baud carries; "
-                "use unlock_rate=True or a faster baud"
-            )
+        # A baud too slow for the default rate boots at its own ceiling, as the firmware does
+        # (SG_BOOT_RATE_HZ in sg_config.h).
+        self.boot_rate_hz = min(self.spec.default_rate_hz, self.max_rate_hz)
         self.avcc_mv = avcc_mv
         self.control_queue_frames = control_queue_frames
         self.tx_buffer_bytes = tx_buffer_bytes
@@ -287,7 +283,7 @@ class FirmwareTwin:
         self._boot_s = now_s
         settings = self._store.read(self._settings_record).fields
         if settings is None or not self.spec.min_rate_hz <= settings["rate_hz"] <= self.max_rate_hz:
-            settings = {"rate_hz": self.spec.default_rate_hz, "stream_at_boot": 1}
+            settings = {"rate_hz": self.boot_rate_hz, "stream_at_boot": 1}
         self._settings = settings
         self._rate_hz = settings["rate_hz"]
         self._streaming = bool(settings["stream_at_boot"])
