@@ -3,8 +3,9 @@
     .venv/bin/python bench/link_bench.py [--frames 300000] [--chunk 65536] [--repeats 5]
 
 A recorded stream of FORCE_SAMPLE frames (1 kHz time stamps, with a STATUS every 200) goes
-through ForceLink's reader: StreamDecoder, seq and t_us accounting, clock mapping, ForceSample
-objects and the bounded queue, which is drained after every chunk as a consumer would. Prints
+through ForceLink's reader: StreamDecoder, seq and t_us accounting, clock mapping and the
+bounded queue; then again with read_samples() after every chunk, which builds every
+ForceSample object, as a consumer would. Prints
 one JSON line with the best of `repeats` runs, and the bare StreamDecoder for comparison.
 """
 
@@ -69,14 +70,16 @@ def build_stream(codec: Codec, frames: int) -> tuple[bytes, bytes]:
     return hello, b"".join(pieces)
 
 
-def link_rate(hello: bytes, stream: bytes, frames: int, chunk: int) -> float:
+def link_rate(hello: bytes, stream: bytes, frames: int, chunk: int, take: bool) -> float:
+    """Frames/s through the reader; with `take`, also building every ForceSample object."""
     chunks = [stream[offset : offset + chunk] for offset in range(0, len(stream), chunk)]
-    link = ForceLink(lambda: _Replay([hello]))
+    link = ForceLink(lambda: _Replay([hello]), queue_size=frames)
     link.open()
     started = time.perf_counter()
     for piece in chunks:
         link._process(piece, time.monotonic())  # the reader's per-chunk step, minus the read
-        link.read_samples()
+        if take:
+            link.read_samples()
     elapsed = time.perf_counter() - started
     stats = link.stats
     assert stats.samples_received == frames and stats.lost_samples == 0, stats
@@ -102,7 +105,12 @@ def main() -> None:
     args = parser.parse_args()
     codec = Codec(load_spec())
     hello, stream = build_stream(codec, args.frames)
-    link_best = max(link_rate(hello, stream, args.frames, args.chunk) for _ in range(args.repeats))
+    reader_best = max(
+        link_rate(hello, stream, args.frames, args.chunk, take=False) for _ in range(args.repeats)
+    )
+    taken_best = max(
+        link_rate(hello, stream, args.frames, args.chunk, take=True) for _ in range(args.repeats)
+    )
     decoder_best = max(
         decoder_rate(codec, stream, args.frames, args.chunk) for _ in range(args.repeats)
     )
@@ -111,7 +119,8 @@ def main() -> None:
             {
                 "frames": args.frames,
                 "chunk_bytes": args.chunk,
-                "link_reader_frames_per_s": round(link_best),
+                "link_reader_frames_per_s": round(reader_best),
+                "link_reader_and_read_samples_frames_per_s": round(taken_best),
                 "bare_stream_decoder_frames_per_s": round(decoder_best),
             }
         )

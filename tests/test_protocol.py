@@ -1,4 +1,4 @@
-"""The Python codec against the golden vectors, the spec's validation, and generated-file freshness."""
+"""The Python codec against the golden vectors, spec validation, and generated-file freshness."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 import pytest
 from cobs import cobs
 
+from conftest import REPO_ROOT
 from stiffgrip.protocol import (
     INT32_MIN,
     Codec,
@@ -21,8 +22,6 @@ from stiffgrip.protocol import (
     load_spec,
 )
 from stiffgrip.protocol.spec import BYTES_TYPE, parse_spec, tomllib
-
-from conftest import REPO_ROOT
 
 VECTORS = json.loads((REPO_ROOT / "protocol" / "vectors.json").read_text())
 

@@ -1,4 +1,4 @@
-"""The one exception a CLI handler raises for a user-facing failure: what happened and what to do."""
+"""The one exception a CLI handler raises for a user-facing failure: what happened, what to do."""
 
 
 class CliError(Exception):

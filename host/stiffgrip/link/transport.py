@@ -13,7 +13,7 @@ class LinkError(Exception):
     """Base class of every force-link error."""
 
 
-class TransportClosed(LinkError):  # noqa: N818 - reads as a state, like python-can's names
+class TransportClosed(LinkError):
     """The transport is gone (port unplugged, emulator stopped, or closed by us)."""
 
 

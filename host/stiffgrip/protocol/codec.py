@@ -44,7 +44,7 @@ class ProtocolError(ValueError):
     """A message could not be encoded (bad field names or values)."""
 
 
-class FrameRejected(ValueError):  # noqa: N818 - it is a verdict on a frame, not a crash
+class FrameRejected(ValueError):
     """A received frame failed validation; `reason` is one of REJECT_REASONS."""
 
     def __init__(self, reason: str, detail: str = "") -> None:
@@ -79,10 +79,13 @@ class Codec:
     def __init__(self, spec: ProtocolSpec) -> None:
         self.spec = spec
         self._structs: dict[int, struct.Struct] = {}
-        self._messages: dict[int, Message] = {}
+        # Per id: (message, layout, has a bytes tail) -- looked up once per decoded frame.
+        self._decoders: dict[int, tuple[Message, struct.Struct, bool]] = {}
         for message in spec.messages:
-            self._structs[message.id] = struct.Struct(message.struct_format)
-            self._messages[message.id] = message
+            layout = struct.Struct(message.struct_format)
+            self._structs[message.id] = layout
+            self._decoders[message.id] = (message, layout, message.has_bytes_tail)
+        self._max_body = spec.max_body
         # COBS adds one byte per 254 and the delimiter is stripped before decoding.
         self.max_encoded = spec.max_body + math.ceil(spec.max_body / 254)
 
@@ -121,18 +124,16 @@ class Codec:
     def decode_body(self, body: bytes) -> Frame:
         if len(body) < 4:
             raise FrameRejected(REJECT_SHORT, f"{len(body)} bytes")
-        if len(body) > self.spec.max_body:
+        if len(body) > self._max_body:
             raise FrameRejected(REJECT_OVERSIZE, f"{len(body)} bytes")
-        (received_crc,) = struct.unpack_from("<H", body, len(body) - 2)
-        if crc16(body[:-2]) != received_crc:
+        if binascii.crc_hqx(body[:-2], CRC_INIT) != body[-2] | (body[-1] << 8):
             raise FrameRejected(REJECT_CRC)
-        message_id = body[0]
-        message = self._messages.get(message_id)
-        if message is None:
-            raise FrameRejected(REJECT_UNKNOWN_ID, f"id 0x{message_id:02x}")
-        layout = self._structs[message_id]
+        decoder = self._decoders.get(body[0])
+        if decoder is None:
+            raise FrameRejected(REJECT_UNKNOWN_ID, f"id 0x{body[0]:02x}")
+        message, layout, has_bytes_tail = decoder
         payload_length = len(body) - 4
-        if message.has_bytes_tail:
+        if has_bytes_tail:
             if payload_length < layout.size:
                 raise FrameRejected(REJECT_BAD_LENGTH, f"{message.name}: {payload_length} bytes")
             values = (*layout.unpack_from(body, 2), bytes(body[2 + layout.size : -2]))

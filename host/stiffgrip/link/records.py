@@ -1,0 +1,70 @@
+"""What the force link hands out: samples, the board's HELLO, the calibration record; and the
+board's sample period, as PROTOCOL.md defines it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+F_CPU_HZ = 16_000_000
+TIMER1_PRESCALERS = (1, 8, 64, 256, 1024)
+TIMER1_MAX_COUNT = 65536
+
+
+def sample_period_us(rate_hz: float) -> float:
+    """The board's sample period at `rate_hz`, in microseconds, as PROTOCOL.md defines it:
+    Timer1 counts whole cycles with the smallest prescaler that fits."""
+    cycles_per_sample = F_CPU_HZ / rate_hz
+    for prescaler in TIMER1_PRESCALERS:
+        if cycles_per_sample / prescaler <= TIMER1_MAX_COUNT:
+            return prescaler * math.floor(cycles_per_sample / prescaler) / 16.0
+    raise ValueError(f"rate {rate_hz} Hz is below what Timer1 can count")
+
+
+class ForceSample(NamedTuple):
+    """One force sample.
+
+    t_mcu_us: the sampling instant on the MCU clock, unwrapped (int microseconds; restarts
+        above the previous value after a board reset).
+    t_host_s: the same instant on the host clock (seconds, the link's clock).
+    raw_counts: the 10-bit ADC reading.
+    force_n: calibrated force in newtons, or None when the board is uncalibrated.
+    """
+
+    t_mcu_us: int
+    t_host_s: float
+    raw_counts: int
+    force_n: float | None
+
+
+@dataclass(frozen=True)
+class BoardInfo:
+    """What the board's HELLO announced."""
+
+    protocol_version: int
+    schema_hash: int
+    firmware_version: tuple[int, int, int]
+    board: str  # a [[boards]] name, or "id N" for one this host does not know
+    sample_rate_hz: int
+    baud: int
+    streaming: bool
+    calibration_valid: bool
+    calibration_crc: int
+    reset_cause: int
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The board's calibration record. Coefficients in newtons per unit of x^k (PROTOCOL.md 3)."""
+
+    model: str
+    tare_counts: int
+    c0: float
+    c1: float
+    c2: float
+    c3: float
+    sensor_id: int = 0
+    created_unix: int = 0
+    crc: int = 0
+    valid: bool = True
