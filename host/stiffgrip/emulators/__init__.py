@@ -25,8 +25,15 @@ class UnknownSimulatedDevice(ValueError):
 
 
 def _open_firmware_twin(**options: Any) -> SimulatedPort:
+    from stiffgrip.sim.demo_board import SqueezeCycle, factory_calibrated_eeprom
+
     from .firmware_twin_pty import open_twin_port
 
+    if options.get("force_n") is None and options.get("voltage_mv") is None:
+        # Nothing asked for: a calibrated board being squeezed, so the stream shows newtons.
+        options["force_n"] = SqueezeCycle()
+        if options.get("eeprom") is None:
+            options["eeprom"] = factory_calibrated_eeprom()
     return open_twin_port(**options)
 
 
