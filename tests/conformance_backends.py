@@ -20,7 +20,7 @@ from stiffgrip.protocol import Frame, load_spec
 from stiffgrip.sim.force_sensor import adc_counts
 
 SPEC = load_spec()
-BACKENDS = ["twin", "twin-pty", "simavr", "board"]
+BACKENDS = ["twin", "twin-pty", "simavr"]  # and "board" with --board-port
 FIRMWARE_ELF = REPO_ROOT / "firmware" / "build" / "uno" / "firmware.elf"
 SIMAVR_RUNNER = REPO_ROOT / "firmware" / "build" / "sim" / "sg_simavr"
 
@@ -92,9 +92,7 @@ def _simavr() -> DeviceUnderTest:
     )
 
 
-def _real_board(port: str | None) -> DeviceUnderTest:
-    if port is None:
-        pytest.skip("no --board-port given: the real-board run is opt-in")
+def _real_board(port: str) -> DeviceUnderTest:
     transport = SerialTransport(port, SPEC.default_baud)
     client = DeviceClient(transport)
 

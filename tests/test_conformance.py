@@ -3,7 +3,7 @@
 - `twin`: the Python twin in-process, on a simulated clock;
 - `twin-pty`: the Python twin behind a pty, through pyserial, in real time;
 - `simavr`: the real firmware ELF in simavr, behind a pty, paced to the wall clock;
-- `board`: a real board, when `--board-port PORT` is given (voltage-injection tests skip).
+- `board`: a real board, only when `--board-port PORT` is given (voltage-injection tests skip).
 
 So the twin cannot drift from the firmware: handshake, streaming, rates, commands, NACKs,
 calibration persistence and garbage input are checked the same way on each.
@@ -29,7 +29,16 @@ MSG = {m.name: m.id for m in SPEC.messages}
 CYCLES_PER_S = 16_000_000
 
 
-@pytest.fixture(scope="module", params=BACKENDS)
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    # The real board joins only when a port is given, so a run without one skips nothing.
+    if "device" in metafunc.fixturenames:
+        backends = list(BACKENDS)
+        if metafunc.config.getoption("--board-port"):
+            backends.append("board")
+        metafunc.parametrize("device", backends, indirect=True, scope="module")
+
+
+@pytest.fixture(scope="module")
 def device(request) -> DeviceUnderTest:
     backend = open_backend(request.param, request.config)
     yield backend

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from device_client import DeviceClient
 from stiffgrip.emulators.firmware_twin import FirmwareTwin
 from stiffgrip.emulators.inprocess import InProcessTransport
 from stiffgrip.sim.demo_board import SqueezeCycle, factory_calibrated_eeprom
-
-from device_client import DeviceClient
 
 
 def test_squeeze_cycle_shape() -> None:
