@@ -9,11 +9,10 @@ import sys
 
 import pytest
 
-from stiffgrip.link import SerialTransport
-from stiffgrip.protocol import load_spec
-
 from conftest import REPO_ROOT, require_paths, require_tools
 from device_client import DeviceClient
+from stiffgrip.link import SerialTransport
+from stiffgrip.protocol import load_spec
 
 SPEC = load_spec()
 CLI = [sys.executable, "-m", "stiffgrip.cli.main"]

@@ -20,6 +20,7 @@ import pytest
 from cobs import cobs
 
 from conformance_backends import BACKENDS, DeviceUnderTest, open_backend
+from device_client import calibration_fields, expected_force_mn, gaps_us, samples
 from stiffgrip.protocol import INT32_MIN, Codec, crc16, load_spec
 
 SPEC = load_spec()
@@ -58,44 +59,11 @@ def fresh(device: DeviceUnderTest) -> DeviceUnderTest:
     return device
 
 
-def _samples(frames):
-    return [f for f in frames if f.name == "FORCE_SAMPLE"]
-
-
-def _gaps_us(samples) -> list[int]:
-    return [(b.fields["t_us"] - a.fields["t_us"]) % 2**32 for a, b in pairwise(samples)]
-
-
 def _period_cycles(rate_hz: int) -> int:
     for prescaler in (1, 8, 64, 256, 1024):
         if CYCLES_PER_S // rate_hz // prescaler <= 65536:
             return prescaler * (CYCLES_PER_S // rate_hz // prescaler)
     raise AssertionError("rate too low for Timer1")
-
-
-def _calibration(kind: str = "counts_polynomial", **overrides) -> dict:
-    fields = {"model": SPEC.calibration_models[kind], "tare_counts": 0, "c0": 0.0,
-              "c1": 0.01, "c2": 0.0, "c3": 0.0, "sensor_id": 77, "created_unix": 1_800_000_000}
-    fields.update(overrides)
-    return fields
-
-
-def _expected_force_mn(fields: dict, counts: int) -> int:
-    """PROTOCOL.md's calibration law, evaluated independently in float32 via struct rounding."""
-
-    def f32(value: float) -> float:
-        return struct.unpack("<f", struct.pack("<f", value))[0]
-
-    def g(c: int) -> float:
-        return f32(f32(float(c)) / f32(float(1024 - c)))
-
-    if fields["model"] == SPEC.calibration_models["counts_polynomial"]:
-        x = f32(float(counts - fields["tare_counts"]))
-    else:
-        x = f32(g(counts) - g(fields["tare_counts"]))
-    c0, c1, c2, c3 = (f32(fields[k]) for k in ("c0", "c1", "c2", "c3"))
-    force_n = f32(f32(f32(f32(f32(f32(c3 * x) + c2) * x) + c1) * x) + c0)
-    return int(math.copysign(math.floor(abs(force_n) * 1000 + 0.5), force_n))
 
 
 # ------------------------------------------------------------------------- handshake
@@ -128,14 +96,14 @@ def test_ping_echoes_length(fresh: DeviceUnderTest) -> None:
 # ------------------------------------------------------------------------- streaming
 def test_streams_at_boot_exactly_1000_us_apart(fresh: DeviceUnderTest) -> None:
     frames = fresh.client.collect(fresh.stream_seconds)
-    samples = _samples(frames)
-    assert len(samples) >= 0.95 * 1000 * fresh.stream_seconds
-    assert set(_gaps_us(samples)) == {1000}
+    streamed = samples(frames)
+    assert len(streamed) >= 0.95 * 1000 * fresh.stream_seconds
+    assert set(gaps_us(streamed)) == {1000}
     seqs = [f.seq for f in frames]
     assert all((b - a) % 256 == 1 for a, b in pairwise(seqs)), "a frame was lost"
     # The lone delimiter sent at boot reads as one empty frame; nothing else may be rejected.
     assert {r.reason for r in fresh.client.rejections} <= {"empty"}, "a frame failed its check"
-    assert all(s.fields["force_mn"] == INT32_MIN for s in samples)  # uncalibrated
+    assert all(s.fields["force_mn"] == INT32_MIN for s in streamed)  # uncalibrated
 
 
 def test_status_heartbeat(fresh: DeviceUnderTest) -> None:
@@ -154,7 +122,7 @@ def test_injected_voltage_gives_expected_counts(fresh: DeviceUnderTest, millivol
         pytest.skip("a real board's input voltage cannot be set from the test")
     fresh.set_voltage_mv(millivolts)
     fresh.client.collect(0.05)  # the RC filter is upstream; the ADC sees the new value at once
-    counts = {s.fields["raw_counts"] for s in _samples(fresh.client.collect(0.1))}
+    counts = {s.fields["raw_counts"] for s in samples(fresh.client.collect(0.1))}
     expected = fresh.expected_counts(millivolts)
     assert counts and all(abs(c - expected) <= 1 for c in counts), (counts, expected)
 
@@ -173,10 +141,10 @@ def test_stop_and_start(fresh: DeviceUnderTest) -> None:
     client = fresh.client
     assert client.command("STOP_STREAM", persist=0).fields["value"] == 0
     client.collect(0.05)
-    assert not _samples(client.collect(0.3))
+    assert not samples(client.collect(0.3))
     ack = client.command("START_STREAM", persist=0)
     assert ack.name == "ACK" and ack.fields["value"] == 1000
-    assert len(_samples(client.collect(0.3))) > 200
+    assert len(samples(client.collect(0.3))) > 200
 
 
 @pytest.mark.parametrize("rate_hz", [10, 500, 3000, 5000])
@@ -187,13 +155,13 @@ def test_set_rate_spacing_and_ack(fresh: DeviceUnderTest, rate_hz: int) -> None:
     assert ack.name == "ACK"
     assert ack.fields["value"] == (16_000_000_000 + period_cycles // 2) // period_cycles
     client.collect(0.05)
-    samples = _samples(client.collect(max(0.5, 30 / rate_hz)))
-    assert len(samples) >= 3
-    gaps = _gaps_us(samples)
+    streamed = samples(client.collect(max(0.5, 30 / rate_hz)))
+    assert len(streamed) >= 3
+    gaps = gaps_us(streamed)
     # The clock carries the fractional microsecond, so gaps are floor or ceil of the period.
     assert set(gaps) <= {period_cycles // 16, -(-period_cycles // 16)}
-    span_cycles = 16 * (samples[-1].fields["t_us"] - samples[0].fields["t_us"])
-    assert abs(span_cycles - period_cycles * (len(samples) - 1)) < 16
+    span_cycles = 16 * (streamed[-1].fields["t_us"] - streamed[0].fields["t_us"])
+    assert abs(span_cycles - period_cycles * (len(streamed) - 1)) < 16
 
 
 @pytest.mark.parametrize("rate_hz", [0, 9, 5001, 65535])
@@ -206,15 +174,15 @@ def test_rate_setting_persists(fresh: DeviceUnderTest) -> None:
     assert fresh.client.command("SET_RATE", rate_hz=250, persist=1).name == "ACK"
     hello = fresh.reboot()
     assert hello.fields["sample_rate_hz"] == 250
-    samples = _samples(fresh.client.collect(0.2))
-    assert set(_gaps_us(samples)) == {4000}
+    streamed = samples(fresh.client.collect(0.2))
+    assert set(gaps_us(streamed)) == {4000}
 
 
 def test_quiet_boot_setting(fresh: DeviceUnderTest) -> None:
     assert fresh.client.command("STOP_STREAM", persist=1).name == "ACK"
     hello = fresh.reboot()
     assert hello.fields["streaming"] == 0
-    assert not _samples(fresh.client.collect(0.3))
+    assert not samples(fresh.client.collect(0.3))
 
 
 def test_reset_counters(fresh: DeviceUnderTest) -> None:
@@ -235,14 +203,29 @@ def _with_crc(head: bytes) -> bytes:
 
 GARBAGE = [
     ("bad_crc", _framed(bytes([MSG["PING"], 3, 1, 2, 0xAA, 0xBB])), "bad_crc", MSG["PING"], 3),
+    ("short", _framed(bytes([MSG["PING"], 7, 1])), "bad_crc", MSG["PING"], 7),
+    ("one_byte", _framed(bytes([MSG["PING"]])), "bad_crc", MSG["PING"], 0),
     ("unknown_id", _framed(_with_crc(bytes([0x7E, 4]))), "unknown_message", 0x7E, 4),
     ("device_id", _framed(_with_crc(bytes([MSG["HELLO"], 5]))), "not_a_command", MSG["HELLO"], 5),
-    ("bad_length", _framed(_with_crc(bytes([MSG["SET_RATE"], 6, 1]))), "bad_length",
-     MSG["SET_RATE"], 6),
+    (
+        "device_id_any_length",
+        _framed(_with_crc(bytes([MSG["FORCE_SAMPLE"], 9, 1, 2]))),
+        "not_a_command",
+        MSG["FORCE_SAMPLE"],
+        9,
+    ),
+    (
+        "bad_length",
+        _framed(_with_crc(bytes([MSG["SET_RATE"], 6, 1]))),
+        "bad_length",
+        MSG["SET_RATE"],
+        6,
+    ),
+    ("too_long", _framed(_with_crc(bytes([MSG["TARE"], 8, 1, 2]))), "bad_length", MSG["TARE"], 8),
     ("empty", b"\x00", "frame_error", 0, 0),
     ("bad_cobs", b"\x09\x01\x02\x00", "frame_error", 0, 0),
     ("oversize", bytes([0x33]) * 400 + b"\x00", "frame_error", 0, 0),
-    ("short", _framed(bytes([MSG["PING"], 7, 1])), "bad_crc", MSG["PING"], 7),
+    ("oversize_by_one", bytes([0x33]) * 259 + b"\x00", "frame_error", 0, 0),
 ]
 
 
@@ -256,10 +239,11 @@ def test_garbage_is_counted_and_nacked(fresh: DeviceUnderTest, label, wire, resu
     nack = client.wait_for(lambda f: f.name == "NACK")
     assert nack.fields == {"command": command, "command_seq": seq, "result": RESULT[result]}
     status = client.wait_for(lambda f: f.name == "STATUS").fields
-    assert status["rx_frames_rejected"] == 1
+    assert status["rx_frames_rejected"] == 1 and status["rx_frames_ok"] == 0
+    assert not [f for f in client.collect(0.05) if f.name == "NACK"]  # exactly one NACK
     # The board survives and still answers.
     assert client.command("PING", data=b"ok").name == "ACK"
-    assert _samples(client.collect(0.1))
+    assert samples(client.collect(0.1))
 
 
 def test_random_garbage_never_stops_the_board(fresh: DeviceUnderTest) -> None:
@@ -268,7 +252,7 @@ def test_random_garbage_never_stops_the_board(fresh: DeviceUnderTest) -> None:
     fresh.client.send_raw(noise + b"\x00")
     fresh.client.collect(0.2)
     assert fresh.client.command("PING", data=b"alive").name == "ACK"
-    assert len(_samples(fresh.client.collect(0.2))) > 150
+    assert len(samples(fresh.client.collect(0.2))) > 150
 
 
 # ------------------------------------------------------------------------- calibration
@@ -284,7 +268,7 @@ def test_uncalibrated_board_reports_invalid_force(fresh: DeviceUnderTest) -> Non
 @pytest.mark.parametrize("model", ["counts_polynomial", "conductance_polynomial"])
 def test_set_calibration_applies_and_survives_reset(fresh: DeviceUnderTest, model: str) -> None:
     client = fresh.client
-    fields = _calibration(model, tare_counts=100, c0=0.125, c1=0.02, c2=-1e-5, c3=2e-8)
+    fields = calibration_fields(model, tare_counts=100, c0=0.125, c1=0.02, c2=-1e-5, c3=2e-8)
     if model == "conductance_polynomial":
         fields.update(c1=3.0, c2=0.5, c3=-0.01)
     ack = client.command("SET_CALIBRATION", **fields)
@@ -295,10 +279,10 @@ def test_set_calibration_applies_and_survives_reset(fresh: DeviceUnderTest, mode
     hello = fresh.reboot()
     assert hello.fields["calibration_valid"] == 1
     assert hello.fields["calibration_crc"] == expected_crc
-    samples = _samples(client.collect(0.2))
-    assert samples
-    for sample in samples:
-        expected = _expected_force_mn(fields, sample.fields["raw_counts"])
+    streamed = samples(client.collect(0.2))
+    assert streamed
+    for sample in streamed:
+        expected = expected_force_mn(fields, sample.fields["raw_counts"])
         assert abs(sample.fields["force_mn"] - expected) <= 1
     client.command("GET_CALIBRATION")
     readback = client.wait_for(lambda f: f.name == "CALIBRATION").fields
@@ -309,8 +293,8 @@ def test_set_calibration_applies_and_survives_reset(fresh: DeviceUnderTest, mode
 
 def test_tare_survives_reset(fresh: DeviceUnderTest) -> None:
     client = fresh.client
-    assert client.command("SET_CALIBRATION", **_calibration()).name == "ACK"
-    counts = [s.fields["raw_counts"] for s in _samples(client.collect(0.1))]
+    assert client.command("SET_CALIBRATION", **calibration_fields()).name == "ACK"
+    counts = [s.fields["raw_counts"] for s in samples(client.collect(0.1))]
     ack = client.command("TARE", samples=16, timeout_s=3.0)
     assert ack.name == "ACK" and abs(ack.fields["value"] - counts[-1]) <= 1
     tare = ack.fields["value"]
@@ -318,7 +302,7 @@ def test_tare_survives_reset(fresh: DeviceUnderTest) -> None:
     assert hello.fields["calibration_valid"] == 1
     client.command("GET_CALIBRATION")
     assert client.wait_for(lambda f: f.name == "CALIBRATION").fields["tare_counts"] == tare
-    forces = [s.fields["force_mn"] for s in _samples(client.collect(0.1))]
+    forces = [s.fields["force_mn"] for s in samples(client.collect(0.1))]
     assert forces and all(abs(f) <= 20 for f in forces)  # about zero after the tare
 
 
@@ -329,15 +313,15 @@ def test_tare_survives_reset(fresh: DeviceUnderTest) -> None:
 )
 def test_invalid_calibration_refused_and_old_kept(fresh: DeviceUnderTest, overrides) -> None:
     client = fresh.client
-    good = client.command("SET_CALIBRATION", **_calibration())
-    nack = client.command("SET_CALIBRATION", **_calibration(**overrides))
+    good = client.command("SET_CALIBRATION", **calibration_fields())
+    nack = client.command("SET_CALIBRATION", **calibration_fields(**overrides))
     assert nack.name == "NACK" and nack.fields["result"] == RESULT["invalid_calibration"]
     hello = fresh.reboot()
     assert hello.fields["calibration_crc"] == good.fields["value"]
 
 
-def test_clear_calibration(fresh: DeviceUnderTest) -> None:
-    assert fresh.client.command("SET_CALIBRATION", **_calibration()).name == "ACK"
+def test_clearcalibration_fields(fresh: DeviceUnderTest) -> None:
+    assert fresh.client.command("SET_CALIBRATION", **calibration_fields()).name == "ACK"
     assert fresh.client.command("CLEAR_CALIBRATION").name == "ACK"
     hello = fresh.reboot()
     assert hello.fields["calibration_valid"] == 0 and hello.fields["calibration_crc"] == 0

@@ -12,11 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from conftest import REPO_ROOT, require_paths, require_tools
 from stiffgrip.link import Calibration, ForceLink, SerialTransport, open_link
 from stiffgrip.protocol import load_spec
 from stiffgrip.sim.force_sensor import adc_counts
-
-from conftest import REPO_ROOT, require_paths, require_tools
 
 SPEC = load_spec()
 ELF = REPO_ROOT / "firmware" / "build" / "uno" / "firmware.elf"

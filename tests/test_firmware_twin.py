@@ -10,17 +10,22 @@ import itertools
 import math
 import os
 import signal
-import struct
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 import serial
-from cobs import cobs
 
+from device_client import (
+    InProcessClient,
+    calibration_fields,
+    expected_force_mn,
+    f32,
+    gaps_us,
+    samples,
+)
 from stiffgrip.emulators.firmware_twin import (
     EEPROM_SIZE,
     FirmwareTwin,
@@ -29,7 +34,7 @@ from stiffgrip.emulators.firmware_twin import (
 )
 from stiffgrip.emulators.firmware_twin_pty import open_twin_port
 from stiffgrip.emulators.inprocess import InProcessTransport
-from stiffgrip.protocol import INT32_MIN, Codec, Frame, FrameRejected, StreamDecoder, crc16
+from stiffgrip.protocol import INT32_MIN, Codec, Frame, StreamDecoder
 from stiffgrip.protocol import load_spec as _load_spec
 from stiffgrip.sim.force_sensor import adc_counts, conductance_calibration, counts_for_force
 
@@ -40,111 +45,15 @@ RESULT = {r.name: r.code for r in SPEC.results}
 CAL_RECORD = SPEC.record("calibration_record")
 
 
-class Client:
-    """Frames in, frames out, on the twin's simulated clock."""
-
-    def __init__(self, twin: FirmwareTwin | None = None) -> None:
-        self.twin = twin or FirmwareTwin(2500.0)
-        self.transport = InProcessTransport(self.twin)
-        self.decoder = StreamDecoder(CODEC)
-        self.frames: list[Frame] = []
-        self.rejections: list[FrameRejected] = []
-        self.cursor = 0
-        self.seq = 0
-
-    @property
-    def now(self) -> float:
-        return self.transport.clock.now()
-
-    def _pump(self, timeout_s: float) -> None:
-        for item in self.decoder.feed(self.transport.read(1 << 20, timeout_s)):
-            (self.rejections if isinstance(item, FrameRejected) else self.frames).append(item)
-
-    def collect(self, seconds: float) -> list[Frame]:
-        """Every frame that arrives in the next `seconds`; the cursor moves past them."""
-        start = len(self.frames)
-        self.transport.advance(seconds)
-        self._pump(0.0)
-        self.cursor = len(self.frames)
-        return self.frames[start:]
-
-    def wait_for(self, predicate: Callable[[Frame], bool], timeout_s: float = 2.0) -> Frame:
-        deadline = self.now + timeout_s
-        while True:
-            while self.cursor < len(self.frames):
-                frame = self.frames[self.cursor]
-                self.cursor += 1
-                if predicate(frame):
-                    return frame
-            if self.now > deadline:
-                raise TimeoutError(f"no matching frame within {timeout_s} s")
-            self._pump(0.005)
-
-    def send_raw(self, wire: bytes) -> None:
-        self.transport.write(wire)
-
-    def command(self, name: str, timeout_s: float = 2.0, **fields) -> Frame:
-        seq, self.seq = self.seq, (self.seq + 1) & 0xFF
-        self.send_raw(CODEC.encode(name, seq, **fields))
-        return self.wait_for(
-            lambda f: (
-                f.name in ("ACK", "NACK")
-                and (f.fields["command"], f.fields["command_seq"]) == (MSG[name], seq)
-            ),
-            timeout_s,
-        )
-
-    def reboot(self) -> Frame:
-        self.twin.reset()
-        return self.wait_for(lambda f: f.name == "HELLO")
-
-
-def samples(frames: list[Frame]) -> list[Frame]:
-    return [f for f in frames if f.name == "FORCE_SAMPLE"]
-
-
-def gaps_us(frames: list[Frame]) -> list[int]:
-    s = [f.fields["t_us"] for f in samples(frames)]
-    return [(b - a) % 2**32 for a, b in itertools.pairwise(s)]
+Client = InProcessClient
 
 
 def calibration(model_name: str = "counts_polynomial", **overrides) -> dict:
-    fields = {
-        "model": SPEC.calibration_models[model_name],
-        "tare_counts": 0,
-        "c0": 0.0,
-        "c1": 0.01,
-        "c2": 0.0,
-        "c3": 0.0,
-        "sensor_id": 77,
-        "created_unix": 1_800_000_000,
-    }
-    fields.update(overrides)
-    return fields
+    return calibration_fields(model_name, **overrides)
 
 
 def record_crc(fields: dict) -> int:
     return CODEC.record_crc(CAL_RECORD, {f.name: fields[f.name] for f in CAL_RECORD.fields})
-
-
-def f32(value: float) -> float:
-    return struct.unpack("<f", struct.pack("<f", value))[0]
-
-
-def expected_force_mn(fields: dict, counts: int) -> int:
-    """PROTOCOL.md's law, independently, in float32 through struct rounding."""
-    if fields["model"] == SPEC.calibration_models["counts_polynomial"]:
-        x = f32(float(counts - fields["tare_counts"]))
-    else:
-
-        def g(c: int) -> float:
-            return f32(f32(float(c)) / f32(float(1024 - c)))
-
-        x = f32(g(counts) - g(fields["tare_counts"]))
-    c0, c1, c2, c3 = (f32(fields[k]) for k in ("c0", "c1", "c2", "c3"))
-    force = f32(f32(f32(f32(f32(f32(c3 * x) + c2) * x) + c1) * x) + c0)
-    scaled = f32(force * 1000.0)
-    return int(math.copysign(math.floor(abs(scaled) + 0.5), scaled))
 
 
 @pytest.fixture
@@ -471,56 +380,7 @@ def test_tare_default_samples_and_busy(client: Client) -> None:
 
 
 # ------------------------------------------------------------------------- garbage
-def _framed(body: bytes) -> bytes:
-    return cobs.encode(body) + b"\x00"
-
-
-def _with_crc(head: bytes) -> bytes:
-    return head + struct.pack("<H", crc16(head))
-
-
-GARBAGE = [
-    ("bad_crc", _framed(bytes([MSG["PING"], 3, 1, 2, 0xAA, 0xBB])), "bad_crc", MSG["PING"], 3),
-    ("short", _framed(bytes([MSG["PING"], 7, 1])), "bad_crc", MSG["PING"], 7),
-    ("one_byte", _framed(bytes([MSG["PING"]])), "bad_crc", MSG["PING"], 0),
-    ("unknown_id", _framed(_with_crc(bytes([0x7E, 4]))), "unknown_message", 0x7E, 4),
-    ("device_id", _framed(_with_crc(bytes([MSG["HELLO"], 5]))), "not_a_command", MSG["HELLO"], 5),
-    (
-        "device_id_any_length",
-        _framed(_with_crc(bytes([MSG["FORCE_SAMPLE"], 9, 1, 2]))),
-        "not_a_command",
-        MSG["FORCE_SAMPLE"],
-        9,
-    ),
-    (
-        "bad_length",
-        _framed(_with_crc(bytes([MSG["SET_RATE"], 6, 1]))),
-        "bad_length",
-        MSG["SET_RATE"],
-        6,
-    ),
-    ("too_long", _framed(_with_crc(bytes([MSG["TARE"], 8, 1, 2]))), "bad_length", MSG["TARE"], 8),
-    ("empty", b"\x00", "frame_error", 0, 0),
-    ("bad_cobs", b"\x09\x01\x02\x00", "frame_error", 0, 0),
-    ("oversize", bytes([0x33]) * 400 + b"\x00", "frame_error", 0, 0),
-    ("oversize_by_one", bytes([0x33]) * 259 + b"\x00", "frame_error", 0, 0),
-]
-
-
-@pytest.mark.parametrize(
-    ("label", "wire", "result", "command", "seq"), GARBAGE, ids=[g[0] for g in GARBAGE]
-)
-def test_garbage_is_counted_and_nacked(client: Client, label, wire, result, command, seq) -> None:
-    assert client.command("RESET_COUNTERS").name == "ACK"
-    client.send_raw(wire)
-    nack = client.wait_for(lambda f: f.name == "NACK")
-    assert nack.fields == {"command": command, "command_seq": seq, "result": RESULT[result]}
-    status = client.wait_for(lambda f: f.name == "STATUS").fields
-    assert status["rx_frames_rejected"] == 1 and status["rx_frames_ok"] == 0
-    assert not [f for f in client.collect(0.01) if f.name == "NACK"]  # exactly one NACK
-    assert client.command("PING", data=b"ok").name == "ACK"
-
-
+# The NACK for each kind of garbage is in the conformance suite, which runs on the twin too.
 def test_a_frame_of_the_maximum_size_is_accepted(client: Client) -> None:
     wire = CODEC.encode("PING", 1, data=bytes(range(1, 253)))
     assert len(wire) - 1 == CODEC.max_encoded  # 258 encoded bytes: just within the limit
