@@ -1,13 +1,25 @@
 """Firmware figures measured in simavr (cycle-exact, so repeatable on a shared machine).
 
-    .venv/bin/python bench/firmware_bench.py
+    .venv/bin/python bench/firmware_bench.py [--seconds 1] [--ramp]
 
 Prints JSON lines:
-- cycles per sample (ISR plus loop): busy and interrupt cycles at two rates, side by side in one
-  run; the marginal cost per sample is their difference divided by the extra samples, which
-  removes the fixed cost of STATUS frames and the idle loop;
-- the highest rate sustained with zero drops at 1 Mbaud, searched with the `UNLOCK_RATE=1`
-  build (whose SET_RATE ceiling is lifted), from the decoded UART output of unpaced runs.
+- `firmware_size`: flash and static RAM of the release (uno) build;
+- `firmware_cycles_per_sample`, once per calibration case (uncalibrated, counts_polynomial,
+  conductance_polynomial; the record is written into the EEPROM image): busy and interrupt
+  cycles per sample at 1 kHz and 5 kHz, each the run's total over its conversions, and the
+  marginal cost per sample, (5 kHz - 1 kHz) / extra conversions, which removes the fixed cost of
+  STATUS frames and the millis tick; plus whether 5 kHz ran with zero drops;
+- `firmware_max_rate_1mbaud`, once per case: the highest rate sustained with zero drops at
+  1 Mbaud, searched upwards with the `UNLOCK_RATE=1` build (whose SET_RATE ceiling is lifted;
+  its ADC runs at /64), from the decoded UART output of unpaced runs.
+
+`isr_cycles` counts every instruction run with the I flag clear: ISR bodies, but also loop()'s
+short cli() sections (the sleep check). simavr charges nothing for the 4-cycle interrupt
+response, so a real board spends 4 more cycles per interrupt (about 19 per sample).
+
+A sample counts as dropped when STATUS says so (samples_dropped_tx, sample_overruns), when the
+t_us sequence has a gap, when a frame's seq skips, or when a frame is rejected. `--ramp` feeds
+ADC0 a triangle wave instead of a constant 2000 mV, so every sample has different counts.
 
 Needs `make -C firmware all sim` and `make -C firmware UNLOCK_RATE=1`.
 """
@@ -15,6 +27,7 @@ Needs `make -C firmware all sim` and `make -C firmware UNLOCK_RATE=1`.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import subprocess
 import tempfile
@@ -26,88 +39,177 @@ REPO = Path(__file__).resolve().parents[1]
 RUNNER = REPO / "firmware" / "build" / "sim" / "sg_simavr"
 ELF = REPO / "firmware" / "build" / "uno" / "firmware.elf"
 UNLOCKED_ELF = REPO / "firmware" / "build" / "uno-unlocked" / "firmware.elf"
+F_CPU = 16_000_000
+INPUT_MV = 2000
+# Plausible coefficients for each model (newtons); tare below the 2000 mV reading (409 counts).
+CALIBRATIONS: dict[str, dict | None] = {
+    "uncalibrated": None,
+    "counts_polynomial": {"model": 1, "tare_counts": 20, "c0": 0.05, "c1": 0.02,
+                          "c2": 1.5e-5, "c3": -4.0e-9},
+    "conductance_polynomial": {"model": 2, "tare_counts": 20, "c0": 0.05, "c1": 12.5,
+                               "c2": -0.75, "c3": 0.031},
+}
+SEARCH_RATES = (5000, 5500, 6000, 6250, 6500, 7000, 8000, 9000, 9600, 10000)
 
 
-def eeprom_with_rate(codec: Codec, rate_hz: int) -> bytes:
-    """A blank EEPROM image holding only a settings record with the given boot rate."""
+def period_cycles(rate_hz: int) -> int:
+    """PROTOCOL.md section 3: the smallest prescaler that reaches, floor of the ticks."""
+    for prescaler in (1, 8, 64, 256, 1024):
+        ticks = F_CPU // rate_hz // prescaler
+        if ticks <= 65536:
+            return ticks * prescaler
+    raise ValueError(rate_hz)
+
+
+def eeprom_image(codec: Codec, rate_hz: int, calibration: dict | None) -> bytes:
+    """A blank EEPROM holding a settings record (boot rate, streaming) and maybe a calibration."""
     image = bytearray(b"\xff" * 1024)
-    record = codec.spec.record("settings_record")
-    data = codec.record_bytes(record, {"rate_hz": rate_hz, "stream_at_boot": 1})
-    image[record.eeprom_address : record.eeprom_address + len(data)] = data
+    records = [("settings_record", {"rate_hz": rate_hz, "stream_at_boot": 1})]
+    if calibration is not None:
+        records.append(("calibration_record", {"sensor_id": 1, "created_unix": 0, **calibration}))
+    for name, fields in records:
+        record = codec.spec.record(name)
+        data = codec.record_bytes(record, fields)
+        image[record.eeprom_address : record.eeprom_address + len(data)] = data
     return bytes(image)
 
 
-def run_unpaced(elf: Path, codec: Codec, rate_hz: int, seconds: float) -> dict:
+def ramp_waveform(seconds: float, rate_hz: int) -> str:
+    """A triangle from 300 to 4700 mV and back every 50 ms, stepped faster than the sampling."""
+    step_s = 0.5 / max(rate_hz, 1000)
+    lines, t = [], 0.0
+    while t <= seconds + 0.01:
+        phase = (t % 0.05) / 0.05
+        level = phase * 2 if phase < 0.5 else 2 - phase * 2
+        lines.append(f"{t:.6f} {300 + 4400 * level:.1f}")
+        t += step_s
+    return "\n".join(lines) + "\n"
+
+
+def run_unpaced(elf: Path, codec: Codec, rate_hz: int, seconds: float,
+                calibration: dict | None, ramp: bool) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         eeprom = Path(folder) / "eeprom.bin"
-        eeprom.write_bytes(eeprom_with_rate(codec, rate_hz))
+        eeprom.write_bytes(eeprom_image(codec, rate_hz, calibration))
         log = Path(folder) / "uart.bin"
-        result = subprocess.run(
-            [str(RUNNER), "--elf", str(elf), "--unpaced", "--run-for", str(seconds),
-             "--voltage-mv", "2000", "--eeprom", str(eeprom), "--uart-log", str(log)],
-            capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL, check=True,
-        )
+        command = [str(RUNNER), "--elf", str(elf), "--unpaced", "--run-for", str(seconds),
+                   "--eeprom", str(eeprom), "--uart-log", str(log)]
+        if ramp:
+            wave = Path(folder) / "ramp.txt"
+            wave.write_text(ramp_waveform(seconds, rate_hz))
+            command += ["--waveform", str(wave)]
+        else:
+            command += ["--voltage-mv", str(INPUT_MV)]
+        result = subprocess.run(command, capture_output=True, text=True, timeout=600,
+                                stdin=subprocess.DEVNULL, check=True)
         stats = json.loads(result.stdout.strip().splitlines()[-1])
         stream = log.read_bytes()
     decoder = StreamDecoder(codec)
-    samples, statuses = [], []
+    times, forces, statuses, seqs = [], [], [], []
     for item in decoder.feed(stream):
         if isinstance(item, FrameRejected):
             continue
+        seqs.append(item.seq)
         if item.name == "FORCE_SAMPLE":
-            samples.append(item.fields["t_us"])
+            times.append(item.fields["t_us"])
+            forces.append(item.fields["force_mn"])
         elif item.name == "STATUS":
             statuses.append(item.fields)
-    gaps = {b - a for a, b in zip(samples, samples[1:])}
+    period = period_cycles(rate_hz)
+    # t_us steps by period/16 us with the fraction carried: a gap of k periods means k-1 lost.
+    lost_in_gaps = sum(max(0, round(((b - a) % 2**32) * 16 / period) - 1)
+                       for a, b in itertools.pairwise(times))
+    seq_gaps = sum((b - a - 1) % 256 for a, b in itertools.pairwise(seqs))
     last = statuses[-1] if statuses else {}
+    conversions = stats["adc_conversions"]
     return {
         "rate_hz": rate_hz,
-        "samples_sent": len(samples),
-        "samples_taken": last.get("samples_taken", 0),
+        "conversions": conversions,
+        "samples_sent": len(times),
         "dropped_tx": last.get("samples_dropped_tx", -1),
         "overruns": last.get("sample_overruns", -1),
-        "distinct_gaps_us": sorted(gaps)[:5],
-        "rejected_frames": decoder.frames_rejected,
+        "lost_in_gaps": lost_in_gaps,
+        "seq_gaps": seq_gaps,
+        # The lone delimiter sent at boot (PROTOCOL.md, Boot) decodes as one `empty` reject.
+        "rejected_frames": decoder.frames_rejected - min(decoder.rejected.get("empty", 0), 1),
+        "calibrated_forces": sum(1 for f in forces if f != -2**31),
         "busy_cycles": stats["busy_cycles"],
         "isr_cycles": stats["isr_cycles"],
         "cycles": stats["cycles"],
     }
 
 
-def zero_drops(run: dict, seconds: float) -> bool:
-    return (run["dropped_tx"] == 0 and run["overruns"] == 0 and run["rejected_frames"] == 0
-            and run["samples_sent"] >= 0.95 * run["rate_hz"] * seconds
-            and len(run["distinct_gaps_us"]) <= 2)
+def zero_drops(run: dict) -> bool:
+    # The last few conversions may still be in the rings when the run stops.
+    return (run["dropped_tx"] == 0 and run["overruns"] == 0 and run["lost_in_gaps"] == 0
+            and run["seq_gaps"] == 0 and run["rejected_frames"] == 0
+            and run["samples_sent"] >= run["conversions"] - 20)
+
+
+def per_sample(run: dict, key: str) -> int:
+    return round(run[key] / max(run["conversions"], 1))
+
+
+def firmware_size(elf: Path) -> dict:
+    sections = {}
+    for line in subprocess.run(["avr-size", "-A", str(elf)], capture_output=True, text=True,
+                               check=True).stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sections[parts[0]] = int(parts[1])
+    text, data, bss = (sections.get(s, 0) for s in (".text", ".data", ".bss"))
+    return {"flash_bytes": text + data, "ram_static_bytes": data + bss, "data": data, "bss": bss}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per run")
+    parser.add_argument("--ramp", action="store_true", help="triangle input instead of 2000 mV")
+    parser.add_argument("--no-search", action="store_true", help="skip the max-rate search")
     args = parser.parse_args()
     codec = Codec(load_spec())
-    low, high = (run_unpaced(ELF, codec, rate, args.seconds) for rate in (1000, 5000))
-    extra = high["samples_taken"] - low["samples_taken"]
-    print(json.dumps({
-        "bench": "firmware_cycles_per_sample",
-        "busy_cycles_per_sample_marginal": round((high["busy_cycles"] - low["busy_cycles"]) / extra),
-        "isr_cycles_per_sample_marginal": round((high["isr_cycles"] - low["isr_cycles"]) / extra),
-        "busy_fraction_at_1khz": round(low["busy_cycles"] / low["cycles"], 4),
-        "busy_fraction_at_5khz": round(high["busy_cycles"] / high["cycles"], 4),
-        "cycles_per_sample_budget_at_5khz": 16_000_000 // 5000,
-        "zero_drops_at_5khz": zero_drops(high, args.seconds),
-    }))
-    best = 0
-    search = []
-    for rate in (5000, 5500, 6000, 6250, 6500, 7000, 8000, 9000, 10000):
-        run = run_unpaced(UNLOCKED_ELF, codec, rate, args.seconds)
-        ok = zero_drops(run, args.seconds)
-        search.append({"rate_hz": rate, "zero_drops": ok, "dropped_tx": run["dropped_tx"],
-                       "overruns": run["overruns"]})
-        if not ok:
-            break
-        best = rate
-    print(json.dumps({"bench": "firmware_max_rate_1mbaud", "max_zero_drop_rate_hz": best,
-                      "target_hz": 5000, "search": search}))
+    print(json.dumps({"bench": "firmware_size", "elf": str(ELF.relative_to(REPO)),
+                      "flash_limit": 32256, "ram_limit": 2048 - 512, **firmware_size(ELF)}))
+    for case, calibration in CALIBRATIONS.items():
+        low, high = (run_unpaced(ELF, codec, rate, args.seconds, calibration, args.ramp)
+                     for rate in (1000, 5000))
+        extra = max(high["conversions"] - low["conversions"], 1)
+
+        def marginal(key: str, low: dict = low, high: dict = high, extra: int = extra) -> int:
+            return round((high[key] - low[key]) / extra)
+
+        print(json.dumps({
+            "bench": "firmware_cycles_per_sample",
+            "case": case,
+            "input": "ramp" if args.ramp else f"{INPUT_MV} mV",
+            "busy_cycles_per_sample_1khz": per_sample(low, "busy_cycles"),
+            "busy_cycles_per_sample_5khz": per_sample(high, "busy_cycles"),
+            "busy_cycles_per_sample_marginal": marginal("busy_cycles"),
+            "isr_cycles_per_sample_1khz": per_sample(low, "isr_cycles"),
+            "isr_cycles_per_sample_5khz": per_sample(high, "isr_cycles"),
+            "isr_cycles_per_sample_marginal": marginal("isr_cycles"),
+            "busy_fraction_at_1khz": round(low["busy_cycles"] / low["cycles"], 4),
+            "busy_fraction_at_5khz": round(high["busy_cycles"] / high["cycles"], 4),
+            "cycles_per_sample_budget_at_5khz": F_CPU // 5000,
+            "calibrated_forces_5khz": high["calibrated_forces"],
+            "zero_drops_at_5khz": zero_drops(high),
+            "run_5khz": {k: high[k] for k in ("conversions", "samples_sent", "dropped_tx",
+                                              "overruns", "lost_in_gaps", "seq_gaps")},
+        }))
+        if args.no_search:
+            continue
+        best, search = 0, []
+        for rate in SEARCH_RATES:
+            run = run_unpaced(UNLOCKED_ELF, codec, rate, args.seconds, calibration, args.ramp)
+            ok = zero_drops(run)
+            search.append({"rate_hz": rate, "zero_drops": ok, "dropped_tx": run["dropped_tx"],
+                           "overruns": run["overruns"], "lost_in_gaps": run["lost_in_gaps"],
+                           "busy_fraction": round(run["busy_cycles"] / run["cycles"], 4)})
+            if not ok:
+                break
+            best = rate
+        print(json.dumps({"bench": "firmware_max_rate_1mbaud", "case": case,
+                          "max_zero_drop_rate_hz": best, "target_hz": 5000, "search": search}))
 
 
 if __name__ == "__main__":

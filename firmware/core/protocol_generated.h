@@ -70,7 +70,8 @@ static inline uint8_t sg_put_u16(uint8_t* p, uint16_t v) {
     p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); return 2;
 }
 static inline uint8_t sg_put_u32(uint8_t* p, uint32_t v) {
-    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
+    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8);
+    p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
     return 4;
 }
 static inline uint8_t sg_put_i32(uint8_t* p, int32_t v) { return sg_put_u32(p, (uint32_t)v); }
@@ -78,7 +79,9 @@ static inline uint8_t sg_put_f32(uint8_t* p, float v) {
     uint32_t bits; memcpy(&bits, &v, 4); return sg_put_u32(p, bits);
 }
 static inline uint8_t sg_get_u8(const uint8_t* p) { return p[0]; }
-static inline uint16_t sg_get_u16(const uint8_t* p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
+static inline uint16_t sg_get_u16(const uint8_t* p) {
+    return (uint16_t)(p[0] | ((uint16_t)p[1] << 8));
+}
 static inline uint32_t sg_get_u32(const uint8_t* p) {
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }

@@ -1,8 +1,14 @@
 #include "sg_calib.h"
 
 #include <math.h>
+#include <string.h>
 
+#include "sg_config.h"
 #include "sg_crc.h"
+
+#ifdef __AVR__
+#include <avr/pgmspace.h>
+#endif
 
 namespace {
 // Exponent all ones is Inf or NaN. Checked on the bit pattern so -ffast-math or avr-libc's
@@ -14,8 +20,31 @@ bool finite_f32(float value) {
 }
 }  // namespace
 
+// g(c) for every 10-bit count, folded at compile time (correctly rounded, as numpy.float32
+// divides in the host twin): a table read instead of two int-to-float conversions and a float
+// division, about 650 cycles per sample on the ATmega. 4 KiB, in flash on AVR.
+#define SG_G(c) ((float)(c) / (float)(1024u - (c)))
+#define SG_G8(c) SG_G(c), SG_G(c + 1u), SG_G(c + 2u), SG_G(c + 3u), SG_G(c + 4u), SG_G(c + 5u), SG_G(c + 6u), SG_G(c + 7u)
+#define SG_G64(c) SG_G8(c), SG_G8(c + 8u), SG_G8(c + 16u), SG_G8(c + 24u), SG_G8(c + 32u), SG_G8(c + 40u), SG_G8(c + 48u), SG_G8(c + 56u)
+#define SG_G512(c) SG_G64(c), SG_G64(c + 64u), SG_G64(c + 128u), SG_G64(c + 192u), SG_G64(c + 256u), SG_G64(c + 320u), SG_G64(c + 384u), SG_G64(c + 448u)
+#ifdef __AVR__
+const float kConductance[SG_ADC_MAX + 1u] PROGMEM = {SG_G512(0u), SG_G512(512u)};
+#else
+const float kConductance[SG_ADC_MAX + 1u] = {SG_G512(0u), SG_G512(512u)};
+#endif
+#undef SG_G512
+#undef SG_G64
+#undef SG_G8
+#undef SG_G
+static_assert(sizeof kConductance == 4u * 1024u, "one entry per 10-bit count");
+
 float sg_calib_conductance(uint16_t counts) {
-    return (float)counts / (float)(1024u - counts);
+    if (counts > SG_ADC_MAX) return (float)counts / (float)(1024u - counts);  // never from the ADC
+#ifdef __AVR__
+    return pgm_read_float(&kConductance[counts]);
+#else
+    return kConductance[counts];
+#endif
 }
 
 bool sg_calib_usable(const sg_calibration_record_t* record) {
@@ -28,12 +57,17 @@ bool sg_calib_usable(const sg_calibration_record_t* record) {
 }
 
 int32_t sg_calib_newtons_to_mn(float force_n) {
-    if (force_n != force_n) return SG_FORCE_INVALID;
     // Single precision throughout, as on the ATmega (double is 32-bit there).
     const float mn = force_n * 1000.0f;
-    if (mn >= 2147483647.0f) return INT32_MAX;
-    if (mn <= -2147483647.0f) return INT32_MIN + 1;
-    return (int32_t)roundf(mn);
+    // Classified on the bit pattern, not with float compares (~50 cycles each on the ATmega):
+    // 2147483647.0f rounds to 2^31, so |mn| >= 2^31 is a biased exponent >= 158 (Inf included).
+    uint32_t bits;
+    memcpy(&bits, &mn, 4);
+    const uint32_t magnitude = bits & 0x7FFFFFFFul;
+    if (magnitude > 0x7F800000ul) return SG_FORCE_INVALID;  // NaN (force_n NaN, or Inf * 0)
+    if (magnitude >= 0x4F000000ul) return (bits & 0x80000000ul) ? INT32_MIN + 1 : INT32_MAX;
+    // |mn| < 2^31 here, so round-half-away-from-zero fits a long (32-bit on AVR) exactly.
+    return (int32_t)lroundf(mn);
 }
 
 int32_t sg_calib_force_mn(const sg_calibration_record_t* record, bool valid, uint16_t counts) {
@@ -57,7 +91,13 @@ int32_t sg_calib_force_mn_tared(const sg_calibration_record_t* record, uint16_t 
     }
     if (!finite_f32(x)) return SG_FORCE_INVALID;
     // Each step is stored to a float so an FMA or excess precision cannot change the rounding.
+    // The ATmega has neither, and the stack round trips cost ~60 cycles, so only the host build
+    // forces them.
+#ifdef __AVR__
+    float f = record->c3 * x;
+#else
     volatile float f = record->c3 * x;
+#endif
     f = f + record->c2;
     f = f * x;
     f = f + record->c1;

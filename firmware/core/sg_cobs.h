@@ -4,20 +4,15 @@
 #pragma once
 #include <stdint.h>
 
-// Byte sink: frames are written byte by byte straight into a transmit ring, never staged.
+// Byte sink, for callers that want bytes one at a time (the host harness). The device itself
+// encodes a frame into a small buffer and hands it to the transmit ring in one block.
 struct sg_sink_t {
     void (*put)(void* context, uint8_t byte);
     void* context;
 };
 
-// Reads byte i of a virtual input, so a frame body (id, seq, payload, crc) is encoded without
-// being copied into one buffer first.
-typedef uint8_t (*sg_cobs_source_fn)(const void* context, uint16_t index);
-
-// Encodes `length` bytes from `source` into `sink` (no delimiter); returns the bytes written.
-uint16_t sg_cobs_encode_source(sg_cobs_source_fn source, const void* context, uint16_t length,
-                               const sg_sink_t* sink);
-// Encodes a plain buffer; `out` needs sg_cobs_max_encoded(length) bytes.
+// Encodes a plain buffer in one pass (the code byte is back-patched, no look-ahead); `out`
+// needs sg_cobs_max_encoded(length) bytes and must not overlap `in`. Returns the bytes written.
 uint16_t sg_cobs_encode(const uint8_t* in, uint16_t length, uint8_t* out);
 // Decodes in place or into `out` (out may equal in: output never overtakes input).
 // Returns false when a code byte points past the end (the `cobs` reject reason).

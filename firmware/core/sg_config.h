@@ -40,6 +40,10 @@
 #error "the spec's min_rate_hz is above the ceiling for this baud"
 #endif
 
+// For the few small functions an ISR calls (ring push/pop): a real call from an ISR makes
+// avr-gcc save every call-clobbered register (12 push/pop pairs, ~50 cycles) around it.
+#define SG_ALWAYS_INLINE inline __attribute__((always_inline))
+
 // Compiler barrier between the data and index accesses of an ISR-shared ring: volatile orders
 // volatile accesses only, and the element stores are not volatile.
 #ifdef __AVR__

@@ -7,22 +7,31 @@ namespace {
 const sg_settings_record_t kDefaultSettings = {SG_BOOT_RATE_HZ, 1};
 
 // ------------------------------------------------------------------ transmit
-struct hw_sink_context {
-    const sg_device_hw_t* hw;
-};
-void hw_sink_put(void* context, uint8_t byte) {
-    const sg_device_hw_t* hw = static_cast<hw_sink_context*>(context)->hw;
-    hw->tx_put(hw->context, byte);
-}
+// The longest device-to-host payload; a frame is built in a body and a wire buffer this size
+// on the stack (44 + 46 bytes).
+constexpr uint8_t kMaxTxPayload = SG_STATUS_SIZE;
+static_assert(SG_HELLO_SIZE <= kMaxTxPayload && SG_FORCE_SAMPLE_SIZE <= kMaxTxPayload &&
+                  SG_ACK_SIZE <= kMaxTxPayload && SG_NACK_SIZE <= kMaxTxPayload &&
+                  SG_CALIBRATION_SIZE <= kMaxTxPayload,
+              "a device-to-host payload is longer than the transmit buffers");
+constexpr uint8_t kMaxTxBody = kMaxTxPayload + 4u;
+constexpr uint8_t kMaxTxWire = kMaxTxBody + 2u;  // one COBS code byte, one delimiter
 
-// seq is taken when a frame reaches the transmit buffer, so frames dropped before that
-// (samples_dropped_tx, control_overflows) leave no seq gap: a gap means loss on the wire.
-bool send_frame(sg_device_t* d, uint8_t msg_id, const uint8_t* payload, uint8_t length) {
+// `body` holds msg_id at [0] and `length` payload bytes at [2..], with 2 bytes of room after
+// them for the CRC; the seq goes into [1] here. seq is taken when a frame reaches the transmit
+// buffer, so frames dropped before that (samples_dropped_tx, control_overflows) leave no seq
+// gap: a gap means loss on the wire.
+bool send_body(sg_device_t* d, uint8_t* body, uint8_t length) {
     const sg_device_hw_t* hw = d->hw;
     if (hw->tx_free(hw->context) < sg_frame_wire_size(length)) return false;
-    hw_sink_context context = {hw};
-    const sg_sink_t sink = {hw_sink_put, &context};
-    sg_frame_encode(msg_id, d->tx_seq, payload, length, &sink);
+    body[1] = d->tx_seq;
+    uint8_t wire[kMaxTxWire];
+    const uint8_t n = (uint8_t)sg_frame_encode_body(body, length, wire);
+    if (d->tx_write != nullptr) {
+        d->tx_write(hw->context, wire, n);
+    } else {
+        for (uint8_t i = 0; i < n; ++i) hw->tx_put(hw->context, wire[i]);
+    }
     d->tx_seq = (uint8_t)(d->tx_seq + 1u);
     return true;
 }
@@ -116,11 +125,12 @@ uint8_t build_payload(const sg_device_t* d, const sg_control_entry_t* e, uint8_t
 // Control frames go out first and in order; a frame that does not fit waits for the UART.
 bool flush_control(sg_device_t* d) {
     bool sent = false;
-    uint8_t payload[SG_STATUS_SIZE];
+    uint8_t body[kMaxTxBody];
     while (d->control_count > 0) {
         const sg_control_entry_t* e = &d->control[d->control_head];
-        const uint8_t length = build_payload(d, e, payload);
-        if (!send_frame(d, e->msg_id, payload, length)) break;
+        body[0] = e->msg_id;
+        const uint8_t length = build_payload(d, e, body + 2);
+        if (!send_body(d, body, length)) break;
         d->control_head = (uint8_t)((d->control_head + 1u) % SG_CONTROL_QUEUE_SIZE);
         --d->control_count;
         sent = true;
@@ -331,7 +341,9 @@ void handle_byte(sg_device_t* d, uint8_t byte) {
             return nack(d, id, seq, SG_RESULT_UNKNOWN_MESSAGE);
         case SG_FRAME_REJECT_BAD_LENGTH:
             ++d->counters.rx_frames_rejected;
-            return nack(d, id, seq, SG_RESULT_BAD_LENGTH);
+            // A device-to-host id is refused as such whatever its length: that is the real fault.
+            return nack(d, id, seq,
+                        sg_frame_is_command(id) ? SG_RESULT_BAD_LENGTH : SG_RESULT_NOT_A_COMMAND);
         case SG_FRAME_NONE:
             return;
     }
@@ -365,9 +377,10 @@ void handle_sample(sg_device_t* d, const sg_sample_t* s) {
     m.force_mn = d->calibration_valid
                      ? sg_calib_force_mn_tared(&d->calibration, s->counts, d->tare_conductance)
                      : SG_FORCE_INVALID;
-    uint8_t payload[SG_FORCE_SAMPLE_SIZE];
-    const uint8_t length = sg_force_sample_encode(&m, payload);
-    if (!send_frame(d, SG_MSG_FORCE_SAMPLE, payload, length)) ++d->counters.samples_dropped_tx;
+    uint8_t body[SG_FORCE_SAMPLE_SIZE + 4u];
+    body[0] = SG_MSG_FORCE_SAMPLE;
+    const uint8_t length = sg_force_sample_encode(&m, body + 2);
+    if (!send_body(d, body, length)) ++d->counters.samples_dropped_tx;
 }
 
 void load_records(sg_device_t* d) {
@@ -414,15 +427,22 @@ void sg_device_init(sg_device_t* d, const sg_device_hw_t* hw, uint8_t board, uin
 
 void sg_device_start(sg_device_t* d) {
     d->last_status_ms = d->hw->millis(d->hw->context);
+    // A lone delimiter first: a host that saw half a frame before the reset drops that part
+    // here instead of gluing it to HELLO and losing both.
+    d->hw->tx_put(d->hw->context, 0x00);
     enqueue(d, SG_MSG_HELLO, 0, 0, 0);
     apply_rate(d, d->rate_hz);
     flush_control(d);
+    d->wake = 1;  // the first loop() pass polls
 }
+
+void sg_device_set_tx_write(sg_device_t* d, sg_tx_write_fn tx_write) { d->tx_write = tx_write; }
 
 bool sg_device_busy(const sg_device_t* d) { return d->tare.active || job_running(d); }
 
 bool sg_device_poll(sg_device_t* d) {
     bool worked = false;
+    d->wake = 0;  // before the rings are read: a push from here on sets it again
 
     const uint8_t lost_bytes = d->rx.take_overflows();
     d->counters.rx_overflows += lost_bytes;
@@ -431,11 +451,19 @@ bool sg_device_poll(sg_device_t* d) {
     d->counters.samples_taken += lost_samples;  // converted, then lost: still a conversion
 
     // Bounded by what is in the ring now, so a byte flood cannot starve the samples.
+    // At 1 Mbaud a byte arrives every 160 cycles, and the RX ISR takes ~65 of them, so the
+    // common case (a frame byte to append) is done here inline; it is exactly what
+    // sg_frame_decoder_feed does with a non-zero byte while there is room and no oversize run.
+    sg_frame_decoder_t* decoder = &d->decoder;
     for (uint8_t n = d->rx.count(); n > 0; --n) {
         uint8_t byte;
         if (!d->rx.pop(&byte)) break;
-        handle_byte(d, byte);
         worked = true;
+        if (byte != 0 && !decoder->discarding && decoder->length < SG_MAX_ENCODED) {
+            decoder->buffer[decoder->length++] = byte;
+            continue;
+        }
+        handle_byte(d, byte);
     }
 
     worked |= step_job(d);
@@ -457,5 +485,8 @@ bool sg_device_poll(sg_device_t* d) {
         handle_sample(d, &sample);
         worked = true;
     }
+    // Work that no interrupt announces: control frames waiting for room in the transmit buffer
+    // (the UART drains it without waking anyone up) and an EEPROM job polling eeprom_ready.
+    if (d->control_count != 0 || job_running(d)) d->wake = 1;
     return worked;
 }

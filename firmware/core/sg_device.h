@@ -88,11 +88,21 @@ struct sg_tare_state_t {
     uint8_t command_seq;
 };
 
+// Optional bulk transmit: `length` bytes (a whole frame) that tx_free said fit. The AVR glue
+// installs one with sg_device_set_tx_write, so a frame costs one call and one ring-index update
+// instead of one indirect call per byte; without it frames go out through hw->tx_put.
+typedef void (*sg_tx_write_fn)(void* context, const uint8_t* data, uint8_t length);
+
 struct sg_device_t {
     const sg_device_hw_t* hw;
+    sg_tx_write_fn tx_write;  // null: byte by byte through hw->tx_put
     // Filled by ISRs (the glue) or the harness, drained by sg_device_poll.
     sg_ring<sg_sample_t, SG_SAMPLE_RING_SIZE> samples;
     sg_ring<uint8_t, SG_RX_RING_SIZE> rx;
+    // Set by the glue's ISRs after each push into `samples` or `rx`, and by sg_device_poll when
+    // it has to run again (control frames waiting for room, an EEPROM job); cleared at the start
+    // of each poll, before the rings are looked at, so no push can be missed.
+    volatile uint8_t wake;
 
     sg_frame_decoder_t decoder;
     sg_control_entry_t control[SG_CONTROL_QUEUE_SIZE];
@@ -126,5 +136,17 @@ void sg_device_init(sg_device_t* device, const sg_device_hw_t* hw, uint8_t board
 void sg_device_start(sg_device_t* device);
 // One loop() pass. Never waits. Returns true when it did anything (the glue sleeps otherwise).
 bool sg_device_poll(sg_device_t* device);
+// After sg_device_init (which clears it).
+void sg_device_set_tx_write(sg_device_t* device, sg_tx_write_fn tx_write);
+
+// True when sg_device_poll would have anything to do at `now_ms`. The glue calls this with
+// interrupts off after every wake-up (16 UDRE interrupts per sample at 1 Mbaud), so a wake with
+// nothing to do costs a few dozen cycles instead of a full poll pass.
+static inline bool sg_device_has_work(const sg_device_t* d, uint32_t now_ms) {
+    return d->wake != 0 || (uint32_t)(now_ms - d->last_status_ms) >= SG_STATUS_PERIOD_MS;
+}
+// For the glue's ISRs, after a push.
+static SG_ALWAYS_INLINE void sg_device_wake(sg_device_t* d) { d->wake = 1; }
+
 // True when a TARE or an EEPROM write is still running (the harness uses it to settle).
 bool sg_device_busy(const sg_device_t* device);

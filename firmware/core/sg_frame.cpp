@@ -1,5 +1,6 @@
 #include "sg_frame.h"
 
+#include "sg_config.h"
 #include "sg_crc.h"
 
 const char* sg_frame_result_name(sg_frame_result_t result) {
@@ -100,33 +101,59 @@ sg_frame_result_t sg_frame_decoder_feed(sg_frame_decoder_t* decoder, uint8_t byt
 }
 
 namespace {
-struct body_view {
-    uint8_t head[2];
-    const uint8_t* payload;
-    uint8_t payload_length;
-    uint8_t crc[2];
+// COBS of a body shorter than 254 bytes (so no block reaches 254 bytes and no code byte is
+// 0xFF), one pass, 8-bit counts, the CRC taken on the way: every device-to-host frame.
+struct small_cobs {
+    uint8_t* code_at;
+    uint8_t* out;
+    uint8_t code;
+    SG_ALWAYS_INLINE void put(uint8_t byte) {
+        if (byte == 0) {
+            *code_at = code;
+            code_at = out++;
+            code = 1;
+        } else {
+            *out++ = byte;
+            ++code;
+        }
+    }
 };
-uint8_t body_byte(const void* context, uint16_t index) {
-    const body_view* v = static_cast<const body_view*>(context);
-    if (index < 2) return v->head[index];
-    index = (uint16_t)(index - 2);
-    if (index < v->payload_length) return v->payload[index];
-    return v->crc[index - v->payload_length];
-}
 }  // namespace
+
+uint16_t sg_frame_encode_body(uint8_t* body, uint8_t payload_length, uint8_t* wire) {
+    const uint16_t length = (uint16_t)(payload_length + 2u);
+    if (payload_length >= 250u) {
+        sg_put_u16(body + length, sg_crc16(body, length));
+        const uint16_t written = sg_cobs_encode(body, (uint16_t)(length + 2u), wire);
+        wire[written] = 0;
+        return (uint16_t)(written + 1u);
+    }
+    small_cobs c = {wire, wire + 1, 1};
+    uint16_t crc = SG_CRC16_INIT;
+    const uint8_t* in = body;
+    for (uint8_t n = (uint8_t)length; n > 0; --n) {
+        const uint8_t byte = *in++;
+        crc = sg_crc16_update(crc, byte);
+        c.put(byte);
+    }
+    // The CRC goes on the wire (little-endian); the caller's body gets it too, as documented.
+    body[length] = (uint8_t)crc;
+    body[length + 1u] = (uint8_t)(crc >> 8);
+    c.put((uint8_t)crc);
+    c.put((uint8_t)(crc >> 8));
+    *c.code_at = c.code;
+    *c.out++ = 0;
+    return (uint16_t)(c.out - wire);
+}
 
 uint16_t sg_frame_encode(uint8_t msg_id, uint8_t seq, const uint8_t* payload,
                          uint8_t payload_length, const sg_sink_t* sink) {
-    body_view view;
-    view.head[0] = msg_id;
-    view.head[1] = seq;
-    view.payload = payload;
-    view.payload_length = payload_length;
-    uint16_t crc = sg_crc16(view.head, 2);
-    crc = sg_crc16(payload, payload_length, crc);
-    sg_put_u16(view.crc, crc);
-    const uint16_t written =
-        sg_cobs_encode_source(body_byte, &view, (uint16_t)(payload_length + 4u), sink);
-    sink->put(sink->context, 0);
-    return (uint16_t)(written + 1u);
+    uint8_t body[SG_MAX_BODY];
+    uint8_t wire[SG_MAX_ENCODED + 1u];
+    body[0] = msg_id;
+    body[1] = seq;
+    for (uint8_t i = 0; i < payload_length; ++i) body[2u + i] = payload[i];
+    const uint16_t written = sg_frame_encode_body(body, payload_length, wire);
+    for (uint16_t i = 0; i < written; ++i) sink->put(sink->context, wire[i]);
+    return written;
 }

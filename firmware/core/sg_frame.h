@@ -45,8 +45,16 @@ static inline const uint8_t* sg_frame_payload(const uint8_t* body) { return body
 // Wire bytes (COBS + delimiter) of a frame with `payload_length` bytes of payload: an upper
 // bound that is exact below 250 payload bytes, which covers every device-to-host message.
 static inline uint16_t sg_frame_wire_size(uint16_t payload_length) {
+    // Below 250 payload bytes a body has no 254-byte block: one code byte, one delimiter. The
+    // shortcut keeps avr-gcc from calling a 16-bit division (~190 cycles) for every frame.
+    if (payload_length < 250u) return (uint16_t)(payload_length + 6u);
     return (uint16_t)(sg_cobs_max_encoded((uint16_t)(payload_length + 4u)) + 1u);
 }
+
+// Completes a body in place and encodes it: `body` holds msg_id, seq and payload_length payload
+// bytes, and room for 2 more, where the CRC goes. Writes COBS(body) 0x00 to `wire`, which needs
+// sg_frame_wire_size(payload_length) bytes; returns the bytes written.
+uint16_t sg_frame_encode_body(uint8_t* body, uint8_t payload_length, uint8_t* wire);
 
 // Writes COBS(msg_id | seq | payload | crc) 0x00 into sink; returns the bytes written.
 uint16_t sg_frame_encode(uint8_t msg_id, uint8_t seq, const uint8_t* payload,

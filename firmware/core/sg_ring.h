@@ -20,7 +20,7 @@ struct sg_ring {
     volatile uint8_t overflows;  // producer only; wraps, read as a difference
     uint8_t overflows_seen;      // consumer only
 
-    void init() {
+    SG_ALWAYS_INLINE void init() {
         head = 0;
         tail = 0;
         overflows = 0;
@@ -29,7 +29,7 @@ struct sg_ring {
     static constexpr uint16_t capacity() { return N - 1; }
 
     // Producer side.
-    bool push(const T& item) {
+    SG_ALWAYS_INLINE bool push(const T& item) {
         const uint8_t h = head;
         const uint8_t next = (uint8_t)((h + 1u) & kMask);
         if (next == tail) {
@@ -41,14 +41,30 @@ struct sg_ring {
         head = next;
         return true;
     }
-    uint8_t free_slots() const {
+    // Copies n items in and publishes them with one head update; refused and counted as one
+    // overflow when they do not all fit (the caller normally checked free_slots first).
+    SG_ALWAYS_INLINE bool push_block(const T* block, uint8_t n) {
+        uint8_t h = head;
+        if (n > (uint8_t)(capacity() - ((uint8_t)(h - tail) & kMask))) {
+            overflows = (uint8_t)(overflows + 1u);
+            return false;
+        }
+        for (; n > 0; --n) {
+            items[h] = *block++;
+            h = (uint8_t)((h + 1u) & kMask);
+        }
+        SG_BARRIER();  // the items must be in place before the consumer can see them
+        head = h;
+        return true;
+    }
+    SG_ALWAYS_INLINE uint8_t free_slots() const {
         const uint8_t h = head;
         const uint8_t t = tail;
         return (uint8_t)(capacity() - ((uint8_t)(h - t) & kMask));
     }
 
     // Consumer side.
-    bool pop(T* item) {
+    SG_ALWAYS_INLINE bool pop(T* item) {
         const uint8_t t = tail;
         if (t == head) return false;
         SG_BARRIER();
@@ -57,13 +73,13 @@ struct sg_ring {
         tail = (uint8_t)((t + 1u) & kMask);
         return true;
     }
-    uint8_t count() const {
+    SG_ALWAYS_INLINE uint8_t count() const {
         const uint8_t h = head;
         const uint8_t t = tail;
         return (uint8_t)((uint8_t)(h - t) & kMask);
     }
     // Overflows since the last call (at most 255 between calls, far more than a loop pass sees).
-    uint8_t take_overflows() {
+    SG_ALWAYS_INLINE uint8_t take_overflows() {
         const uint8_t now = overflows;
         const uint8_t delta = (uint8_t)(now - overflows_seen);
         overflows_seen = now;

@@ -1,6 +1,6 @@
 // stiffgrip force board: Arduino glue around the portable device logic in firmware/core.
-// setup() wires the hardware to sg_device; loop() runs one sg_device_poll pass and sleeps in
-// idle mode when there was nothing to do (simavr counts the busy cycles for the benchmark).
+// setup() wires the hardware to sg_device; loop() runs one sg_device_poll pass, then sleeps in
+// idle mode until there is something to do (simavr counts the busy cycles for the benchmark).
 #include <Arduino.h>
 #include <avr/eeprom.h>
 #include <avr/interrupt.h>
@@ -8,14 +8,17 @@
 
 #include "../core/sg_device.h"
 #include "board.h"
+#include "sg_glue.h"
 #include "sg_sampler_avr.h"
 #include "sg_uart.h"
 
+sg_device_t g_sg_device;
+
 namespace {
-sg_device_t g_device;
 
 uint16_t hw_tx_free(void*) { return sg_uart_tx_free(); }
 void hw_tx_put(void*, uint8_t byte) { sg_uart_put(byte); }
+void hw_tx_write(void*, const uint8_t* data, uint8_t length) { sg_uart_write(data, length); }
 uint32_t hw_millis(void*) { return millis(); }
 bool hw_eeprom_ready(void*) { return eeprom_is_ready(); }
 uint8_t hw_eeprom_read(void*, uint16_t address) {
@@ -38,21 +41,24 @@ void setup() {
     // Bootloaders may already have cleared MCUSR; then the cause reads 0 (unknown).
     const uint8_t reset_cause = MCUSR & 0x0F;
     MCUSR = 0;
-    sg_device_init(&g_device, &kHardware, SG_BOARD_ID, reset_cause);
-    sg_uart_init(&g_device);
-    sg_sampler_avr_init(&g_device);
+    sg_device_init(&g_sg_device, &kHardware, SG_BOARD_ID, reset_cause);
+    sg_device_set_tx_write(&g_sg_device, hw_tx_write);
+    sg_uart_init(&g_sg_device);
+    sg_sampler_avr_init(&g_sg_device);
     set_sleep_mode(SLEEP_MODE_IDLE);
     sei();
-    sg_device_start(&g_device);
+    sg_device_start(&g_sg_device);
 }
 
 void loop() {
-    if (sg_device_poll(&g_device)) return;
-    // Sleep only if no ISR queued work since the poll. `sei` delays interrupts by one
-    // instruction, so sei+sleep cannot lose a wake-up; any interrupt (Timer0 tick, Timer1, ADC,
-    // UART) ends the sleep. This is sleep_mode() split around that check.
-    cli();
-    if (g_device.samples.count() == 0 && g_device.rx.count() == 0) {
+    sg_device_poll(&g_sg_device);
+    // Sleep until an interrupt leaves work behind. Most wake-ups (16 UDRE interrupts per sample,
+    // the Timer1 compare, the millis tick) leave none, so they only pay for this check, not for
+    // a poll pass. The check runs with interrupts off, and `sei` delays interrupts by one
+    // instruction, so sei+sleep cannot lose a wake-up. This is sleep_mode() split around it.
+    for (;;) {
+        cli();
+        if (sg_device_has_work(&g_sg_device, millis())) break;
         sleep_enable();
         sei();
         sleep_cpu();

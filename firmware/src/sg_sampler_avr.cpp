@@ -5,9 +5,9 @@
 #include <util/atomic.h>
 
 #include "board.h"
+#include "sg_glue.h"
 
 namespace {
-sg_device_t* s_device;
 bool s_running;
 
 // Clock state, ADC ISR only.
@@ -23,7 +23,7 @@ uint32_t s_switch_period;
 }  // namespace
 
 void sg_sampler_avr_init(sg_device_t* device) {
-    s_device = device;
+    (void)device;  // the ISRs use g_sg_device (sg_glue.h)
     sg_clock_init(&s_clock);
     ADMUX = _BV(REFS0) | SG_ADC_CHANNEL;  // AVcc reference, ADC0
 #ifdef ADCSRB
@@ -62,7 +62,9 @@ void sg_sampler_avr_set_rate(const sg_sampler_config_t* config) {
     }
 }
 
-// Timing budget: measured in simavr by bench/firmware_bench.py (cycles: TBD).
+// Timing budget: 45 cycles (2.8 us) per call without a rate change, once per sample; 200 us
+// period at 5 kHz. Measured in simavr: per-PC cycle profile of the uno build, 1 s at 1 kHz
+// (44,910 cycles / 999 calls), plus 4 for the interrupt response simavr does not charge.
 // Starts one conversion. It also applies a pending rate change, because only at the compare
 // instant does the new period start exactly (TCNT1 has just restarted from 0, and OCR1A is not
 // double-buffered in CTC mode), which keeps t_us on the schedule across SET_RATE.
@@ -77,7 +79,9 @@ ISR(TIMER1_COMPA_vect) {
     }
 }
 
-// Timing budget: measured in simavr by bench/firmware_bench.py (cycles: TBD).
+// Timing budget: 193 cycles (12 us) per call, once per sample; 200 us period at 5 kHz.
+// Measured in simavr as above (192,614 cycles / 999 calls), +4 for the interrupt response.
+// Most of it is the 32-bit clock arithmetic and saving the registers it needs.
 // Stamps the conversion with its scheduled instant and hands it to loop(). The conversion was
 // started at the end of an interval of the old period, so the switch happens after stamping.
 ISR(ADC_vect) {
@@ -88,5 +92,6 @@ ISR(ADC_vect) {
         s_period_cycles = s_switch_period;
         s_switch = false;
     }
-    s_device->samples.push(sample);  // a full ring counts an overrun
+    g_sg_device.samples.push(sample);  // a full ring counts an overrun
+    sg_device_wake(&g_sg_device);
 }

@@ -9,3 +9,5 @@
 void sg_uart_init(sg_device_t* device);
 uint16_t sg_uart_tx_free(void);
 void sg_uart_put(uint8_t byte);  // only after sg_uart_tx_free() said there is room
+// A whole frame in one go (one head update, one UDRIE write); only after sg_uart_tx_free().
+void sg_uart_write(const uint8_t* data, uint8_t length);
