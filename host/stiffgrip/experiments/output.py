@@ -11,7 +11,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # no display on CI or lab servers; set before pyplot is imported
 
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 
 def prepare_output_dir(out_dir: Path) -> Path:
