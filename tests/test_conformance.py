@@ -247,12 +247,22 @@ def test_garbage_is_counted_and_nacked(fresh: DeviceUnderTest, label, wire, resu
 
 
 def test_random_garbage_never_stops_the_board(fresh: DeviceUnderTest) -> None:
+    client = fresh.client
+    assert client.command("RESET_COUNTERS").name == "ACK"
     rng = random.Random(7)
     noise = bytes(rng.randrange(256) for _ in range(2000))
-    fresh.client.send_raw(noise + b"\x00")
-    fresh.client.collect(0.2)
-    assert fresh.client.command("PING", data=b"alive").name == "ACK"
-    assert len(samples(fresh.client.collect(0.2))) > 150
+    client.send_raw(noise + b"\x00")
+    client.collect(0.2)
+    # A flood can overrun the 63-byte receive ring (counted, never silent); if the lost bytes
+    # include the final delimiter, the next frame would be glued to the noise, so resynchronise
+    # first, as any host should after noise.
+    client.send_raw(b"\x00")
+    assert client.command("PING", data=b"alive").name == "ACK"
+    assert len(samples(client.collect(0.2))) > 150
+    status = client.wait_for(lambda f: f.name == "STATUS").fields
+    # Every noise frame was counted, or the bytes that merged it with the next were.
+    assert status["rx_frames_rejected"] + status["rx_overflows"] >= noise.count(0)
+    assert status["rx_frames_ok"] == 1  # the PING
 
 
 # ------------------------------------------------------------------------- calibration
