@@ -12,7 +12,7 @@ import math
 import pytest
 
 from stiffgrip.protocol import INT32_MIN, FrameRejected, StreamDecoder
-from test_firmware_codec import CODEC, SPEC, Harness, build_harness
+from test_firmware_codec import CODEC, SPEC, Harness, _bits, build_harness
 
 pytestmark = pytest.mark.native
 
@@ -296,3 +296,91 @@ def test_saturations_counted(board):
     board.send("RESET_COUNTERS")
     board.frames(10_000)
     assert board.counters()["adc_saturations"] == board.counters()["samples_taken"] > 0
+
+
+# ---------------------------------------------------------------------------- force memo
+def _uncached(board: Board, fields: dict, counts: int) -> int:
+    """sg_calib_force_mn on its own (the harness `force` command): no memo involved."""
+    coefficients = " ".join(_bits(fields[k]) for k in ("c0", "c1", "c2", "c3"))
+    (line,) = board.h.call(f"force {fields['model']} {fields['tare_counts']} {coefficients} {counts}")
+    return int(line.split()[1])
+
+
+def _sweep(board: Board, sequence: list[int]) -> list[tuple[int, int]]:
+    """One sample per count in `sequence` (1 kHz); returns the (raw_counts, force_mn) streamed."""
+    got = []
+    for start in range(0, len(sequence), 256):
+        for counts in sequence[start : start + 256]:
+            board.h.call(f"adc {counts}")
+            board.advance(1000)
+        # The last frames are still in the TX ring: run on (at the last count) until they leave.
+        final = start + 256 >= len(sequence)
+        got += [
+            (f.fields["raw_counts"], f.fields["force_mn"])
+            for f in board.frames(5_000 if final else 0)
+            if f.name == "FORCE_SAMPLE"
+        ]
+    return got
+
+
+def _memo_pattern() -> list[int]:
+    # Per count: a miss, a hit, an eviction by the count 32 away (same slot of the 32-slot
+    # memo), and the count again (a miss that must recompute, not replay the evicting count).
+    return [c for counts in range(1024) for c in (counts, counts, counts ^ 32, counts)]
+
+
+def _settle(board: Board, counts: int, us: int = 200_000) -> list:
+    board.h.call(f"adc {counts}")
+    return board.replies(us)
+
+
+def _check(board: Board, fields: dict | None, got: list[tuple[int, int]], sequence: list[int]):
+    # Every sample arrived, in order (after a few still in flight from before the sweep).
+    counts = [c for c, _ in got]
+    start = next(k for k in range(len(counts)) if counts[k : k + len(sequence)] == sequence)
+    assert start < 8
+    # Every frame of the sweep, the stragglers included, carries the uncached force.
+    table = {c: (INT32_MIN if fields is None else _uncached(board, fields, c)) for c in set(counts)}
+    mismatches = [(c, f, table[c]) for c, f in got[start:] if f != table[c]]
+    assert not mismatches[:5]
+
+
+def test_force_memo_matches_uncached_for_every_count(board):
+    """The counts -> force_mn memo replays exactly what the uncached float path computes, for
+    every 10-bit count under both models, and forgets everything when the calibration in force
+    changes (SET_CALIBRATION, TARE, CLEAR_CALIBRATION)."""
+    sequence = _memo_pattern()
+    board.frames(2_000)
+    cases = [
+        dict(model=1, tare_counts=20, c0=0.05, c1=0.02, c2=1.5e-5, c3=-4.0e-9),
+        # conductance: g(1023) = 1023 is the far end; coefficients that keep every x finite
+        dict(model=2, tare_counts=20, c0=0.05, c1=12.5, c2=-0.75, c3=0.031),
+        # same model, new coefficients: a stale memo would replay the previous forces
+        dict(model=2, tare_counts=500, c0=-1.0, c1=3.0, c2=0.25, c3=-0.001),
+        dict(model=1, tare_counts=1000, c0=2.0, c1=-0.5, c2=0.0, c3=1e-7),
+    ]
+    for overrides in cases:
+        fields = dict(sensor_id=7, created_unix=1, **overrides)
+        board.send("SET_CALIBRATION", **fields)
+        (ack,) = _settle(board, 0)
+        assert ack.name == "ACK"
+        _check(board, fields, _sweep(board, sequence), sequence)
+
+    # TARE changes only tare_counts: the memo (full of tare-1000 forces) must be dropped.
+    board.h.call("adc 333")
+    board.send("TARE", samples=8)
+    (ack,) = _settle(board, 333)
+    assert ack.name == "ACK" and ack.fields["value"] == 333
+    tared = dict(fields, tare_counts=333)
+    _check(board, tared, _sweep(board, sequence), sequence)
+
+    # CLEAR_CALIBRATION: invalid at once; a new record afterwards starts from an empty memo.
+    board.send("CLEAR_CALIBRATION")
+    (ack,) = _settle(board, 5)
+    assert ack.name == "ACK"
+    short = list(range(0, 1024, 7))
+    _check(board, None, _sweep(board, short), short)
+    board.send("SET_CALIBRATION", **tared)
+    (ack,) = _settle(board, 5)
+    assert ack.name == "ACK"
+    _check(board, tared, _sweep(board, sequence), sequence)

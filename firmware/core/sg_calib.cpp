@@ -47,6 +47,10 @@ float sg_calib_conductance(uint16_t counts) {
 #endif
 }
 
+void sg_calib_memo_clear(sg_calib_memo_t* memo) {
+    for (uint16_t i = 0; i < SG_CALIB_MEMO_SIZE; ++i) memo->counts[i] = SG_CALIB_MEMO_EMPTY;
+}
+
 bool sg_calib_usable(const sg_calibration_record_t* record) {
     if (record->model != SG_MODEL_COUNTS_POLYNOMIAL && record->model != SG_MODEL_CONDUCTANCE_POLYNOMIAL) {
         return false;

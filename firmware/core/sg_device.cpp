@@ -7,29 +7,37 @@ namespace {
 const sg_settings_record_t kDefaultSettings = {SG_BOOT_RATE_HZ, 1};
 
 // ------------------------------------------------------------------ transmit
-// The longest device-to-host payload; a frame is built in a body and a wire buffer this size
-// on the stack (44 + 46 bytes).
+// The longest device-to-host payload; a frame is built in a body this size on the stack.
 constexpr uint8_t kMaxTxPayload = SG_STATUS_SIZE;
 static_assert(SG_HELLO_SIZE <= kMaxTxPayload && SG_FORCE_SAMPLE_SIZE <= kMaxTxPayload &&
                   SG_ACK_SIZE <= kMaxTxPayload && SG_NACK_SIZE <= kMaxTxPayload &&
                   SG_CALIBRATION_SIZE <= kMaxTxPayload,
               "a device-to-host payload is longer than the transmit buffers");
-constexpr uint8_t kMaxTxBody = kMaxTxPayload + 4u;
-constexpr uint8_t kMaxTxWire = kMaxTxBody + 2u;  // one COBS code byte, one delimiter
+constexpr uint8_t kMaxTxBody = kMaxTxPayload + 2u;  // msg_id, seq, payload (the CRC goes on the wire)
+static_assert(kMaxTxBody <= SG_FRAME_SMALL_BODY_MAX, "device frames take sg_frame_encode_at");
+constexpr uint8_t kMaxTxWire = kMaxTxBody + 4u;  // CRC, one COBS code byte, one delimiter
 
-// `body` holds msg_id at [0] and `length` payload bytes at [2..], with 2 bytes of room after
-// them for the CRC; the seq goes into [1] here. seq is taken when a frame reaches the transmit
-// buffer, so frames dropped before that (samples_dropped_tx, control_overflows) leave no seq
-// gap: a gap means loss on the wire.
+// `body` holds msg_id at [0] and `length` payload bytes at [2..]; the seq goes into [1] here.
+// seq is taken when a frame reaches the transmit buffer, so frames dropped before that
+// (samples_dropped_tx, control_overflows) leave no seq gap: a gap means loss on the wire.
 bool send_body(sg_device_t* d, uint8_t* body, uint8_t length) {
-    const sg_device_hw_t* hw = d->hw;
-    if (hw->tx_free(hw->context) < sg_frame_wire_size(length)) return false;
-    body[1] = d->tx_seq;
-    uint8_t wire[kMaxTxWire];
-    const uint8_t n = (uint8_t)sg_frame_encode_body(body, length, wire);
-    if (d->tx_write != nullptr) {
-        d->tx_write(hw->context, wire, n);
+    const uint8_t body_length = (uint8_t)(length + 2u);
+    const uint8_t wire_size = (uint8_t)(body_length + 4u);  // sg_frame_wire_size(length)
+    sg_tx_ring_t* ring = d->tx_ring;
+    if (ring != nullptr) {
+        if (ring->free_slots() < wire_size) return false;
+        body[1] = d->tx_seq;
+        // The free slots start at head; the consumer (the UDRE interrupt) reads none of them
+        // until publish, so the frame is written in place and handed over in one step.
+        const uint8_t head = sg_frame_encode_at(body, body_length, ring->items, ring->head);
+        ring->publish(head);
+        d->tx_kick(d->hw->context);
     } else {
+        const sg_device_hw_t* hw = d->hw;
+        if (hw->tx_free(hw->context) < wire_size) return false;
+        body[1] = d->tx_seq;
+        uint8_t wire[kMaxTxWire];
+        const uint8_t n = sg_frame_encode_at(body, body_length, wire, 0);
         for (uint8_t i = 0; i < n; ++i) hw->tx_put(hw->context, wire[i]);
     }
     d->tx_seq = (uint8_t)(d->tx_seq + 1u);
@@ -123,7 +131,9 @@ uint8_t build_payload(const sg_device_t* d, const sg_control_entry_t* e, uint8_t
 }
 
 // Control frames go out first and in order; a frame that does not fit waits for the UART.
-bool flush_control(sg_device_t* d) {
+// Kept out of line: its frame (a 42-byte body, 18 saved registers) cost ~110 cycles per poll
+// pass even with the queue empty, when it was inlined or called unconditionally.
+__attribute__((noinline)) bool flush_control_queue(sg_device_t* d) {
     bool sent = false;
     uint8_t body[kMaxTxBody];
     while (d->control_count > 0) {
@@ -137,6 +147,7 @@ bool flush_control(sg_device_t* d) {
     }
     return sent;
 }
+bool flush_control(sg_device_t* d) { return d->control_count != 0 && flush_control_queue(d); }
 
 // ------------------------------------------------------------------ calibration state
 void set_calibration(sg_device_t* d, const sg_calibration_record_t* record, uint16_t crc) {
@@ -144,12 +155,14 @@ void set_calibration(sg_device_t* d, const sg_calibration_record_t* record, uint
     d->calibration_crc = crc;
     d->calibration_valid = true;
     d->tare_conductance = sg_calib_conductance(record->tare_counts);
+    sg_calib_memo_clear(&d->memo);  // its forces belong to the old record or tare
 }
 
 void invalidate_calibration(sg_device_t* d) {
     memset(&d->calibration, 0, sizeof d->calibration);
     d->calibration_valid = false;
     d->calibration_crc = 0;
+    sg_calib_memo_clear(&d->memo);
 }
 
 // ------------------------------------------------------------------ EEPROM jobs
@@ -374,10 +387,10 @@ void handle_sample(sg_device_t* d, const sg_sample_t* s) {
     sg_force_sample_t m;
     m.t_us = s->t_us;
     m.raw_counts = s->counts;
-    m.force_mn = d->calibration_valid
-                     ? sg_calib_force_mn_tared(&d->calibration, s->counts, d->tare_conductance)
-                     : SG_FORCE_INVALID;
-    uint8_t body[SG_FORCE_SAMPLE_SIZE + 4u];
+    m.force_mn = d->calibration_valid ? sg_calib_memo_force_mn(&d->memo, &d->calibration, s->counts,
+                                                               d->tare_conductance)
+                                      : SG_FORCE_INVALID;
+    uint8_t body[SG_FORCE_SAMPLE_SIZE + 2u];
     body[0] = SG_MSG_FORCE_SAMPLE;
     const uint8_t length = sg_force_sample_encode(&m, body + 2);
     if (!send_body(d, body, length)) ++d->counters.samples_dropped_tx;
@@ -414,6 +427,7 @@ void load_records(sg_device_t* d) {
 
 void sg_device_init(sg_device_t* d, const sg_device_hw_t* hw, uint8_t board, uint8_t reset_cause) {
     memset(d, 0, sizeof *d);
+    sg_calib_memo_clear(&d->memo);  // all zeros would read as "0 counts -> 0 mN"
     d->hw = hw;
     d->board = board;
     d->reset_cause = reset_cause;
@@ -436,7 +450,10 @@ void sg_device_start(sg_device_t* d) {
     d->wake = 1;  // the first loop() pass polls
 }
 
-void sg_device_set_tx_write(sg_device_t* d, sg_tx_write_fn tx_write) { d->tx_write = tx_write; }
+void sg_device_set_tx_ring(sg_device_t* d, sg_tx_ring_t* ring, sg_tx_kick_fn kick) {
+    d->tx_kick = kick;
+    d->tx_ring = ring;
+}
 
 bool sg_device_busy(const sg_device_t* d) { return d->tare.active || job_running(d); }
 

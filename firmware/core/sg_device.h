@@ -88,14 +88,17 @@ struct sg_tare_state_t {
     uint8_t command_seq;
 };
 
-// Optional bulk transmit: `length` bytes (a whole frame) that tx_free said fit. The AVR glue
-// installs one with sg_device_set_tx_write, so a frame costs one call and one ring-index update
-// instead of one indirect call per byte; without it frames go out through hw->tx_put.
-typedef void (*sg_tx_write_fn)(void* context, const uint8_t* data, uint8_t length);
+// Optional direct transmit: the glue's 256-byte TX ring, whose producer the device then is. A
+// frame is encoded straight into the free slots after `head` (sg_frame_encode_at), published
+// with one head update, and `kick` tells the glue there is output (the AVR glue switches the
+// UDRE interrupt on). Without it, frames go out byte by byte through hw->tx_put.
+typedef sg_ring<uint8_t, 256> sg_tx_ring_t;
+typedef void (*sg_tx_kick_fn)(void* context);
 
 struct sg_device_t {
     const sg_device_hw_t* hw;
-    sg_tx_write_fn tx_write;  // null: byte by byte through hw->tx_put
+    sg_tx_ring_t* tx_ring;    // null: byte by byte through hw->tx_put
+    sg_tx_kick_fn tx_kick;
     // Filled by ISRs (the glue) or the harness, drained by sg_device_poll.
     sg_ring<sg_sample_t, SG_SAMPLE_RING_SIZE> samples;
     sg_ring<uint8_t, SG_RX_RING_SIZE> rx;
@@ -121,6 +124,7 @@ struct sg_device_t {
     bool calibration_valid;
     uint16_t calibration_crc;
     float tare_conductance;  // g(tare_counts), cached: it is the same float every sample
+    sg_calib_memo_t memo;    // force_mn per recent count, for the calibration in force
 
     sg_counters_t counters;
     uint32_t last_status_ms;
@@ -136,8 +140,8 @@ void sg_device_init(sg_device_t* device, const sg_device_hw_t* hw, uint8_t board
 void sg_device_start(sg_device_t* device);
 // One loop() pass. Never waits. Returns true when it did anything (the glue sleeps otherwise).
 bool sg_device_poll(sg_device_t* device);
-// After sg_device_init (which clears it).
-void sg_device_set_tx_write(sg_device_t* device, sg_tx_write_fn tx_write);
+// After sg_device_init (which clears it). `ring` must not be written by anyone else.
+void sg_device_set_tx_ring(sg_device_t* device, sg_tx_ring_t* ring, sg_tx_kick_fn kick);
 
 // True when sg_device_poll would have anything to do at `now_ms`. The glue calls this with
 // interrupts off after every wake-up (16 UDRE interrupts per sample at 1 Mbaud), so a wake with

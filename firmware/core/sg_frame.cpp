@@ -100,59 +100,71 @@ sg_frame_result_t sg_frame_decoder_feed(sg_frame_decoder_t* decoder, uint8_t byt
     return check_body(decoder->buffer, length);
 }
 
-namespace {
-// COBS of a body shorter than 254 bytes (so no block reaches 254 bytes and no code byte is
-// 0xFF), one pass, 8-bit counts, the CRC taken on the way: every device-to-host frame.
-struct small_cobs {
-    uint8_t* code_at;
-    uint8_t* out;
-    uint8_t code;
-    SG_ALWAYS_INLINE void put(uint8_t byte) {
+uint8_t sg_frame_encode_at(const uint8_t* body, uint8_t body_length, uint8_t* out, uint8_t at) {
+    // Below 254 body bytes no block reaches 254 bytes, so no code byte is 0xFF and 8-bit
+    // counts do. The indices wrap modulo 256 by design (see the header).
+    uint8_t code_at = at;  // where the current block's code byte goes, once it is known
+    uint8_t next = (uint8_t)(at + 1u);
+    uint8_t code = 1;
+    uint16_t crc = SG_CRC16_INIT;
+    for (uint8_t n = body_length; n > 0; --n) {
+        const uint8_t byte = *body++;
+        crc = sg_crc16_update(crc, byte);
         if (byte == 0) {
-            *code_at = code;
-            code_at = out++;
+            out[code_at] = code;
+            code_at = next++;
             code = 1;
         } else {
-            *out++ = byte;
+            out[next++] = byte;
             ++code;
         }
     }
-};
-}  // namespace
+    // The CRC, little-endian, through the same two branches.
+    for (uint8_t k = 0; k < 2; ++k) {
+        const uint8_t byte = (uint8_t)crc;
+        crc = (uint16_t)(crc >> 8);
+        if (byte == 0) {
+            out[code_at] = code;
+            code_at = next++;
+            code = 1;
+        } else {
+            out[next++] = byte;
+            ++code;
+        }
+    }
+    out[code_at] = code;
+    out[next++] = 0;
+    return next;
+}
 
 uint16_t sg_frame_encode_body(uint8_t* body, uint8_t payload_length, uint8_t* wire) {
     const uint16_t length = (uint16_t)(payload_length + 2u);
-    if (payload_length >= 250u) {
-        sg_put_u16(body + length, sg_crc16(body, length));
-        const uint16_t written = sg_cobs_encode(body, (uint16_t)(length + 2u), wire);
-        wire[written] = 0;
-        return (uint16_t)(written + 1u);
-    }
-    small_cobs c = {wire, wire + 1, 1};
-    uint16_t crc = SG_CRC16_INIT;
-    const uint8_t* in = body;
-    for (uint8_t n = (uint8_t)length; n > 0; --n) {
-        const uint8_t byte = *in++;
-        crc = sg_crc16_update(crc, byte);
-        c.put(byte);
-    }
-    // The CRC goes on the wire (little-endian); the caller's body gets it too, as documented.
-    body[length] = (uint8_t)crc;
-    body[length + 1u] = (uint8_t)(crc >> 8);
-    c.put((uint8_t)crc);
-    c.put((uint8_t)(crc >> 8));
-    *c.code_at = c.code;
-    *c.out++ = 0;
-    return (uint16_t)(c.out - wire);
+    const uint16_t crc = sg_crc16(body, length);
+    sg_put_u16(body + length, crc);  // the caller's body gets the CRC, as documented
+    if (length <= SG_FRAME_SMALL_BODY_MAX) return sg_frame_encode_at(body, (uint8_t)length, wire, 0);
+    const uint16_t written = sg_cobs_encode(body, (uint16_t)(length + 2u), wire);
+    wire[written] = 0;
+    return (uint16_t)(written + 1u);
 }
 
 uint16_t sg_frame_encode(uint8_t msg_id, uint8_t seq, const uint8_t* payload,
                          uint8_t payload_length, const sg_sink_t* sink) {
     uint8_t body[SG_MAX_BODY];
-    uint8_t wire[SG_MAX_ENCODED + 1u];
     body[0] = msg_id;
     body[1] = seq;
     for (uint8_t i = 0; i < payload_length; ++i) body[2u + i] = payload[i];
+    const uint16_t length = (uint16_t)(payload_length + 2u);
+    if (length <= SG_FRAME_SMALL_BODY_MAX) {
+        // Through a 256-byte ring, starting near its end so that every frame longer than a few
+        // bytes wraps: the host harness checks the TX ring path this way, wrap included.
+        uint8_t ring[256];
+        const uint8_t start = 250u;
+        const uint8_t end = sg_frame_encode_at(body, (uint8_t)length, ring, start);
+        uint16_t written = 0;
+        for (uint8_t i = start; i != end; ++i, ++written) sink->put(sink->context, ring[i]);
+        return written;
+    }
+    uint8_t wire[SG_MAX_ENCODED + 1u];
     const uint16_t written = sg_frame_encode_body(body, payload_length, wire);
     for (uint16_t i = 0; i < written; ++i) sink->put(sink->context, wire[i]);
     return written;

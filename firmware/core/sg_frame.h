@@ -51,6 +51,18 @@ static inline uint16_t sg_frame_wire_size(uint16_t payload_length) {
     return (uint16_t)(sg_cobs_max_encoded((uint16_t)(payload_length + 4u)) + 1u);
 }
 
+// The largest body sg_frame_encode_at takes: COBS of a body below 254 bytes needs no second
+// code byte, so a frame is body + CRC + 2 bytes and fits a 256-byte ring with room to spare.
+#define SG_FRAME_SMALL_BODY_MAX 251u
+
+// Encodes COBS(body | crc16le) 0x00 into `out` starting at index `at`, where `body` is msg_id,
+// seq and payload (body_length <= SG_FRAME_SMALL_BODY_MAX). One pass: the CRC is taken and the
+// code bytes back-patched on the way. Indices are uint8_t and wrap modulo 256, so `out` is
+// either a 256-byte ring (the TX ring: the frame goes straight into its free slots) or a plain
+// buffer with at + body_length + 4 bytes. Returns the index after the delimiter (at + bytes
+// written, modulo 256).
+uint8_t sg_frame_encode_at(const uint8_t* body, uint8_t body_length, uint8_t* out, uint8_t at);
+
 // Completes a body in place and encodes it: `body` holds msg_id, seq and payload_length payload
 // bytes, and room for 2 more, where the CRC goes. Writes COBS(body) 0x00 to `wire`, which needs
 // sg_frame_wire_size(payload_length) bytes; returns the bytes written.

@@ -57,6 +57,12 @@ struct sg_ring {
         head = h;
         return true;
     }
+    // In place: the producer may write the free slots items[head], items[head + 1], ...
+    // (modulo N) directly, then hand them over with one head update.
+    SG_ALWAYS_INLINE void publish(uint8_t new_head) {
+        SG_BARRIER();  // the items must be in place before the consumer can see them
+        head = (uint8_t)(new_head & kMask);
+    }
     SG_ALWAYS_INLINE uint8_t free_slots() const {
         const uint8_t h = head;
         const uint8_t t = tail;

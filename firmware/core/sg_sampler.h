@@ -30,9 +30,31 @@ static inline void sg_clock_init(sg_clock_t* clock) {
     clock->t_us = 0;
     clock->cycle_remainder = 0;
 }
+// A period split once into whole microseconds and leftover cycles, so the per-sample step is
+// an add and a carry instead of a 32-bit division (the ADC ISR runs it every sample).
+struct sg_clock_step_t {
+    uint32_t us;         // period_cycles / SG_CYCLES_PER_US
+    uint8_t cycles;      // period_cycles % SG_CYCLES_PER_US
+};
+
+static inline sg_clock_step_t sg_clock_step(uint32_t period_cycles) {
+    return sg_clock_step_t{(uint32_t)(period_cycles / SG_CYCLES_PER_US),
+                           (uint8_t)(period_cycles % SG_CYCLES_PER_US)};
+}
+// Exactly sg_clock_advance(clock, step.us * 16 + step.cycles): both remainders are below 16,
+// so their sum carries at most one microsecond.
+static inline uint32_t sg_clock_step_by(sg_clock_t* clock, const sg_clock_step_t* step) {
+    uint8_t cycles = (uint8_t)(clock->cycle_remainder + step->cycles);
+    uint32_t t_us = clock->t_us + step->us;
+    if (cycles >= SG_CYCLES_PER_US) {  // a compare, not a shift: avr-gcc loops over shifts
+        cycles = (uint8_t)(cycles - SG_CYCLES_PER_US);
+        ++t_us;
+    }
+    clock->t_us = t_us;
+    clock->cycle_remainder = cycles;
+    return t_us;
+}
 static inline uint32_t sg_clock_advance(sg_clock_t* clock, uint32_t period_cycles) {
-    const uint32_t cycles = period_cycles + clock->cycle_remainder;
-    clock->t_us += cycles / SG_CYCLES_PER_US;
-    clock->cycle_remainder = (uint8_t)(cycles % SG_CYCLES_PER_US);
-    return clock->t_us;
+    const sg_clock_step_t step = sg_clock_step(period_cycles);
+    return sg_clock_step_by(clock, &step);
 }

@@ -18,7 +18,7 @@ namespace {
 
 uint16_t hw_tx_free(void*) { return sg_uart_tx_free(); }
 void hw_tx_put(void*, uint8_t byte) { sg_uart_put(byte); }
-void hw_tx_write(void*, const uint8_t* data, uint8_t length) { sg_uart_write(data, length); }
+void hw_tx_kick(void*) { sg_uart_kick(); }
 uint32_t hw_millis(void*) { return millis(); }
 bool hw_eeprom_ready(void*) { return eeprom_is_ready(); }
 uint8_t hw_eeprom_read(void*, uint16_t address) {
@@ -42,8 +42,8 @@ void setup() {
     const uint8_t reset_cause = MCUSR & 0x0F;
     MCUSR = 0;
     sg_device_init(&g_sg_device, &kHardware, SG_BOARD_ID, reset_cause);
-    sg_device_set_tx_write(&g_sg_device, hw_tx_write);
     sg_uart_init(&g_sg_device);
+    sg_device_set_tx_ring(&g_sg_device, sg_uart_tx_ring(), hw_tx_kick);
     sg_sampler_avr_init(&g_sg_device);
     set_sleep_mode(SLEEP_MODE_IDLE);
     sei();

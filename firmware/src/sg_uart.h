@@ -9,5 +9,7 @@
 void sg_uart_init(sg_device_t* device);
 uint16_t sg_uart_tx_free(void);
 void sg_uart_put(uint8_t byte);  // only after sg_uart_tx_free() said there is room
-// A whole frame in one go (one head update, one UDRIE write); only after sg_uart_tx_free().
-void sg_uart_write(const uint8_t* data, uint8_t length);
+// The TX ring itself, for sg_device_set_tx_ring: the device encodes frames straight into it and
+// then calls sg_uart_kick, which switches the UDRE interrupt on.
+sg_tx_ring_t* sg_uart_tx_ring(void);
+void sg_uart_kick(void);
