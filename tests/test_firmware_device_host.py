@@ -302,7 +302,8 @@ def test_saturations_counted(board):
 def _uncached(board: Board, fields: dict, counts: int) -> int:
     """sg_calib_force_mn on its own (the harness `force` command): no memo involved."""
     coefficients = " ".join(_bits(fields[k]) for k in ("c0", "c1", "c2", "c3"))
-    (line,) = board.h.call(f"force {fields['model']} {fields['tare_counts']} {coefficients} {counts}")
+    command = f"force {fields['model']} {fields['tare_counts']} {coefficients} {counts}"
+    (line,) = board.h.call(command)
     return int(line.split()[1])
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-EXPERIMENTS = ("fusion", "sweep", "stiffness", "reach")
+EXPERIMENTS = ("fusion", "sweep", "stiffness")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

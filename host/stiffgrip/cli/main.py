@@ -10,10 +10,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import emulate, flash, monitor
+from . import emulate, experiment, flash, monitor
 from .errors import CliError
 
-SUBCOMMAND_MODULES = (monitor, emulate, flash)
+SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,402 @@
+"""The one estimation config: gripper geometry, sensors, noise levels, rates and filter options.
+
+A frozen dataclass tree in SI units (metres, radians, pixels, newtons, hertz). The TOML file
+is the edge: its keys carry their units (`a_cm`, `alpha_deg`, `sigma_px`, ...) and are
+converted once, here, to SI fields (`a_m`, `alpha_rad`, ...). Every bad value raises
+`ConfigError` naming the key, the value and what is allowed; unknown keys are errors too (a
+typo must not silently fall back to a default).
+
+    [gripper]  L_cm, a_cm, alpha_deg, travel_min_cm, travel_max_cm, k_g_n_per_cm
+    [encoder]  counts_per_rev, sigma_counts, rate_hz
+    [camera]   width_px, height_px, horizontal_fov_deg, distance_cm, f_over_d_px_per_cm,
+               p0_px, sigma_px, rate_hz
+    [force]    sigma_n, rate_hz
+    [process]  sigma_cm
+    [filter]   kind, estimate_camera_offset, compensate_compliance, gating, gate_probability,
+               gate_max_consecutive, camera_offset_sigma0_px, camera_offset_drift_px,
+               singularity_epsilon, max_encoder_slope_rad_per_cm, particles,
+               encoder_likelihood, seed
+
+The defaults and their derivation are in host/docs/estimation.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 only
+    import tomli as tomllib
+
+CM = 1e-2  # metres per centimetre
+
+# The rig's defaults (derivation in host/docs/estimation.md).
+DEFAULT_L_M = 0.05  # half the motor-axis spacing: the travel's midpoint
+DEFAULT_A_M = 0.06  # arm length: |x - L| / a <= 5/6 over the 10 cm travel
+DEFAULT_TRAVEL_MIN_M = 0.0  # open stop
+DEFAULT_TRAVEL_MAX_M = 0.10  # closed stop
+# alpha = 40 deg puts theta = 0 at x = L + a cos(alpha) = 9.60 cm, 4 mm inside the closed stop
+# (theta runs from -6.4 deg closed to 106.4 deg open), so the paper's 0..45 deg command
+# (Fig. 6) stays inside the travel: x from 9.60 cm to 5.52 cm.
+DEFAULT_ALPHA_RAD = math.radians(40.0)
+DEFAULT_COUNTS_PER_REV = 4096  # MX-28
+DEFAULT_SIGMA_COUNTS = 1.0 / math.sqrt(12.0)  # a uniform count: 4.43e-4 rad
+DEFAULT_WIDTH_PX, DEFAULT_HEIGHT_PX = 640, 480  # Logitech C170
+DEFAULT_HFOV_RAD = math.radians(60.0)
+DEFAULT_DISTANCE_M = 0.30  # camera to jaw plane: the 10 cm travel spans 185 px
+# pinhole: f = (W/2) / tan(HFOV/2) = 554.3 px; f/d = 1847.5 px/m
+DEFAULT_F_OVER_D = DEFAULT_WIDTH_PX / 2 / math.tan(DEFAULT_HFOV_RAD / 2) / DEFAULT_DISTANCE_M
+# the travel's midpoint at the image centre
+DEFAULT_P0_PX = (DEFAULT_WIDTH_PX / 2
+                 - DEFAULT_F_OVER_D * (DEFAULT_TRAVEL_MIN_M + DEFAULT_TRAVEL_MAX_M) / 2)
+
+FILTER_KINDS = ("ekf", "pf")
+ENCODER_LIKELIHOODS = ("gaussian", "quantised")
+
+
+class ConfigError(ValueError):
+    """A config value is missing, malformed, out of range or unknown; the message names it."""
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """Eq. 3's geometry, theta = acos((x - L) / a) - alpha, and the jaw's travel.
+
+    x is the jaw's closing travel in m: 0 at the open stop, growing as the gripper closes.
+    L_m: half the horizontal distance between the two motor axes, m.
+    a_m: distance from the rotation axis to the jaw's front end, m.
+    alpha_rad: eq. 3's angle offset, rad.
+    travel_min_m, travel_max_m: the open and closed stops, m.
+    k_g_n_per_m: the gripper's own stiffness k_g, N/m (the jaw bends by F / k_g under load).
+    """
+
+    L_m: float = DEFAULT_L_M
+    a_m: float = DEFAULT_A_M
+    alpha_rad: float = DEFAULT_ALPHA_RAD
+    travel_min_m: float = DEFAULT_TRAVEL_MIN_M
+    travel_max_m: float = DEFAULT_TRAVEL_MAX_M
+    k_g_n_per_m: float = 5000.0
+
+    @property
+    def max_ratio(self) -> float:
+        """The largest |x - L| / a over the travel (below 1, or eq. 3 is undefined there)."""
+        return max(abs(self.travel_min_m - self.L_m), abs(self.travel_max_m - self.L_m)) / self.a_m
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """The gripper servo's encoder: counts per revolution, noise sigma (rad), read rate (Hz)."""
+
+    counts_per_rev: int = DEFAULT_COUNTS_PER_REV
+    sigma_rad: float = DEFAULT_SIGMA_COUNTS * 2 * math.pi / DEFAULT_COUNTS_PER_REV
+    rate_hz: float = 100.0
+
+    @property
+    def count_rad(self) -> float:
+        """One count, rad (2 pi / 4096 = 1.534e-3 for the MX-28)."""
+        return 2 * math.pi / self.counts_per_rev
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Eq. 2, p = (f/d) x + p0, and the webcam it comes from.
+
+    f_over_d_px_per_m: f/d, px per metre of jaw travel; p0_px: the pixel of x = 0;
+    sigma_px: the marker detector's noise sigma, px; rate_hz: the frame rate.
+    width_px, height_px, horizontal_fov_rad, distance_m document where f/d comes from.
+    """
+
+    width_px: int = DEFAULT_WIDTH_PX
+    height_px: int = DEFAULT_HEIGHT_PX
+    horizontal_fov_rad: float = DEFAULT_HFOV_RAD
+    distance_m: float = DEFAULT_DISTANCE_M
+    f_over_d_px_per_m: float = DEFAULT_F_OVER_D
+    p0_px: float = DEFAULT_P0_PX
+    sigma_px: float = 2.0
+    rate_hz: float = 30.0
+
+
+@dataclass(frozen=True)
+class ForceConfig:
+    """The FlexiForce reading: noise sigma (N) and sample rate (Hz)."""
+
+    sigma_n: float = 0.05
+    rate_hz: float = 1000.0
+
+
+@dataclass(frozen=True)
+class ProcessConfig:
+    """Eq. 4's process noise w_t: sigma_m is its standard deviation per filter step, m.
+
+    The default: the servo settles within +-1 count of its goal (uniform), so one step's error
+    is the difference of two settles, sqrt(2/3) counts, times 92 um per count at mid travel.
+    """
+
+    sigma_m: float = 7.5e-5
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Which estimator, and its options.
+
+    kind: "ekf" (`CompressionEKF`) or "pf" (`CompressionParticleFilter`).
+    estimate_camera_offset: augment the state with the camera's pixel offset b,
+        p = (f/d) x + p0 + b.
+    compensate_compliance: the encoder sees x + F/k_g, the jaw (and camera) x.
+    gating, gate_probability: reject a measurement whose scalar NIS exceeds the chi-squared
+        (1 dof) quantile of this probability.
+    gate_max_consecutive: after this many rejections of one sensor in a row its next reading
+        is used anyway, so a wrong prior cannot lock a good sensor out (0: never).
+    camera_offset_sigma0_px: prior sigma of b, px; camera_offset_drift_px: its random walk per step.
+    singularity_epsilon: |x - L| / a is clamped to 1 - epsilon in eqs. 3 and 6.
+    max_encoder_slope_rad_per_m: above this |dtheta/dx| the encoder update is skipped.
+    particles, encoder_likelihood ("gaussian" or "quantised"), seed: the particle filter's.
+    """
+
+    kind: str = "ekf"
+    estimate_camera_offset: bool = False
+    compensate_compliance: bool = False
+    gating: bool = True
+    gate_probability: float = 0.9999
+    gate_max_consecutive: int = 3
+    camera_offset_sigma0_px: float = 10.0
+    camera_offset_drift_px: float = 0.01
+    singularity_epsilon: float = 1e-6
+    max_encoder_slope_rad_per_m: float = 1000.0
+    particles: int = 2000
+    encoder_likelihood: str = "quantised"
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class EstimationConfig:
+    """The whole estimation config; `default()` is the paper's rig, `load_config` reads TOML."""
+
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    force: ForceConfig = field(default_factory=ForceConfig)
+    process: ProcessConfig = field(default_factory=ProcessConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        # The loader checks each TOML key; this catches configs built in code (dataclasses.replace).
+        for section in (self.gripper, self.encoder, self.camera, self.force, self.process,
+                        self.filter):
+            for item in dataclasses.fields(section):
+                value = getattr(section, item.name)
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ConfigError(f"{type(section).__name__}.{item.name} = {value}: "
+                                      "must be a finite number")
+        gripper = self.gripper
+        if gripper.a_m <= 0 or gripper.travel_max_m <= gripper.travel_min_m:
+            raise ConfigError(f"GripperConfig: a_m = {gripper.a_m} must be > 0 and travel_max_m "
+                              f"= {gripper.travel_max_m} above travel_min_m = "
+                              f"{gripper.travel_min_m}")
+        if gripper.max_ratio >= 1.0:
+            raise ConfigError(f"GripperConfig.a_m = {gripper.a_m} m must exceed max |x - L| = "
+                              f"{gripper.max_ratio * gripper.a_m:.6g} m over the travel "
+                              "(eq. 3's acos is undefined where |x - L| >= a)")
+        if self.filter.kind not in FILTER_KINDS:
+            raise ConfigError(f"FilterConfig.kind = {self.filter.kind!r}: allowed {FILTER_KINDS}")
+
+    @classmethod
+    def default(cls) -> EstimationConfig:
+        """The paper's rig: a 10 cm travel, an MX-28 (4096 counts), a 640x480 C170 at 30 cm."""
+        return cls()
+
+
+# ------------------------------------------------------------------------------- TOML loading
+class _Table:
+    """One TOML table: typed, range-checked reads that name the key; leftovers are unknown keys."""
+
+    def __init__(self, name: str, data: Any) -> None:
+        if not isinstance(data, dict):
+            raise ConfigError(f"[{name}] must be a table, got {data!r}")
+        self.name = name
+        self.data = dict(data)
+        self.read: set[str] = set()
+
+    def _raw(self, key: str) -> Any:
+        self.read.add(key)
+        return self.data.get(key)
+
+    def number(self, key: str, default: float | None, *, minimum: float | None = None,
+               above: float | None = None, below: float | None = None) -> float | None:
+        """A finite float; `minimum` is inclusive, `above`/`below` exclusive."""
+        value = self._raw(key)
+        if value is None:
+            return default
+        where = f"{self.name}.{key} = {value!r}"
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: must be a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: must be a finite number (not NaN or infinity)")
+        if minimum is not None and value < minimum:
+            raise ConfigError(f"{where}: must be >= {minimum}")
+        if above is not None and value <= above:
+            raise ConfigError(f"{where}: must be > {above}")
+        if below is not None and value >= below:
+            raise ConfigError(f"{where}: must be < {below}")
+        return value
+
+    def integer(self, key: str, default: int, *, minimum: int) -> int:
+        value = self._raw(key)
+        if value is None:
+            return default
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise ConfigError(f"{self.name}.{key} = {value!r}: must be an integer >= {minimum}")
+        return value
+
+    def boolean(self, key: str, default: bool) -> bool:
+        value = self._raw(key)
+        if value is None:
+            return default
+        if not isinstance(value, bool):
+            raise ConfigError(f"{self.name}.{key} = {value!r}: must be true or false")
+        return value
+
+    def choice(self, key: str, default: str, allowed: tuple[str, ...]) -> str:
+        value = self._raw(key)
+        if value is None:
+            return default
+        if value not in allowed:
+            raise ConfigError(f"{self.name}.{key} = {value!r}: allowed values are "
+                              f"{', '.join(repr(a) for a in allowed)}")
+        return value
+
+    def refuse_unknown(self) -> None:
+        unknown = sorted(set(self.data) - self.read)
+        if unknown:
+            raise ConfigError(f"unknown key {self.name}.{unknown[0]} = {self.data[unknown[0]]!r}; "
+                              f"allowed keys in [{self.name}]: {', '.join(sorted(self.read))}")
+
+
+def _gripper(table: _Table) -> GripperConfig:
+    base = GripperConfig()
+    L_cm = table.number("L_cm", base.L_m / CM)
+    a_cm = table.number("a_cm", base.a_m / CM, above=0.0)
+    travel_min_cm = table.number("travel_min_cm", base.travel_min_m / CM)
+    travel_max_cm = table.number("travel_max_cm", base.travel_max_m / CM)
+    if travel_max_cm <= travel_min_cm:
+        raise ConfigError(f"gripper.travel_max_cm = {travel_max_cm} must be above "
+                          f"gripper.travel_min_cm = {travel_min_cm}")
+    reach_cm = max(abs(travel_min_cm - L_cm), abs(travel_max_cm - L_cm))
+    if a_cm <= reach_cm:
+        raise ConfigError(f"gripper.a_cm = {a_cm} must exceed max |x - L| = {reach_cm:g} cm over "
+                          f"the travel [{travel_min_cm:g}, {travel_max_cm:g}] cm with L_cm = "
+                          f"{L_cm:g} (eq. 3's acos((x - L)/a) is undefined where |x - L| >= a)")
+    alpha_deg = table.number("alpha_deg", math.degrees(base.alpha_rad))
+    k_g = table.number("k_g_n_per_cm", base.k_g_n_per_m * CM, above=0.0)
+    return GripperConfig(L_m=L_cm * CM, a_m=a_cm * CM, alpha_rad=math.radians(alpha_deg),
+                         travel_min_m=travel_min_cm * CM, travel_max_m=travel_max_cm * CM,
+                         k_g_n_per_m=k_g / CM)
+
+
+def _encoder(table: _Table) -> EncoderConfig:
+    counts = table.integer("counts_per_rev", DEFAULT_COUNTS_PER_REV, minimum=2)
+    sigma_counts = table.number("sigma_counts", DEFAULT_SIGMA_COUNTS, above=0.0)
+    rate = table.number("rate_hz", EncoderConfig.rate_hz, above=0.0)
+    return EncoderConfig(counts_per_rev=counts, sigma_rad=sigma_counts * 2 * math.pi / counts,
+                         rate_hz=rate)
+
+
+def _camera(table: _Table, gripper: GripperConfig) -> CameraConfig:
+    width = table.integer("width_px", DEFAULT_WIDTH_PX, minimum=1)
+    height = table.integer("height_px", DEFAULT_HEIGHT_PX, minimum=1)
+    fov_deg = table.number("horizontal_fov_deg", math.degrees(DEFAULT_HFOV_RAD), above=0.0,
+                           below=180.0)
+    distance_cm = table.number("distance_cm", DEFAULT_DISTANCE_M / CM, above=0.0)
+    derived = width / 2 / math.tan(math.radians(fov_deg) / 2) / (distance_cm * CM)
+    # A calibrated f/d (px per cm) overrides the pinhole value from the field of view.
+    f_over_d_cm = table.number("f_over_d_px_per_cm", derived * CM, above=0.0)
+    f_over_d = f_over_d_cm / CM
+    midpoint = (gripper.travel_min_m + gripper.travel_max_m) / 2
+    p0 = table.number("p0_px", width / 2 - f_over_d * midpoint)
+    sigma = table.number("sigma_px", CameraConfig.sigma_px, above=0.0)
+    rate = table.number("rate_hz", CameraConfig.rate_hz, above=0.0)
+    return CameraConfig(width_px=width, height_px=height,
+                        horizontal_fov_rad=math.radians(fov_deg), distance_m=distance_cm * CM,
+                        f_over_d_px_per_m=f_over_d, p0_px=p0, sigma_px=sigma, rate_hz=rate)
+
+
+def _force(table: _Table) -> ForceConfig:
+    return ForceConfig(sigma_n=table.number("sigma_n", ForceConfig.sigma_n, above=0.0),
+                       rate_hz=table.number("rate_hz", ForceConfig.rate_hz, above=0.0))
+
+
+def _process(table: _Table) -> ProcessConfig:
+    return ProcessConfig(sigma_m=table.number("sigma_cm", ProcessConfig.sigma_m / CM,
+                                              above=0.0) * CM)
+
+
+def _filter(table: _Table) -> FilterConfig:
+    base = FilterConfig()
+    return FilterConfig(
+        kind=table.choice("kind", base.kind, FILTER_KINDS),
+        estimate_camera_offset=table.boolean("estimate_camera_offset", base.estimate_camera_offset),
+        compensate_compliance=table.boolean("compensate_compliance", base.compensate_compliance),
+        gating=table.boolean("gating", base.gating),
+        gate_probability=table.number("gate_probability", base.gate_probability, above=0.0,
+                                      below=1.0),
+        gate_max_consecutive=table.integer("gate_max_consecutive", base.gate_max_consecutive,
+                                           minimum=0),
+        camera_offset_sigma0_px=table.number("camera_offset_sigma0_px",
+                                             base.camera_offset_sigma0_px, above=0.0),
+        camera_offset_drift_px=table.number("camera_offset_drift_px",
+                                            base.camera_offset_drift_px, above=0.0),
+        singularity_epsilon=table.number("singularity_epsilon", base.singularity_epsilon,
+                                         above=0.0, below=0.5),
+        max_encoder_slope_rad_per_m=table.number(
+            "max_encoder_slope_rad_per_cm", base.max_encoder_slope_rad_per_m * CM, above=0.0) / CM,
+        particles=table.integer("particles", base.particles, minimum=10),
+        encoder_likelihood=table.choice("encoder_likelihood", base.encoder_likelihood,
+                                        ENCODER_LIKELIHOODS),
+        seed=table.integer("seed", base.seed, minimum=0),
+    )
+
+
+SECTIONS = ("gripper", "encoder", "camera", "force", "process", "filter")
+
+
+def config_from_dict(data: dict[str, Any]) -> EstimationConfig:
+    """Build the config from parsed TOML (edge units); missing keys take the defaults."""
+    unknown = sorted(set(data) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(f"unknown section [{unknown[0]}]; allowed sections: "
+                          f"{', '.join(SECTIONS)}")
+    tables = {name: _Table(name, data.get(name, {})) for name in SECTIONS}
+    gripper = _gripper(tables["gripper"])
+    config = EstimationConfig(
+        gripper=gripper,
+        encoder=_encoder(tables["encoder"]),
+        camera=_camera(tables["camera"], gripper),
+        force=_force(tables["force"]),
+        process=_process(tables["process"]),
+        filter=_filter(tables["filter"]),
+    )
+    for table in tables.values():
+        table.refuse_unknown()
+    return config
+
+
+def load_config(path: str | Path) -> EstimationConfig:
+    """Read an estimation TOML file; `ConfigError` names any bad or unknown key."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as error:
+        raise ConfigError(f"cannot read the estimation config {path}: {error.strerror}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{path} is not valid TOML: {error}") from None
+    try:
+        return config_from_dict(data)
+    except ConfigError as error:
+        raise ConfigError(f"{path}: {error}") from None

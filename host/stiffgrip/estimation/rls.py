@@ -1,0 +1,312 @@
+"""Recursive least squares of force against compression, with exponential forgetting.
+
+The model is the polynomial F = theta_d z^d + ... + theta_1 z + theta_0 + noise, fitted sample by
+sample. At step k the estimate minimises the forgetting-weighted cost
+
+    J_k(theta) = sum_i lambda^(k-i) (y_i - phi_i^T theta)^2,   phi_i = [z_i^d, ..., z_i, 1]
+
+so a sample's weight halves after ln 2 / (1 - lambda) steps and the effective window is about
+1 / (1 - lambda) samples (lambda = 1: ordinary least squares, the same as `numpy.polyfit`).
+
+Numerical choices (why it is not the textbook covariance-form update):
+
+* Conditioning. Compressions are ~1e-3 m, so x^3 ~ 1e-9 against 1 for the constant: the normal
+  equations of raw metres are hopeless. The regressor uses the normalised compression
+  z = x / x_scale_m (default 1 cm, so theta is in the paper's N/cm^k units and z is of order 1);
+  coefficients are converted back to SI (theta_k / x_scale^k) only at the edge.
+* Square-root information form. Instead of updating P = (Phi^T W Phi)^-1 (which loses symmetry
+  and positive definiteness through cancellation), the filter keeps the upper-triangular factor
+  of the augmented data matrix [[R, q], [0, e]] with R^T R = Phi^T W Phi, and folds each sample
+  in with a QR factorisation of [sqrt(lambda) [[R, q], [0, e]]; [phi^T, y]]. This is the
+  square-root information filter (QR-RLS): it works with the condition number of the
+  regressors, not its square, so with lambda = 1 it agrees with `numpy.polyfit` (itself a QR/SVD
+  solver) to ~1e-12. theta solves R theta = q, P = R^-1 R^-T is symmetric positive definite by
+  construction, and e^2 is the weighted residual sum of squares.
+* No windup. With lambda < 1 and no excitation (the squeeze holds still) the information in the
+  unexcited directions decays as lambda^k and P would grow without bound. Regularised
+  forgetting adds, each step, the pseudo-measurements sqrt(rho) [I | theta_prev] with
+  rho = (1 - lambda) / max_covariance: the information never falls below I / max_covariance,
+  so P <= max_covariance * I (after the first 1/(1-lambda) steps), and in directions without
+  data the estimate stays where it was instead of drifting. With lambda = 1, rho = 0: no bias.
+
+Statistics (kept from forgetting-weighted running sums):
+
+* R^2 = 1 - SS_res / SS_tot, SS_res = e^2 (the weighted residual sum of squares of the current
+  fit), SS_tot = sum_i w_i (y_i - ybar_w)^2 updated with West's weighted-mean recursion (no
+  cancellation). At lambda = 1 this is the batch R^2.
+* Noise variance sigma^2 = SS_res / (sum w - tr(P M2)), with M2 = sum w_i^2 phi_i phi_i^T: the
+  unbiased weighted estimator (at lambda = 1 it is SS_res / (N - n), numpy.polyfit's cov=True).
+* Parameter covariance sigma^2 P M2 P (the sandwich for weighted least squares; at lambda = 1
+  it is sigma^2 P), giving a confidence band on the curve.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .stiffness import StiffnessCurve
+
+
+class EstimateNotReadyError(RuntimeError):
+    """The fit has too few samples (or too little spread) to define the requested quantity."""
+
+
+@dataclass(frozen=True)
+class RlsConfig:
+    """Settings of the recursive polynomial fit.
+
+    degree:             polynomial degree d (3: the paper's cubic), 0..10.
+    forgetting_factor:  lambda in (0, 1]; the effective window is about 1 / (1 - lambda) samples.
+    x_scale_m:          compression unit of the internal regressor z = x / x_scale_m, in metres
+                        (1e-2: centimetres, the paper's unit; keep z of order 1 over the squeeze).
+    max_covariance:     bound on the eigenvalues of P (dimensionless, in the normalised units;
+                        cov(theta) = sigma^2 P) reached when excitation stops, lambda < 1 only.
+    confidence:         two-sided level of the confidence band, in (0, 1).
+    """
+
+    degree: int = 3
+    forgetting_factor: float = 1.0
+    x_scale_m: float = 1e-2
+    max_covariance: float = 1e6
+    confidence: float = 0.95
+
+    def __post_init__(self) -> None:
+        if isinstance(self.degree, bool) or not isinstance(self.degree, int):
+            raise TypeError(f"RLS degree must be an int, got {self.degree!r}")
+        if not 0 <= self.degree <= 10:
+            raise ValueError(f"RLS degree must be in 0..10, got {self.degree}")
+        if not (math.isfinite(self.forgetting_factor) and 0 < self.forgetting_factor <= 1):
+            raise ValueError(
+                f"forgetting factor lambda must be in (0, 1], got {self.forgetting_factor}"
+            )
+        if not (math.isfinite(self.x_scale_m) and self.x_scale_m > 0):
+            raise ValueError(f"x_scale_m must be a positive length in metres, got {self.x_scale_m}")
+        if not (math.isfinite(self.max_covariance) and self.max_covariance > 0):
+            raise ValueError(f"max_covariance must be positive, got {self.max_covariance}")
+        if not 0 < self.confidence < 1:
+            raise ValueError(f"confidence must be in (0, 1), got {self.confidence}")
+
+    @property
+    def parameters(self) -> int:
+        """n = d + 1 coefficients."""
+        return self.degree + 1
+
+    @property
+    def effective_window(self) -> float:
+        """About 1 / (1 - lambda) samples (infinite for lambda = 1)."""
+        return math.inf if self.forgetting_factor == 1 else 1.0 / (1.0 - self.forgetting_factor)
+
+
+@dataclass(frozen=True)
+class CurveBand:
+    """The fitted curve and its pointwise confidence band at given compressions.
+
+    x_m:           compressions, metres.
+    mean_n:        fitted force, newtons.
+    half_width_n:  half-width of the two-sided band at the configured confidence, newtons.
+    """
+
+    x_m: np.ndarray
+    mean_n: np.ndarray
+    half_width_n: np.ndarray
+
+    @property
+    def lower_n(self) -> np.ndarray:
+        return self.mean_n - self.half_width_n
+
+    @property
+    def upper_n(self) -> np.ndarray:
+        return self.mean_n + self.half_width_n
+
+
+class RecursiveLeastSquares:
+    """On-line polynomial fit of force [N] against compression [m] (see the module docstring).
+
+    Attributes use the textbook names: theta (coefficients, normalised units, highest power
+    first), P (n x n, cov(theta) = sigma^2 P at lambda = 1), phi (regressor).
+    """
+
+    def __init__(self, config: RlsConfig | None = None) -> None:
+        self.config = config or RlsConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: no samples, no estimate."""
+        n = self.config.parameters
+        self._augmented = np.zeros((n + 1, n + 1))  # [[R, q], [0, e]], upper triangular
+        self._weighted_square_regressors = np.zeros((n, n))  # M2 = sum w^2 phi phi^T
+        self._weight_sum = 0.0
+        self._weighted_mean_n = 0.0
+        self._total_sum_of_squares = 0.0
+        self._theta_cache: np.ndarray | None = None
+        self.samples = 0
+        self._powers = np.arange(self.config.degree, -1, -1).astype(np.float64)
+        lam = self.config.forgetting_factor
+        regularised_rows = n if lam < 1.0 else 0
+        self._work = np.zeros((n + 2 + regularised_rows, n + 1))
+        if regularised_rows:
+            rho = (1.0 - lam) / self.config.max_covariance
+            self._pseudo_weight = math.sqrt(rho)
+            self._work[n + 1 : 2 * n + 1, :n] = self._pseudo_weight * np.eye(n)
+
+    # ------------------------------------------------------------------------ update
+    def regressor(self, x_m: ArrayLike) -> np.ndarray:
+        """phi = [z^d, ..., z, 1] with z = x / x_scale_m; shape (n,) or (len(x), n)."""
+        z = np.asarray(x_m, dtype=np.float64) / self.config.x_scale_m
+        powers = np.arange(self.config.degree, -1, -1)
+        return z[..., np.newaxis] ** powers
+
+    def update(self, x_m: float, force_n: float) -> None:
+        """Fold in one sample: compression x_m in metres, force_n in newtons."""
+        if not (math.isfinite(x_m) and math.isfinite(force_n)):
+            raise ValueError(f"RLS sample must be finite, got x={x_m} m, F={force_n} N")
+        lam = self.config.forgetting_factor
+        n = self.config.parameters
+        phi = (x_m / self.config.x_scale_m) ** self._powers
+        # Rows of the stacked matrix: sqrt(lambda) [[R, q], [0, e]]; with lambda < 1 the
+        # regularised-forgetting pseudo-measurements sqrt(rho) [I | theta_prev]; the new sample.
+        work = self._work
+        work[: n + 1] = math.sqrt(lam) * self._augmented
+        if lam < 1.0:
+            theta_prev = self._theta_cache if self._theta_cache is not None else 0.0
+            work[n + 1 : 2 * n + 1, n] = self._pseudo_weight * theta_prev
+        work[-1, :n] = phi
+        work[-1, n] = force_n
+        self._augmented = np.linalg.qr(work, mode="r")[: n + 1]
+        self._weighted_square_regressors = (
+            lam * lam * self._weighted_square_regressors + np.outer(phi, phi)
+        )
+        # West's weighted mean and sum of squares, with the old weights scaled by lambda.
+        self._weight_sum = lam * self._weight_sum + 1.0
+        self._total_sum_of_squares *= lam
+        delta = force_n - self._weighted_mean_n
+        self._weighted_mean_n += delta / self._weight_sum
+        self._total_sum_of_squares += delta * (force_n - self._weighted_mean_n)
+        self.samples += 1
+        self._theta_cache = self._solve_theta() if self._full_rank() else None
+
+    # ------------------------------------------------------------------------ estimate
+    def _factor(self) -> np.ndarray:
+        n = self.config.parameters
+        return self._augmented[:n, :n]
+
+    def _full_rank(self) -> bool:
+        diagonal = np.abs(np.diag(self._factor()))
+        return self.samples >= self.config.parameters and bool(
+            diagonal.min() > 1e-13 * max(diagonal.max(), 1e-300)
+        )
+
+    def _solve_theta(self) -> np.ndarray:
+        n = self.config.parameters
+        return np.linalg.solve(self._factor(), self._augmented[:n, n])
+
+    @property
+    def ready(self) -> bool:
+        """True once theta is defined (at least n samples spanning n distinct compressions)."""
+        return self._theta_cache is not None
+
+    def _require_ready(self) -> None:
+        if not self.ready:
+            raise EstimateNotReadyError(
+                f"the degree-{self.config.degree} fit needs at least {self.config.parameters} "
+                f"samples at distinct compressions; it has {self.samples}"
+            )
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Coefficients in normalised units (N per z^k, z = x / x_scale_m), highest power first."""
+        self._require_ready()
+        assert self._theta_cache is not None
+        return self._theta_cache.copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """(R^T R)^-1: n x n, symmetric positive definite, normalised units (dimensionless)."""
+        self._require_ready()
+        inverse_factor = np.linalg.solve(self._factor(), np.eye(self.config.parameters))
+        covariance = inverse_factor @ inverse_factor.T
+        return 0.5 * (covariance + covariance.T)
+
+    def _to_si(self) -> np.ndarray:
+        """Diagonal of the map theta (normalised) -> SI coefficients: 1 / x_scale^k."""
+        powers = np.arange(self.config.degree, -1, -1)
+        return self.config.x_scale_m ** (-powers.astype(np.float64))
+
+    def curve(self) -> StiffnessCurve:
+        """The current fit as a stiffness curve (SI coefficients)."""
+        return StiffnessCurve(tuple(self.theta * self._to_si()))
+
+    @property
+    def residual_sum_of_squares(self) -> float:
+        """Forgetting-weighted sum of squared residuals of the current fit, N^2."""
+        n = self.config.parameters
+        return float(self._augmented[n, n] ** 2)
+
+    @property
+    def total_sum_of_squares(self) -> float:
+        """Forgetting-weighted sum of squares of the force about its weighted mean, N^2."""
+        return self._total_sum_of_squares
+
+    @property
+    def weight_sum(self) -> float:
+        """sum_i lambda^(k-i): the number of samples the fit effectively holds."""
+        return self._weight_sum
+
+    @property
+    def r_squared(self) -> float:
+        """Coefficient of determination of the current fit on the forgetting-weighted data."""
+        self._require_ready()
+        if self._total_sum_of_squares <= 0.0:
+            raise EstimateNotReadyError("R^2 is undefined: the force has not varied")
+        return 1.0 - self.residual_sum_of_squares / self._total_sum_of_squares
+
+    def _degrees_of_freedom(self) -> float:
+        return self._weight_sum - float(np.trace(self.P @ self._weighted_square_regressors))
+
+    @property
+    def noise_variance_n2(self) -> float:
+        """Unbiased estimate of the force noise variance sigma^2 from the residuals, N^2."""
+        self._require_ready()
+        degrees_of_freedom = self._degrees_of_freedom()
+        if degrees_of_freedom <= 1e-9:
+            raise EstimateNotReadyError(
+                f"noise variance needs more than {self.config.parameters} samples "
+                f"(effective degrees of freedom {degrees_of_freedom:.3g})"
+            )
+        return self.residual_sum_of_squares / degrees_of_freedom
+
+    def theta_covariance(self) -> np.ndarray:
+        """cov(theta) = sigma^2 P M2 P in normalised units (equals sigma^2 P at lambda = 1)."""
+        P = self.P
+        return self.noise_variance_n2 * (P @ self._weighted_square_regressors @ P)
+
+    def covariance_si(self) -> np.ndarray:
+        """Covariance of the SI coefficients (highest power first), N^2 / m^(j+k)."""
+        to_si = self._to_si()
+        return self.theta_covariance() * np.outer(to_si, to_si)
+
+    def mean_variance_n2(self, x_m: ArrayLike) -> np.ndarray:
+        """Variance of the fitted force at compressions x_m (metres), N^2."""
+        phi = self.regressor(x_m)
+        covariance = self.theta_covariance()
+        return np.einsum("...i,ij,...j->...", phi, covariance, phi)
+
+    def band(self, x_m: ArrayLike, confidence: float | None = None) -> CurveBand:
+        """Fitted force and confidence half-width at compressions x_m (metres), in newtons.
+
+        The band is pointwise, with the normal quantile (the fits hold hundreds of samples, where
+        Student's t and the normal differ by well under 1 %).
+        """
+        level = self.config.confidence if confidence is None else confidence
+        if not 0 < level < 1:
+            raise ValueError(f"confidence must be in (0, 1), got {level}")
+        x_m = np.asarray(x_m, dtype=np.float64)
+        quantile = NormalDist().inv_cdf(0.5 + level / 2.0)
+        mean_n = self.regressor(x_m) @ self.theta
+        half_width_n = quantile * np.sqrt(self.mean_variance_n2(x_m))
+        return CurveBand(x_m=x_m, mean_n=mean_n, half_width_n=half_width_n)
