@@ -99,3 +99,9 @@ def test_flash_cli_reports_missing_pio(monkeypatch, tmp_path):
     )
     assert args.handler(args) == 0
     assert calls == [["/opt/pio", "run", "-t", "upload", "-e", "uno", "--upload-port", "/dev/null"]]
+    monkeypatch.setattr(
+        flash.subprocess, "run", lambda cmd, **kw: subprocess.CompletedProcess(cmd, 1)
+    )
+    with pytest.raises(errors.CliError, match="avrdude") as failure:
+        args.handler(args)
+    assert failure.value.exit_code == 1

@@ -51,6 +51,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"no platformio.ini in {args.project_dir}; pass --project-dir")
     command = [pio, "run", "-t", "upload", "-e", args.env, "--upload-port", args.port]
     try:
-        return subprocess.run(command, cwd=args.project_dir, check=False).returncode
+        returncode = subprocess.run(command, cwd=args.project_dir, check=False).returncode
     except OSError as error:
         raise CliError(f"could not run {pio}: {error}") from None
+    if returncode != 0:
+        raise CliError(
+            f"`{' '.join(command[1:])}` failed (exit {returncode}); see PlatformIO's output above. "
+            "It needs the network the first time, to download the atmelavr platform. Offline: "
+            "make -C firmware, then avrdude -p m328p -c arduino -b 115200 -P PORT "
+            "-U flash:w:firmware/build/uno/firmware.hex:i",
+            exit_code=returncode,
+        )
+    return 0
