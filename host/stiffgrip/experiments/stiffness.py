@@ -5,11 +5,13 @@ Usage:
 
 Run 1 (Figs. 8-9). The gripper rests open of the sponge, closes to contact and squeezes it to
 0.5 cm and back. The sponge's true law is the paper's eq. 7. The force goes through the
-FlexiForce (with noise), divider, RC, 10-bit ADC and the firmware's factory calibration; the jaw
-travel comes from `CompressionEKF` fusing the quantised gripper encoder (100 Hz) and the
-webcam's marker pixel (30 Hz), with the gripper's compliance compensated from the force. The
-compression is the fused travel since contact (first of `contact_samples` readings at or above
-`contact_threshold_n`). The cubic is fitted on-line, sample by sample, with forgetting.
+FlexiForce (with noise), divider, RC, 10-bit ADC and the firmware's factory calibration. The raw
+streams (force, quantised gripper encoder and commands at 100 Hz, the webcam's marker pixel at
+30 Hz) are recorded and replayed through `estimation.pipeline.StiffnessPipeline`, the on-line
+path a grasp session runs: `CompressionEKF` fuses encoder and camera with the gripper's
+compliance compensated from the force, contact is the first of `contact_samples` readings at or
+above `contact_threshold_n`, the compression is the fused travel since contact, and the cubic
+is fitted on-line, sample by sample, with forgetting.
 
 Run 2 (damage). The sponge is squeezed in cycles and softens by 30 % halfway through; the CUSUM
 detector (`estimation.change`) must flag it within 1 s without false alarms.
@@ -34,14 +36,14 @@ import numpy as np
 from stiffgrip.estimation.change import (
     SOFTER,
     ChangeDetectorConfig,
-    StiffnessChangeDetector,
 )
 from stiffgrip.estimation.config import EstimationConfig
-from stiffgrip.estimation.ekf import CompressionEKF
-from stiffgrip.estimation.models import jaw_to_angle, jaw_to_pixel
+from stiffgrip.estimation.pipeline import PipelineConfig
+from stiffgrip.estimation.recording import Recording, ReplayResult, replay
 from stiffgrip.estimation.rls import RecursiveLeastSquares, RlsConfig
 from stiffgrip.estimation.stiffness import PAPER_EQ7, PAPER_EQ7_R2, curve_error
-from stiffgrip.sim.sponge import ForceMeasurement, Sponge, SqueezeProfile
+from stiffgrip.sim.sponge import Sponge, SqueezeProfile
+from stiffgrip.sim.squeeze_recording import SqueezeRates, simulate_squeeze_recording
 
 from .output import prepare_output_dir, save_figure, write_result
 
@@ -103,13 +105,15 @@ class StiffnessExperimentConfig:
 
 
 # ---------------------------------------------------------------------------- simulation
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SqueezeRecord:
-    """One simulated squeeze, sampled at SAMPLE_RATE_HZ (arrays of equal length).
+    """One simulated squeeze and its on-line estimate, sampled at SAMPLE_RATE_HZ (one row per
+    tick: arrays of equal length).
 
     t_s: time, s; jaw_true_m: true jaw travel, m; compression_true_m: true compression, m;
     force_true_n / force_measured_n: the sponge's force and the board's reading, N;
-    jaw_fused_m / jaw_variance_m2: the EKF's jaw travel, m, and its variance, m^2.
+    jaw_fused_m / jaw_variance_m2: the EKF's jaw travel, m, and its variance, m^2;
+    recording: the raw streams; estimate: `StiffnessPipeline`'s replay of them.
     """
 
     t_s: np.ndarray
@@ -119,93 +123,80 @@ class SqueezeRecord:
     force_measured_n: np.ndarray
     jaw_fused_m: np.ndarray
     jaw_variance_m2: np.ndarray
+    recording: Recording
+    estimate: ReplayResult
 
 
-def simulate_squeeze(sponge: Sponge, profile: SqueezeProfile, estimation: EstimationConfig,
+def pipeline_config(config: StiffnessExperimentConfig, rls: RlsConfig) -> PipelineConfig:
+    """The pipeline a session would run, with the experiment's settings and the given fit."""
+    return PipelineConfig(estimation=config.estimation, rls=rls, detector=config.detector,
+                          contact_threshold_n=config.contact_threshold_n,
+                          contact_samples=config.contact_samples)
+
+
+def simulate_squeeze(sponge: Sponge, profile: SqueezeProfile, pipeline: PipelineConfig,
                      seed: int) -> SqueezeRecord:
-    """Squeeze the sponge along the profile; measure the force; fuse encoder and camera.
+    """Squeeze the sponge along the profile, record the raw streams and replay them through
+    `StiffnessPipeline` (the on-line path a session uses).
 
-    The jaw follows the profile; the motor (and its encoder) sits F/k_g further closed, as the
-    jaw bends under the grasp force. The encoder reports eq. 3's angle of the motor position
-    rounded to whole counts; the camera reports eq. 2's pixel of the jaw with Gaussian noise at
-    camera.rate_hz. The EKF steps once per sample with the motor's displacement u.
+    Every stream runs on the SAMPLE_RATE_HZ grid (`sim.squeeze_recording`): the quantised
+    encoder and the commands at every tick, the force through the FlexiForce chain at every
+    tick, and each 30 Hz webcam frame at the first tick after it was taken. So the pipeline
+    makes one position update, and one fit sample, per tick.
     """
-    rng = np.random.default_rng(seed)
-    gripper, camera, encoder = estimation.gripper, estimation.camera, estimation.encoder
-    force_sensor = ForceMeasurement.with_noise(estimation.force.sigma_n, seed=seed + 1)
-    t_s = np.arange(0.0, profile.duration_s, 1.0 / SAMPLE_RATE_HZ)
-    jaw_true_m = np.array([sponge.contact_m + profile.compression_m(t) for t in t_s])
-    force_true_n = np.array([sponge.force_n(t, x) for t, x in zip(t_s, jaw_true_m, strict=True)])
-    motor_m = jaw_true_m + force_true_n / gripper.k_g_n_per_m
-    ekf = CompressionEKF(estimation, x0_m=float(motor_m[0]) + float(rng.normal(0.0, 1e-3)),
-                         variance0_m2=(1e-3) ** 2)
-    force_measured_n = np.empty_like(t_s)
-    jaw_fused_m = np.empty_like(t_s)
-    jaw_variance_m2 = np.empty_like(t_s)
-    frame = -1
-    for k, t in enumerate(t_s):
-        force_measured_n[k] = force_sensor.read_n(float(t), float(force_true_n[k]))
-        angle = float(jaw_to_angle(motor_m[k], gripper))
-        theta_rad = round(angle / encoder.count_rad) * encoder.count_rad
-        p_px = None
-        if math.floor(t * camera.rate_hz) > frame:  # a new webcam frame arrived
-            frame = math.floor(t * camera.rate_hz)
-            p_px = float(jaw_to_pixel(jaw_true_m[k], camera)) + rng.normal(0.0, camera.sigma_px)
-        u_m = float(motor_m[k] - motor_m[k - 1]) if k else 0.0
-        estimate = ekf.step(u_m, theta_rad=theta_rad, p_px=p_px,
-                            force_n=float(force_measured_n[k]))
-        jaw_fused_m[k] = estimate.x_m
-        jaw_variance_m2[k] = estimate.variance_m2
+    rate = SAMPLE_RATE_HZ
+    simulated = simulate_squeeze_recording(
+        sponge, profile, pipeline.estimation, seed,
+        SqueezeRates(force_rate_hz=rate, encoder_rate_hz=rate, command_rate_hz=rate,
+                     camera_rate_hz=pipeline.estimation.camera.rate_hz),
+        force_chain=True, camera_on_command_grid=True,
+    )
+    recording = simulated.recording
+    estimate = replay(recording, pipeline)
+    t_s = recording.force_t_s
+    if not np.array_equal(estimate.t_s, t_s):
+        raise RuntimeError("the pipeline did not make one position update per tick")
+    jaw_true_m = simulated.jaw_true_m(t_s)
     return SqueezeRecord(
         t_s=t_s,
         jaw_true_m=jaw_true_m,
         compression_true_m=jaw_true_m - sponge.contact_m,
-        force_true_n=force_true_n,
-        force_measured_n=force_measured_n,
-        jaw_fused_m=jaw_fused_m,
-        jaw_variance_m2=jaw_variance_m2,
+        force_true_n=simulated.force_true_n,
+        force_measured_n=recording.force_n,
+        jaw_fused_m=estimate.x_m,
+        jaw_variance_m2=estimate.variance_m2,
+        recording=recording,
+        estimate=estimate,
     )
 
 
-def contact_index(force_measured_n: np.ndarray, threshold_n: float, samples: int) -> int:
-    """The first sample of the first run of `samples` readings at or above threshold_n."""
-    above = np.asarray(force_measured_n) >= threshold_n
-    run = 0
-    for k, is_above in enumerate(above):
-        run = run + 1 if is_above else 0
-        if run == samples:
-            return k - samples + 1
-    raise RuntimeError(f"no contact: the force never stayed at or above {threshold_n} N for "
-                       f"{samples} samples")
-
-
-def fused_compression(record: SqueezeRecord, threshold_n: float,
-                      samples: int) -> tuple[int, np.ndarray]:
-    """Compression from the EKF: fused jaw travel minus the fused travel at contact, m.
-
-    Returns (contact sample, compression for every sample from contact on).
-    """
-    start = contact_index(record.force_measured_n, threshold_n, samples)
-    return start, record.jaw_fused_m[start:] - record.jaw_fused_m[start]
+def fit_start(record: SqueezeRecord) -> tuple[int, int]:
+    """(the contact tick, the first tick fed to the fit); RuntimeError without contact."""
+    estimate = record.estimate
+    if estimate.contact_t_s is None or not np.any(estimate.fitted):
+        raise RuntimeError("no contact: the force never reached the contact threshold for "
+                           "long enough")
+    contact = int(np.searchsorted(record.t_s, estimate.contact_t_s))
+    return contact, int(np.argmax(estimate.fitted))
 
 
 # ---------------------------------------------------------------------------- the two runs
 def fit_run(config: StiffnessExperimentConfig, seed: int) -> dict[str, Any]:
     """Run 1: squeeze eq. 7's sponge once and fit it on-line."""
     sponge = Sponge(contact_m=config.contact_m)
-    record = simulate_squeeze(sponge, config.fit_squeeze, config.estimation, seed)
-    start, compression_m = fused_compression(record, config.contact_threshold_n,
-                                             config.contact_samples)
-    force_n = record.force_measured_n[start:]
-    rls = RecursiveLeastSquares(config.rls)
-    for x_m, measured_n in zip(compression_m, force_n, strict=True):
-        rls.update(float(x_m), float(measured_n))
-    curve = rls.curve()
+    record = simulate_squeeze(sponge, config.fit_squeeze, pipeline_config(config, config.rls),
+                              seed)
+    contact, start = fit_start(record)
+    estimate = record.estimate
+    compression_m = estimate.compression_m[start:]
+    force_n = estimate.force_n[start:]
+    pipeline = estimate.pipeline
+    curve = pipeline.curve()
     squeezed_m = config.fit_squeeze.max_compression_m
     error = curve_error(curve, PAPER_EQ7, 0.0, squeezed_m)
     return {
-        "record": record, "start": start, "compression_m": compression_m, "force_n": force_n,
-        "rls": rls, "curve": curve, "error": error,
+        "record": record, "contact": contact, "start": start, "compression_m": compression_m,
+        "force_n": force_n, "rls": pipeline.rls, "curve": curve, "error": error,
     }
 
 
@@ -215,34 +206,25 @@ def change_run(config: StiffnessExperimentConfig, seed: int) -> dict[str, Any]:
     change_time_s = profile.duration_s / 2.0
     sponge = Sponge(contact_m=config.contact_m, change_time_s=change_time_s,
                     change_factor=config.change_factor)
-    record = simulate_squeeze(sponge, profile, config.estimation, seed)
-    start, compression_m = fused_compression(record, config.contact_threshold_n,
-                                             config.contact_samples)
+    record = simulate_squeeze(sponge, profile, pipeline_config(config, config.tracking_rls),
+                              seed)
+    _, start = fit_start(record)
+    estimate = record.estimate
     t_s = record.t_s[start:]
-    force_n = record.force_measured_n[start:]
-    detector = StiffnessChangeDetector(config.detector)
-    rls = RecursiveLeastSquares(config.tracking_rls)
     probe_m = 0.8 * profile.max_compression_m
-    tracked_n = np.full(t_s.shape, np.nan)
-    g_lower = np.full(t_s.shape, np.nan)
-    g_upper = np.full(t_s.shape, np.nan)
-    for k, (t, x_m, measured_n) in enumerate(zip(t_s, compression_m, force_n, strict=True)):
-        detector.update(float(t), float(x_m), float(measured_n))
-        if detector.monitoring:
-            g_lower[k], g_upper[k] = detector.cusum.g_lower, detector.cusum.g_upper
-        rls.update(float(x_m), float(measured_n))
-        if rls.ready:
-            tracked_n[k] = float(rls.curve().force_n(probe_m))
-    alarm_times = [alarm.t_s for alarm in detector.alarms]
-    detections = [a for a in detector.alarms if a.t_s >= change_time_s and a.direction == SOFTER]
+    tracked_n = np.array([np.polyval(row, probe_m) for row in estimate.coefficients_si[start:]])
+    alarms = estimate.alarms
+    alarm_times = [alarm.t_s for alarm in alarms]
+    detections = [a for a in alarms if a.t_s >= change_time_s and a.direction == SOFTER]
     first = detections[0] if detections else None
-    false_alarms = sum(1 for a in detector.alarms if a is not first)
+    false_alarms = sum(1 for a in alarms if a is not first)
     return {
-        "record": record, "start": start, "t_s": t_s, "compression_m": compression_m,
-        "force_n": force_n, "detector": detector, "change_time_s": change_time_s,
+        "record": record, "start": start, "t_s": t_s,
+        "compression_m": estimate.compression_m[start:], "force_n": estimate.force_n[start:],
+        "detector": estimate.pipeline.detector, "change_time_s": change_time_s,
         "alarm_times_s": alarm_times, "first_detection": first, "false_alarms": false_alarms,
-        "probe_m": probe_m, "tracked_n": tracked_n, "g_lower": g_lower, "g_upper": g_upper,
-        "sponge": sponge,
+        "probe_m": probe_m, "tracked_n": tracked_n, "g_lower": estimate.g_lower[start:],
+        "g_upper": estimate.g_upper[start:], "sponge": sponge,
     }
 
 
@@ -333,7 +315,7 @@ def run_stiffness(seed: int = 0, out_dir: Path | None = DEFAULT_OUT,
         "noise_sigma_n": math.sqrt(rls.noise_variance_n2),
         "max_band_half_width_n": float(np.max(rls.band(
             np.linspace(0.0, config.fit_squeeze.max_compression_m, 101)).half_width_n)),
-        "contact_error_m": float(record.compression_true_m[start]),
+        "contact_error_m": float(record.compression_true_m[fit["contact"]]),
         "compression_rms_error_m": float(np.sqrt(np.mean(compression_error_m**2))),
         "change_detected": first is not None,
         # Sample times are multiples of 10 ms: round off the float noise of t - t_change.
