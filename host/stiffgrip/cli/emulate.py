@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from . import emulate_board, emulate_firmware
+from . import emulate_board, emulate_dynamixel, emulate_firmware
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -12,3 +12,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     devices = parser.add_subparsers(dest="device", required=True)
     emulate_firmware.register(devices)
     emulate_board.register(devices)
+    emulate_dynamixel.register(devices)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-EXPERIMENTS = ("fusion", "sweep", "stiffness")
+EXPERIMENTS = ("fusion", "sweep", "stiffness", "reach")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -1,0 +1,31 @@
+"""The SDK's PortHandler with a settable USB latency timer, and the port factory.
+
+dynamixel-sdk's `PortHandler.setPacketTimeout` hard-codes `LATENCY_TIMER = 16` ms: a read waits
+tx_time + 2 * 16 ms + 2 ms = 34 ms before it calls a reply missing. That matches an FTDI adapter
+left at its default 16 ms latency timer. With the timer set to 1 ms (see host/docs/dynamixel.md)
+a silent servo costs about 4 ms instead of 34, which keeps a retry inside one control period.
+We subclass rather than patch the module constant, so two buses can differ.
+"""
+
+from __future__ import annotations
+
+from dynamixel_sdk import PortHandler
+
+SDK_LATENCY_TIMER_MS = 16.0  # the SDK's hard-coded value (FTDI's default)
+LOW_LATENCY_TIMER_MS = 1.0  # FTDI latency_timer = 1, or a CDC-ACM / pty port
+SDK_TIMEOUT_MARGIN_MS = 2.0  # the SDK's fixed extra margin
+
+
+class LowLatencyPortHandler(PortHandler):
+    """PortHandler whose reply timeout assumes `latency_timer_ms` (ms) of adapter latency."""
+
+    def __init__(self, port_name: str, latency_timer_ms: float = LOW_LATENCY_TIMER_MS) -> None:
+        super().__init__(port_name)
+        if latency_timer_ms < 0:
+            raise ValueError(f"latency_timer_ms = {latency_timer_ms}: must be >= 0")
+        self.latency_timer_ms = latency_timer_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = (self.tx_time_per_byte * packet_length
+                               + 2.0 * self.latency_timer_ms + SDK_TIMEOUT_MARGIN_MS)
