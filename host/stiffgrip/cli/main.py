@@ -10,10 +10,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import emulate, experiment, flash, monitor
+from . import calibrate, emulate, experiment, flash, monitor, vision
 from .errors import CliError
 
-SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment)
+SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment, vision, calibrate)
 
 
 def build_parser() -> argparse.ArgumentParser:

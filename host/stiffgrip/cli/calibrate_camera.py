@@ -1,0 +1,134 @@
+"""`stiffgrip calibrate camera` and `stiffgrip calibrate stereo`: checkerboard calibration.
+
+    stiffgrip calibrate camera --images shots/left --board 9x6 --square 0.025 --out left.json
+    stiffgrip calibrate stereo --left pairs/left --right pairs/right --board 9x6 --square 0.025 \\
+        --intrinsics-left left.json --intrinsics-right right.json --out stereo.json
+
+--board counts INNER corners, COLSxROWS (a board of 10 x 7 squares is 9x6); --square is the
+side of one square in metres. Both write JSON (see host/docs/vision.md): intrinsics hold K, the
+distortion (k1 k2 p1 p2 k3), the image size, the RMS and per-image reprojection errors and the
+rejected images with reasons; the stereo file adds R, T (m), E, F and the epipolar error.
+Stereo pairs are matched by file name (the same name in both folders).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..vision import (
+    BoardSpec,
+    CalibrationError,
+    CameraIntrinsics,
+    calibrate_intrinsics,
+    calibrate_stereo,
+    read_image_folder,
+)
+from .errors import CliError
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--board", required=True, metavar="COLSxROWS",
+                        help="inner corners, e.g. 9x6")
+    parser.add_argument("--square", required=True, type=float, metavar="METRES",
+                        help="square side in metres, e.g. 0.025")
+    parser.add_argument("--out", required=True, metavar="FILE", help="output JSON file")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    camera = subparsers.add_parser(
+        "camera", help="one camera's intrinsics from checkerboard images", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    camera.add_argument("--images", required=True, metavar="DIR", help="folder of board images")
+    _common(camera)
+    camera.add_argument("--min-views", type=int, default=10,
+                        help="refuse with fewer good views (default 10)")
+    camera.add_argument("--max-view-error", type=float, default=1.0, metavar="PX",
+                        help="drop views reprojecting worse than this (default 1.0 px)")
+    camera.set_defaults(handler=run_camera)
+
+    stereo = subparsers.add_parser(
+        "stereo", help="the stereo pair's relative pose", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    stereo.add_argument("--left", required=True, metavar="DIR")
+    stereo.add_argument("--right", required=True, metavar="DIR")
+    stereo.add_argument("--intrinsics-left", required=True, metavar="FILE")
+    stereo.add_argument("--intrinsics-right", required=True, metavar="FILE")
+    _common(stereo)
+    stereo.add_argument("--min-pairs", type=int, default=5,
+                        help="refuse with fewer good pairs (default 5)")
+    stereo.add_argument("--max-pair-error", type=float, default=1.0, metavar="PX",
+                        help="drop pairs with a worse epipolar error (default 1.0 px)")
+    stereo.set_defaults(handler=run_stereo)
+
+
+def _board(args: argparse.Namespace) -> BoardSpec:
+    try:
+        return BoardSpec.parse(args.board, args.square)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+
+
+def _write(path: str, save) -> None:
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        save(path)
+    except OSError as error:
+        raise CliError(f"cannot write {path}: {error}") from None
+
+
+def run_camera(args: argparse.Namespace) -> int:
+    board = _board(args)
+    try:
+        views = read_image_folder(args.images)
+        if not views:
+            raise CliError(f"{args.images} holds no images (.png, .jpg, .bmp, .tif)")
+        result = calibrate_intrinsics(views, board, args.min_views, args.max_view_error)
+    except CalibrationError as error:
+        raise CliError(str(error)) from None
+    _write(args.out, result.intrinsics.save)
+    k = result.intrinsics
+    cx, cy = k.principal_point_px
+    print(f"calibrated from {len(result.views)} of {len(views)} images: RMS reprojection "
+          f"error {k.rms_px:.3f} px")
+    print(f"fx {k.fx_px:.2f} px, fy {k.fy_px:.2f} px, cx {cx:.2f} px, cy {cy:.2f} px, "
+          f"distortion {' '.join(f'{d:+.5f}' for d in k.dist_coeffs)}")
+    for view in result.views:
+        print(f"  {view.name}: {view.rms_px:.3f} px")
+    for rejected in result.rejected:
+        print(f"  rejected {rejected.name}: {rejected.reason}", file=sys.stderr)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def run_stereo(args: argparse.Namespace) -> int:
+    board = _board(args)
+    try:
+        left = CameraIntrinsics.load(args.intrinsics_left)
+        right = CameraIntrinsics.load(args.intrinsics_right)
+        left_views = dict(read_image_folder(args.left))
+        right_views = dict(read_image_folder(args.right))
+        names = sorted(set(left_views) & set(right_views))
+        if not names:
+            raise CliError(f"no image name appears in both {args.left} and {args.right}; stereo "
+                           "pairs are matched by file name")
+        unmatched = sorted(set(left_views) ^ set(right_views))
+        pairs = [(name, left_views[name], right_views[name]) for name in names]
+        result = calibrate_stereo(pairs, board, left, right, args.min_pairs, args.max_pair_error)
+    except CalibrationError as error:
+        raise CliError(str(error)) from None
+    _write(args.out, result.save)
+    t = result.right_from_left.translation_m
+    print(f"calibrated from {len(result.pairs)} of {len(pairs)} pairs: RMS reprojection "
+          f"error {result.rms_px:.3f} px, epipolar error {result.epipolar_rms_px:.3f} px RMS")
+    print(f"baseline {result.baseline_m * 1e3:.1f} mm, T = ({t[0]:+.4f}, {t[1]:+.4f}, "
+          f"{t[2]:+.4f}) m")
+    for pair in result.pairs:
+        print(f"  {pair.name}: epipolar {pair.rms_px:.3f} px")
+    for name in unmatched:
+        print(f"  unmatched {name}: only in one folder", file=sys.stderr)
+    for rejected in result.rejected:
+        print(f"  rejected {rejected.name}: {rejected.reason}", file=sys.stderr)
+    print(f"wrote {args.out}")
+    return 0
