@@ -20,11 +20,16 @@ from typing import Any
 import numpy as np
 
 from stiffgrip.estimation.baselines import encoder_only_m, image_only_m
-from stiffgrip.estimation.config import EstimationConfig, load_config
+from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.consistency import mean_chi2_band, pcrb_variance
 from stiffgrip.estimation.ekf import CompressionEKF
 from stiffgrip.estimation.models import angle_to_jaw, encoder_slope
-from stiffgrip.experiments.output import save_figure, write_result
+from stiffgrip.experiments.output import (
+    add_experiment_arguments,
+    run_from_arguments,
+    save_figure,
+    write_result,
+)
 from stiffgrip.sim.gripper_world import GaussianSensors
 
 NAME = "fusion"
@@ -129,23 +134,12 @@ def _plot(result: dict[str, Any], errors: dict[str, np.ndarray], path: Path) -> 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("fusion", help="Fig. 6: image, encoder and fused errors "
                                    "against the Cramer-Rao bound (Monte Carlo)")
-    parser.add_argument("--runs", type=int, default=200, help="Monte-Carlo runs (default 200)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("out") / NAME,
-                        help=f"output folder (default out/{NAME})")
-    parser.add_argument("--config", type=Path, help="estimation config TOML (default: the rig's)")
+    add_experiment_arguments(parser, NAME, runs=200, runs_help="Monte-Carlo runs")
     parser.set_defaults(handler=_handle)
 
 
 def _handle(args: argparse.Namespace) -> int:
-    from stiffgrip.cli.errors import CliError
-    from stiffgrip.estimation.config import ConfigError
-
-    try:
-        config = load_config(args.config) if args.config else None
-        result = run_fusion(runs=args.runs, seed=args.seed, config=config, out_dir=args.out)
-    except (ConfigError, ValueError, NotADirectoryError) as error:
-        raise CliError(str(error)) from None
+    result = run_from_arguments(args, run_fusion)
     print(f"fusion: RMSE image {result['rmse_image_m'] * 1e3:.4f} mm, encoder "
           f"{result['rmse_encoder_m'] * 1e3:.4f} mm, fused {result['rmse_fused_m'] * 1e3:.4f} mm, "
           f"PCRB {result['pcrb_rmse_m'] * 1e3:.4f} mm; NEES {result['nees_mean']:.3f} in "

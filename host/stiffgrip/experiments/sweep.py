@@ -25,9 +25,14 @@ from typing import Any
 import numpy as np
 
 from stiffgrip.estimation.baselines import encoder_only_m, image_only_m
-from stiffgrip.estimation.config import EstimationConfig, load_config
+from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.estimators import make_jaw_estimator
-from stiffgrip.experiments.output import save_figure, write_result
+from stiffgrip.experiments.output import (
+    add_experiment_arguments,
+    run_from_arguments,
+    save_figure,
+    write_result,
+)
 from stiffgrip.sim.gripper_world import GripperWorld, WorldParams, servo_step_sigma_m
 
 NAME = "sweep"
@@ -153,23 +158,12 @@ def _plot(result: dict[str, Any], errors: dict[str, np.ndarray], path: Path) -> 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sweep", help="Fig. 7: the 10 cm sweep with quantisation, "
                                    "camera offset and gripper bending, every variant")
-    parser.add_argument("--runs", type=int, default=50, help="noise draws (default 50)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("out") / NAME,
-                        help=f"output folder (default out/{NAME})")
-    parser.add_argument("--config", type=Path, help="estimation config TOML (default: the rig's)")
+    add_experiment_arguments(parser, NAME, runs=50, runs_help="noise draws")
     parser.set_defaults(handler=_handle)
 
 
 def _handle(args: argparse.Namespace) -> int:
-    from stiffgrip.cli.errors import CliError
-    from stiffgrip.estimation.config import ConfigError
-
-    try:
-        config = load_config(args.config) if args.config else None
-        result = run_sweep(runs=args.runs, seed=args.seed, config=config, out_dir=args.out)
-    except (ConfigError, ValueError, NotADirectoryError) as error:
-        raise CliError(str(error)) from None
+    result = run_from_arguments(args, run_sweep)
     summary = ", ".join(f"{name} {result[f'rmse_{name}_m'] * 1e3:.3f}"
                         for name in ("image", "encoder", "fused", *BEYOND_PAPER))
     print(f"sweep: RMSE (mm) {summary}; best {result['best_variant']} at "
