@@ -13,8 +13,14 @@ Prints JSON lines:
 - `ekf_step_cost`: `CompressionEKF.step` against plain filterpy `ExtendedKalmanFilter`
   `predict()` + `update()` on the same model (one state, encoder and camera rows of eqs. 5-6,
   the same readings), per step, and their ratio.
-- `rls_update_cost`: `RecursiveLeastSquares.update` (square-root information form, QR per
-  sample) against the textbook covariance-form RLS update in numpy, per sample, and the ratio.
+- `rls_update_cost`: `RecursiveLeastSquares.update` (square-root information form, a QR update
+  per sample by Givens rotations) against the textbook covariance-form RLS update in numpy, per
+  sample, and the ratio.
+- `change_detector_cost`: `StiffnessChangeDetector.update` while monitoring (the normalised
+  residual against the frozen reference, then the CUSUM) against the same residual written
+  directly in numpy (`np.polyval`, `phi @ C @ phi`) plus the CUSUM, per sample, and the ratio.
+
+Every line carries `load_1min`, the machine's 1-minute load average when it was measured.
 
 Each pair is measured side by side in one run, interleaved over `repeats` rounds (best kept), so
 load on a shared machine hits both alike. BLAS is limited to one thread before numpy loads.
@@ -36,7 +42,12 @@ from collections.abc import Callable  # noqa: E402
 import numpy as np  # noqa: E402
 from filterpy.kalman import ExtendedKalmanFilter  # noqa: E402
 
-from stiffgrip.estimation.change import ChangeDetectorConfig  # noqa: E402
+from stiffgrip.estimation.change import (  # noqa: E402
+    ChangeDetectorConfig,
+    StiffnessChangeDetector,
+    TwoSidedCusum,
+    cusum_threshold,
+)
 from stiffgrip.estimation.config import EstimationConfig  # noqa: E402
 from stiffgrip.estimation.ekf import CompressionEKF  # noqa: E402
 from stiffgrip.estimation.models import (  # noqa: E402
@@ -73,9 +84,13 @@ def bench_replay(seconds: float, repeats: int) -> dict:
     # ~127 position updates per second (100 Hz encoder, 30 fps frames between its ticks).
     config = PipelineConfig(estimation=estimation, rls=RlsConfig(forgetting_factor=0.998),
                             detector=ChangeDetectorConfig(sample_rate_hz=127.0))
-    setup_s = best_time(lambda: StiffnessPipeline(config), repeats)
+    # The CUSUM threshold is cached per detector config; clear it so that every run pays the
+    # one-off cost a fresh session (process) pays.
+    setup_s = best_time(lambda: (cusum_threshold.cache_clear(), StiffnessPipeline(config)),
+                        repeats)
     results = []
-    replay_s = best_time(lambda: results.append(replay(recording, config)), repeats)
+    replay_s = best_time(lambda: (cusum_threshold.cache_clear(),
+                                  results.append(replay(recording, config))), repeats)
     counts = results[-1].counts
     duration_s = recording.duration_s
     return {
@@ -184,6 +199,56 @@ def bench_rls(steps: int, repeats: int) -> dict:
     }
 
 
+def bench_detector(steps: int, repeats: int) -> dict:
+    config = ChangeDetectorConfig(sample_rate_hz=127.0)
+    rng = np.random.default_rng(3)
+    law = (2.17263e7, 1.92486e5, 576.81, 0.1519)
+    learn_x = rng.uniform(0.0, 5e-3, 1000)
+    learn_f = np.polyval(law, learn_x) + rng.normal(0, .05, learn_x.size)
+    x_m = rng.uniform(0.0, 5e-3, steps)
+    force_n = np.polyval(law, x_m) + rng.normal(0, .05, steps)
+    detector = StiffnessChangeDetector(config)
+    for k, (x, f) in enumerate(zip(learn_x.tolist(), learn_f.tolist(), strict=True)):
+        detector.update(k / config.sample_rate_hz, x, f)
+    assert detector.monitoring
+    reference = detector.reference
+    coefficients = np.asarray(reference.curve.coefficients_si)
+    derivative = np.polyder(coefficients)
+    powers = np.arange(len(coefficients) - 1, -1, -1)
+    samples = list(zip(x_m.tolist(), force_n.tolist(), strict=True))
+
+    def ours() -> None:
+        detector.cusum.reset()
+        for x, f in samples:
+            detector.update(10.0, x, f)
+
+    def numpy_direct() -> None:
+        cusum = TwoSidedCusum(detector.cusum.allowance, detector.cusum.threshold)
+        for x, f in samples:
+            phi = (x / reference.x_scale_m) ** powers
+            variance = (reference.force_variance_n2
+                        + reference.compression_variance_m2 * np.polyval(derivative, x) ** 2
+                        + phi @ reference.theta_covariance @ phi)
+            cusum.update(float((f - np.polyval(coefficients, x)) / np.sqrt(variance)))
+
+    ours_s, numpy_s = math.inf, math.inf
+    for _ in range(repeats):
+        ours_s = min(ours_s, best_time(ours, 1))
+        numpy_s = min(numpy_s, best_time(numpy_direct, 1))
+    return {
+        "bench": "change_detector_cost",
+        "samples": steps,
+        "detector_us": round(1e6 * ours_s / steps, 2),
+        "numpy_residual_cusum_us": round(1e6 * numpy_s / steps, 2),
+        "ratio": round(ours_s / numpy_s, 3),
+    }
+
+
+def _emit(line: dict) -> None:
+    line["load_1min"] = round(os.getloadavg()[0], 2)
+    print(json.dumps(line), flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -193,9 +258,10 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=3000,
                         help="steps of each per-step cost measurement (default 3000)")
     args = parser.parse_args()
-    print(json.dumps(bench_replay(args.seconds, args.repeats)), flush=True)
-    print(json.dumps(bench_ekf(args.steps, args.repeats)), flush=True)
-    print(json.dumps(bench_rls(args.steps, args.repeats)), flush=True)
+    _emit(bench_replay(args.seconds, args.repeats))
+    _emit(bench_ekf(args.steps, args.repeats))
+    _emit(bench_rls(args.steps, args.repeats))
+    _emit(bench_detector(args.steps, args.repeats))
     return 0
 
 

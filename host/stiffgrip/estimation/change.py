@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -78,8 +79,12 @@ def cusum_average_run_length(
     return float(run_lengths[0])
 
 
+@lru_cache(maxsize=128)
 def cusum_threshold(average_run_length: float, allowance: float, states: int = 100) -> float:
-    """The threshold h giving a one-sided in-control (shift 0) ARL, by bisection."""
+    """The threshold h giving a one-sided in-control (shift 0) ARL, by bisection.
+
+    A pure function of its arguments, cached: every pipeline built with the same detector
+    settings reuses the ~60 Markov-chain solves instead of repeating them."""
     if not (math.isfinite(average_run_length) and average_run_length > 1):
         raise ValueError(f"average run length must exceed 1 sample, got {average_run_length}")
     if not (math.isfinite(allowance) and allowance > 0):
@@ -229,19 +234,40 @@ class ReferenceFit:
             t_end_s=t_end_s,
         )
 
+    def __post_init__(self) -> None:
+        # The per-sample evaluation runs on plain floats (Horner's rule, as numpy.polyval),
+        # read once from the frozen fit: numpy's per-call overhead dominates at this size.
+        coefficients = [float(c) for c in self.curve.coefficients_si]
+        degree = len(coefficients) - 1
+        derivative = [c * (degree - i) for i, c in enumerate(coefficients[:-1])] or [0.0]
+        object.__setattr__(self, "_coefficients", coefficients)
+        object.__setattr__(self, "_derivative", derivative)
+        # phi^T C phi over the upper triangle: (i, j, C_ij, or 2 C_ij off the diagonal).
+        covariance = np.asarray(self.theta_covariance, dtype=float).tolist()
+        terms = [(i, j, covariance[i][j] * (1.0 if i == j else 2.0))
+                 for i in range(len(covariance)) for j in range(i, len(covariance))]
+        object.__setattr__(self, "_covariance_terms", terms)
+        object.__setattr__(self, "_powers", [float(p) for p in range(len(self.theta) - 1,
+                                                                     -1, -1)])
+
     def residual_variance_n2(self, x_m: float) -> float:
         """Variance of a new reading's residual at compression x_m (m), N^2."""
-        powers = np.arange(len(self.theta) - 1, -1, -1)
-        phi = (x_m / self.x_scale_m) ** powers
-        mean_variance = float(phi @ self.theta_covariance @ phi)
-        slope = float(self.curve.stiffness_n_per_m(x_m))
+        z = x_m / self.x_scale_m
+        phi = [z**power for power in self._powers]
+        mean_variance = 0.0
+        for i, j, weight in self._covariance_terms:
+            mean_variance += weight * phi[i] * phi[j]
+        slope = 0.0
+        for c in self._derivative:
+            slope = slope * x_m + c
         return self.force_variance_n2 + self.compression_variance_m2 * slope**2 + mean_variance
 
     def normalised_residual(self, x_m: float, force_n: float) -> float:
         """(F - F_ref(x)) / sqrt(residual variance at x), dimensionless."""
-        return (force_n - float(self.curve.force_n(x_m))) / math.sqrt(
-            self.residual_variance_n2(x_m)
-        )
+        fitted = 0.0
+        for c in self._coefficients:
+            fitted = fitted * x_m + c
+        return (force_n - fitted) / math.sqrt(self.residual_variance_n2(x_m))
 
 
 def _non_negative_variances(squared_residuals: np.ndarray,

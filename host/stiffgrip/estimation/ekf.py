@@ -41,7 +41,6 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from .config import EstimationConfig
 from .consistency import gate_threshold
-from .models import encoder_curvature, encoder_slope, jaw_to_angle, jaw_to_pixel
 
 ENCODER, CAMERA = "encoder", "camera"
 
@@ -109,41 +108,58 @@ class CompressionEKF:
         self.rejected_in_a_row = {ENCODER: 0, CAMERA: 0}
         self.singular_skips = 0
         self.missing = {ENCODER: 0, CAMERA: 0}
+        # The config is frozen: its scalars are read once, here, not per step.
+        gripper, camera = config.gripper, config.camera
+        self._L_m, self._a_m, self._alpha_rad = gripper.L_m, gripper.a_m, gripper.alpha_rad
+        self._a2_m2 = gripper.a_m**2
+        self._ratio_max = 1.0 - options.singularity_epsilon
+        self._travel_m = (gripper.travel_min_m, gripper.travel_max_m)
+        self._compensate = options.compensate_compliance
+        self._k_g = gripper.k_g_n_per_m
+        self._f_over_d, self._p0_px = camera.f_over_d_px_per_m, camera.p0_px
+        self._encoder_variance = config.encoder.sigma_rad**2
+        self._camera_variance = camera.sigma_px**2
+        self._max_slope = options.max_encoder_slope_rad_per_m
+        self._gate_limit = options.gate_max_consecutive
+        # Arrays handed to filterpy, allocated once and refilled each step: the control, and
+        # per sensor set (encoder, camera, both) z, h(x), H and R. filterpy keeps none of them
+        # (it stores a deep copy of z), so reusing them is safe.
+        self._u = np.zeros((1, 1))
+        self._rows = {}
+        for used in ((ENCODER,), (CAMERA,), (ENCODER, CAMERA)):
+            m = len(used)
+            H = np.zeros((m, dim_x))
+            if CAMERA in used:
+                H[m - 1, 0] = self._f_over_d
+                if self.estimates_offset:
+                    H[m - 1, 1] = 1.0
+            self._rows[used] = (np.zeros((m, 1)), np.zeros((m, 1)), H, np.zeros((m, m)))
+        self._H_now = self._hx_now = self._rows[(ENCODER,)][2]
 
-    # ------------------------------------------------------------------ measurement rows
-    def _motor_m(self, x: np.ndarray) -> float:
-        """Where the encoder sees the jaw: x plus the deflection F/k_g (0 without compensation)."""
-        return float(x[0, 0]) + self.deflection_m
+    def _jacobian_now(self, x: np.ndarray) -> np.ndarray:
+        """HJacobian for filterpy: the rows at the prior, already evaluated by `step`."""
+        return self._H_now
 
-    def _h(self, x: np.ndarray, sensor: str) -> float:
-        if sensor == ENCODER:
-            epsilon = self.config.filter.singularity_epsilon
-            return float(jaw_to_angle(self._motor_m(x), self.config.gripper, epsilon))
-        offset = float(x[1, 0]) if self.estimates_offset else 0.0
-        return float(jaw_to_pixel(float(x[0, 0]), self.config.camera)) + offset
+    def _expected_now(self, x: np.ndarray) -> np.ndarray:
+        """Hx for filterpy: h at the prior, already evaluated by `step`."""
+        return self._hx_now
 
-    def _H_row(self, x: np.ndarray, sensor: str) -> np.ndarray:
-        row = np.zeros(self.kf.dim_x)
-        if sensor == ENCODER:
-            epsilon = self.config.filter.singularity_epsilon
-            row[0] = float(encoder_slope(self._motor_m(x), self.config.gripper, epsilon))
-        else:
-            row[0] = self.config.camera.f_over_d_px_per_m
-            if self.estimates_offset:
-                row[1] = 1.0
-        return row
+    def _encoder_row(self, x_m: float) -> tuple[float, float, float]:
+        """At jaw travel x (the prior), the encoder's h, dh/dx and (second-order) R.
 
-    def _R(self, sensor: str) -> float:
-        if sensor == CAMERA:
-            return self.config.camera.sigma_px**2
-        epsilon = self.config.filter.singularity_epsilon
-        curvature = float(encoder_curvature(self._motor_m(self.kf.x), self.config.gripper, epsilon))
-        # Second-order EKF term: the spread of 0.5 h'' (x - x_hat)^2 over the prior.
-        return self.config.encoder.sigma_rad**2 + 0.5 * (curvature * self.kf.P[0, 0]) ** 2
+        Eqs. 3 and 6 on Python floats (as in `models`, with (x - L)/a clamped), at the motor:
+        x plus the deflection F/k_g (0 without compensation).
+        """
+        ratio = (x_m + self.deflection_m - self._L_m) / self._a_m
+        ratio = min(max(ratio, -self._ratio_max), self._ratio_max)
+        room = 1.0 - ratio**2
+        slope = -1.0 / (self._a_m * math.sqrt(room))
+        curvature = -ratio / (self._a2_m2 * room**1.5)
+        return math.acos(ratio) - self._alpha_rad, slope, curvature
 
     def _reject(self, sensor: str, nis: float) -> bool:
         """The NIS gate, counting rejections; a long run of them lets the next reading through."""
-        limit = self.config.filter.gate_max_consecutive
+        limit = self._gate_limit
         if nis <= self.gate or (limit and self.rejected_in_a_row[sensor] >= limit):
             self.rejected_in_a_row[sensor] = 0
             return False
@@ -163,50 +179,87 @@ class CompressionEKF:
         if not math.isfinite(u_m):
             raise ValueError(f"u_m = {u_m}: the commanded displacement must be finite")
         u = float(u_m)
-        force = finite_or_none(force_n)
-        if self.config.filter.compensate_compliance and force is not None:
-            deflection = force / self.config.gripper.k_g_n_per_m
-            u -= deflection - self.deflection_m  # the jaw lags the motor by the change in bend
-            self.deflection_m = deflection
-        self.kf.predict(u=np.array([[u]]))
+        if self._compensate:
+            force = finite_or_none(force_n)
+            if force is not None:
+                deflection = force / self._k_g
+                u -= deflection - self.deflection_m  # the jaw lags the motor by the bend's change
+                self.deflection_m = deflection
+        kf = self.kf
+        self._u[0, 0] = u
+        kf.predict(u=self._u)
 
-        offered = {ENCODER: finite_or_none(theta_rad), CAMERA: finite_or_none(p_px)}
-        sensors, z, R = [], [], []
+        theta, p = finite_or_none(theta_rad), finite_or_none(p_px)
+        x_prior = kf.x.item(0)
+        P = kf.P
         gated = False
-        for sensor, value in offered.items():
-            if value is None:
-                self.missing[sensor] += 1
-                continue
-            H = self._H_row(self.kf.x, sensor)
-            if sensor == ENCODER and abs(H[0]) > self.config.filter.max_encoder_slope_rad_per_m:
+        encoder_used = camera_used = False
+        if theta is None:
+            self.missing[ENCODER] += 1
+        else:
+            h_enc, slope, curvature = self._encoder_row(x_prior)
+            if abs(slope) > self._max_slope:
                 self.singular_skips += 1
-                continue
-            variance = self._R(sensor)
-            S = float(H @ self.kf.P @ H) + variance
-            if self._reject(sensor, (value - self._h(self.kf.x, sensor)) ** 2 / S):
+            else:
+                variance00 = P.item(0)
+                # Second-order EKF term: the spread of 0.5 h'' (x - x_hat)^2 over the prior.
+                R_enc = self._encoder_variance + 0.5 * (curvature * variance00) ** 2
+                S = slope * variance00 * slope + R_enc
+                if self._reject(ENCODER, (theta - h_enc) ** 2 / S):
+                    gated = True
+                else:
+                    encoder_used = True
+        if p is None:
+            self.missing[CAMERA] += 1
+        else:
+            f = self._f_over_d
+            h_cam = f * x_prior + self._p0_px
+            if self.estimates_offset:
+                h_cam += kf.x.item(1)
+                S = f * P.item(0) * f + f * P.item(1) + P.item(2) * f + P.item(3)
+            else:
+                S = f * P.item(0) * f
+            S += self._camera_variance
+            if self._reject(CAMERA, (p - h_cam) ** 2 / S):
                 gated = True
-                continue
-            sensors.append(sensor)
-            z.append(value)
-            R.append(variance)
+            else:
+                camera_used = True
 
         nis = None
-        if sensors:
-            self.kf.update(
-                np.array(z).reshape(-1, 1),
-                HJacobian=lambda x: np.array([self._H_row(x, s) for s in sensors]),
-                Hx=lambda x: np.array([[self._h(x, s)] for s in sensors]),
-                R=np.diag(R),
-            )
-            nis = float((self.kf.y.T @ self.kf.SI @ self.kf.y)[0, 0])
-        gripper = self.config.gripper
+        dof = encoder_used + camera_used
+        if dof:
+            if encoder_used and camera_used:
+                used = (ENCODER, CAMERA)
+            else:
+                used = (ENCODER,) if encoder_used else (CAMERA,)
+            z, hx, H, R = self._rows[used]
+            row = 0
+            if encoder_used:
+                z[0, 0], hx[0, 0], H[0, 0], R[0, 0] = theta, h_enc, slope, R_enc
+                row = 1
+            if camera_used:
+                z[row, 0], hx[row, 0], R[row, row] = p, h_cam, self._camera_variance
+            self._H_now, self._hx_now = H, hx
+            kf.update(z, HJacobian=self._jacobian_now, Hx=self._expected_now, R=R)
+            # NIS y^T S^-1 y from filterpy's y and S^-1, on floats.
+            if dof == 1:
+                y0 = kf.y.item(0)
+                nis = y0 * kf.SI.item(0) * y0
+            else:
+                (y0, y1), ((s00, s01), (s10, s11)) = kf.y.ravel().tolist(), kf.SI.tolist()
+                nis = y0 * (s00 * y0 + s01 * y1) + y1 * (s10 * y0 + s11 * y1)
         # The jaw cannot pass its stops; keeping x there also keeps it off eq. 3's singularity.
-        self.kf.x[0, 0] = min(max(self.kf.x[0, 0], gripper.travel_min_m), gripper.travel_max_m)
-        return JawEstimate(
-            x_m=float(self.kf.x[0, 0]),
-            variance_m2=float(self.kf.P[0, 0]),
-            nis=nis,
-            gated=gated,
-            nis_dof=len(sensors),
-            camera_offset_px=float(self.kf.x[1, 0]) if self.estimates_offset else None,
+        x = kf.x
+        x_m = x.item(0)
+        low, high = self._travel_m
+        if not low <= x_m <= high:
+            x_m = min(max(x_m, low), high)
+            x[0, 0] = x_m
+        return JawEstimate(  # positional: measurably cheaper for a frozen dataclass
+            x_m,  # x_m
+            kf.P.item(0),  # variance_m2
+            nis,
+            gated,
+            dof,  # nis_dof
+            x.item(1) if self.estimates_offset else None,  # camera_offset_px
         )

@@ -225,18 +225,27 @@ class StiffnessPipeline:
 
     def on_force(self, t_s: float, force_n: float) -> PipelineUpdate | None:
         """The grasp force force_n (N) read at t_s (s); a non-finite one is counted and ignored."""
-        completed = self._advance(t_s)
-        self._counts.force_readings += 1
-        force = _finite(force_n)
-        if force is None:
-            self._counts.force_invalid += 1
+        # The 1 kHz stream: `_advance` and `_finite` are inlined here (the same checks).
+        if not math.isfinite(t_s) or t_s < self._last_event_t_s:
+            self._advance(t_s)  # raises EventOrderError
+        self._last_event_t_s = t_s
+        pending = self._pending_t_s
+        completed = self._complete() if pending is not None and t_s > pending else None
+        counts = self._counts
+        counts.force_readings += 1
+        force = None if force_n is None else float(force_n)
+        if force is None or not math.isfinite(force):
+            counts.force_invalid += 1
             return completed
         self._force_sum_n += force
         self._force_samples += 1
-        run_before = self.contact.run_start_t_s
-        if self.contact.update(float(t_s), force):
+        contact = self.contact
+        if contact.contact_t_s is not None:
+            return completed  # contact is latched: the detector has nothing more to say
+        run_before = contact.run_start_t_s
+        if contact.update(float(t_s), force):
             self.contact_x_m = self._candidate_contact_x_m
-        elif self.contact.run_start_t_s != run_before:
+        elif contact.run_start_t_s != run_before:
             self._candidate_contact_x_m = None  # a run broke or a new one began
         return completed
 
@@ -317,9 +326,9 @@ class StiffnessPipeline:
                 alarm = self.detector.update(t_s, self.compression_m, force_n)
                 counts.fit_samples += 1
                 fitted = True
-        return PipelineUpdate(t_s=t_s, estimate=estimate, force_n=force_n,
-                              force_samples=samples, compression_m=self.compression_m,
-                              fitted=fitted, alarm=alarm)
+        # Positional (t_s, estimate, force_n, force_samples, compression_m, fitted, alarm):
+        # measurably cheaper for a frozen dataclass.
+        return PipelineUpdate(t_s, estimate, force_n, samples, self.compression_m, fitted, alarm)
 
     # ------------------------------------------------------------------------ results
     @property

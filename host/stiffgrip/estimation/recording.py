@@ -193,8 +193,10 @@ class Event(NamedTuple):
     value: float | None
 
 
-def merged_events(recording: Recording) -> Iterator[Event]:
-    """All events in time order; ties by STREAM_TIE_ORDER, then recording order (stable)."""
+def _merged_columns(recording: Recording) -> tuple[list[float], list[int], list[float]]:
+    """All events' times, stream ranks (index in STREAM_TIE_ORDER) and values, in time order
+    (ties by rank, then recording order: the sort is stable); a camera frame without the marker
+    has the value NaN."""
     times = [recording.command_t_s, recording.encoder_t_s, recording.camera_t_s,
              recording.force_t_s]
     p_px = np.where(recording.camera_found, recording.camera_p_px, np.nan)
@@ -204,16 +206,21 @@ def merged_events(recording: Recording) -> Iterator[Event]:
     all_values = np.concatenate(values)
     # lexsort is stable: the primary key is the last one (time), then the stream's rank.
     order = np.lexsort((rank, all_t))
+    return all_t[order].tolist(), rank[order].tolist(), all_values[order].tolist()
+
+
+def merged_events(recording: Recording) -> Iterator[Event]:
+    """All events in time order; ties by STREAM_TIE_ORDER, then recording order (stable)."""
     found = recording.camera_found
-    camera_start = len(times[0]) + len(times[1])
-    for index, t_s, stream_rank, value in zip(order.tolist(), all_t[order].tolist(),
-                                              rank[order].tolist(), all_values[order].tolist(),
-                                              strict=True):
+    camera_index = 0
+    for t_s, stream_rank, value in zip(*_merged_columns(recording), strict=True):
         stream = STREAM_TIE_ORDER[stream_rank]
-        if stream == CAMERA and not found[index - camera_start]:
-            yield Event(t_s, stream, None)
-        else:
-            yield Event(t_s, stream, value)
+        if stream == CAMERA:
+            camera_index += 1  # frames keep their recording order within the stream
+            if not found[camera_index - 1]:
+                yield Event(t_s, stream, None)
+                continue
+        yield Event(t_s, stream, value)
 
 
 def feed(pipeline: StiffnessPipeline, event: Event) -> PipelineUpdate | None:
@@ -268,10 +275,10 @@ class _StreamCollector:
     def __init__(self, pipeline: StiffnessPipeline) -> None:
         self.pipeline = pipeline
         self.rows: list[tuple[float, ...]] = []
-        self.coefficients: list[np.ndarray] = []
+        self.coefficients: list[list[float]] = []
         rls = pipeline.rls.config
-        self._to_si = rls.x_scale_m ** -np.arange(rls.degree, -1, -1, dtype=np.float64)
-        self._no_fit = np.full(rls.parameters, math.nan)
+        self._to_si = [rls.x_scale_m ** -float(k) for k in range(rls.degree, -1, -1)]
+        self._no_fit = [math.nan] * rls.parameters
         self._last_fit = self._no_fit
         self._last_r_squared = math.nan
 
@@ -279,18 +286,20 @@ class _StreamCollector:
         if update is None:
             return
         pipeline = self.pipeline
-        if update.fitted and pipeline.rls.ready:
+        rls = pipeline.rls
+        if update.fitted and rls.ready:
             # Only a fitted row changes the fit: read it then, and carry it forward otherwise.
-            self._last_fit = pipeline.rls.theta * self._to_si
+            self._last_fit = [c * s for c, s in zip(rls.theta_list(), self._to_si, strict=True)]
             try:
-                self._last_r_squared = pipeline.rls.r_squared
+                self._last_r_squared = rls.r_squared
             except EstimateNotReadyError:
                 self._last_r_squared = math.nan
         detector = pipeline.detector
         monitoring = detector.monitoring
         compression = update.compression_m
+        estimate = update.estimate
         self.rows.append((
-            update.t_s, update.estimate.x_m, update.estimate.variance_m2,
+            update.t_s, estimate.x_m, estimate.variance_m2,
             math.nan if compression is None else compression,
             math.nan if update.force_n is None else update.force_n,
             float(update.fitted), self._last_r_squared,
@@ -318,7 +327,13 @@ def replay(recording: Recording, pipeline_config: PipelineConfig | None = None) 
     """Run a fresh `StiffnessPipeline` over the recording's events in time order."""
     pipeline = StiffnessPipeline(pipeline_config)
     collector = _StreamCollector(pipeline)
-    for event in merged_events(recording):
-        collector.add(feed(pipeline, event))
-    collector.add(pipeline.flush())
+    # `feed` without the Event tuples: the handler by stream rank (STREAM_TIE_ORDER); a frame
+    # without the marker comes as NaN, which `on_camera` counts as missing, as it does None.
+    handlers = (pipeline.on_command, pipeline.on_encoder, pipeline.on_camera, pipeline.on_force)
+    add = collector.add
+    for t_s, stream_rank, value in zip(*_merged_columns(recording), strict=True):
+        update = handlers[stream_rank](t_s, value)
+        if update is not None:
+            add(update)
+    add(pipeline.flush())
     return collector.result()

@@ -17,7 +17,9 @@ Numerical choices (why it is not the textbook covariance-form update):
 * Square-root information form. Instead of updating P = (Phi^T W Phi)^-1 (which loses symmetry
   and positive definiteness through cancellation), the filter keeps the upper-triangular factor
   of the augmented data matrix [[R, q], [0, e]] with R^T R = Phi^T W Phi, and folds each sample
-  in with a QR factorisation of [sqrt(lambda) [[R, q], [0, e]]; [phi^T, y]]. This is the
+  in with a QR factorisation of [sqrt(lambda) [[R, q], [0, e]]; [phi^T, y]] (Givens rotations,
+  unrolled into straight-line code on Python floats for the configured degree, see
+  `_compile_update`: the 5 x 5 factor is too small for numpy's per-call cost). This is the
   square-root information filter (QR-RLS): it works with the condition number of the
   regressors, not its square, so with lambda = 1 it agrees with `numpy.polyfit` (itself a QR/SVD
   solver) to ~1e-12. theta solves R theta = q, P = R^-1 R^-T is symmetric positive definite by
@@ -43,7 +45,9 @@ Statistics (kept from forgetting-weighted running sums):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 from statistics import NormalDist
 
 import numpy as np
@@ -124,6 +128,92 @@ class CurveBand:
         return self.mean_n + self.half_width_n
 
 
+def _unflatten(flat: list[float], size: int) -> np.ndarray:
+    """A size x size upper-triangular array from its rows stored flat from the diagonal."""
+    array = np.zeros((size, size))
+    array[np.triu_indices(size)] = flat
+    return array
+
+
+@lru_cache(maxsize=64)
+def _compile_update(degree: int, forgetting_factor: float, pseudo_weight: float) -> Callable:
+    """The update step for one configuration, as straight-line code on Python floats.
+
+    update(factor, m2, z, y, theta_prev, solve) -> (factor', m2', theta'): factor is
+    [[R, q], [0, e]] flat (see `RecursiveLeastSquares.reset`), z the normalised compression, y
+    the force, theta_prev the previous estimate (None before one exists). factor' is the
+    triangular factor of the stacked rows sqrt(lambda) [[R, q], [0, e]]; (lambda < 1)
+    sqrt(rho) [I | theta_prev]; [phi^T, y], obtained by folding each extra row in with Givens
+    rotations (one per column, zeroing the row against the factor's row there). That is a QR
+    factorisation of the same stacked matrix the square-root information filter asks for (R
+    unique up to its rows' signs; here the diagonal stays non-negative), unrolled for this n:
+    the factor is 5 x 5 for the cubic, where numpy's per-call overhead would cost several times
+    the arithmetic.
+    m2' = lambda^2 m2 + phi phi^T (upper triangle). theta' solves R' theta' = q' (None unless
+    `solve` and R' is numerically full rank).
+    """
+    n = degree + 1
+    powers = [float(p) for p in range(degree, -1, -1)]
+    regularised = forgetting_factor < 1.0 and pseudo_weight > 0.0
+    factor = [f"r{k}_{j}" for k in range(n + 1) for j in range(k, n + 1)]
+    m2 = [f"m{k}_{j}" for k in range(n) for j in range(k, n)]
+    lines = ["def update(factor, m2, z, y, theta_prev, solve):"]
+    body = lines.append
+    if regularised:
+        body(f"    {', '.join(factor)}, = [v * {math.sqrt(forgetting_factor)!r} for v in factor]")
+    else:
+        body(f"    {', '.join(factor)}, = factor")
+    body(f"    {', '.join(m2)}, = m2")
+
+    def fold(start: int, zeros: set[int], indent: str) -> None:
+        """Rotate the row held in w{start}..w{n} into the factor; `zeros`: its entries known
+        to be 0 (skipped in the first rotation's arithmetic)."""
+        for k in range(start, n + 1):
+            body(f"{indent}h = hypot(r{k}_{k}, w{k})")
+            body(f"{indent}if h:")
+            body(f"{indent}    c = r{k}_{k} / h")
+            body(f"{indent}    s = w{k} / h")
+            body(f"{indent}    r{k}_{k} = h")
+            for j in range(k + 1, n + 1):
+                if k == start and j in zeros:
+                    body(f"{indent}    w{j} = -s * r{k}_{j}")
+                    body(f"{indent}    r{k}_{j} = c * r{k}_{j}")
+                else:
+                    body(f"{indent}    r{k}_{j}, w{j} = c * r{k}_{j} + s * w{j}, "
+                         f"c * w{j} - s * r{k}_{j}")
+
+    if regularised:
+        # sqrt(rho) [e_i | theta_prev_i]: the information never falls below I / max_covariance.
+        body("    if theta_prev is None:")
+        body(f"        theta_prev = {[0.0] * n!r}")
+        for i in range(n):
+            body(f"    w{i} = {pseudo_weight!r}")
+            body(f"    w{n} = {pseudo_weight!r} * theta_prev[{i}]")
+            fold(i, set(range(i + 1, n)), "    ")
+    for j, power in enumerate(powers):
+        body(f"    w{j} = z ** {power!r}")
+    body(f"    p{', p'.join(str(j) for j in range(n))}, = w{', w'.join(str(j) for j in range(n))},")
+    body(f"    w{n} = y")
+    fold(0, set(), "    ")
+    lam2 = forgetting_factor * forgetting_factor
+    for k in range(n):
+        for j in range(k, n):
+            body(f"    m{k}_{j} = {lam2!r} * m{k}_{j} + p{k} * p{j}")
+    # theta solves R theta = q by back-substitution, when R is numerically full rank (its
+    # diagonal is non-negative: every diagonal entry is a hypot or a positive multiple of one).
+    diagonal = ", ".join(f"r{k}_{k}" for k in range(n))
+    body("    theta = None")
+    body(f"    if solve and min(({diagonal},)) > 1e-13 * max({diagonal}, 1e-300):")
+    for k in range(n - 1, -1, -1):
+        terms = "".join(f" - r{k}_{j} * t{j}" for j in range(k + 1, n))
+        body(f"        t{k} = (r{k}_{n}{terms}) / r{k}_{k}")
+    body(f"        theta = [{', '.join(f't{k}' for k in range(n))}]")
+    body(f"    return [{', '.join(factor)}], [{', '.join(m2)}], theta")
+    namespace: dict = {"hypot": math.hypot}
+    exec("\n".join(lines), namespace)  # the code above is generated from integers and floats
+    return namespace["update"]
+
+
 class RecursiveLeastSquares:
     """On-line polynomial fit of force [N] against compression [m] (see the module docstring).
 
@@ -138,21 +228,33 @@ class RecursiveLeastSquares:
     def reset(self) -> None:
         """Forget everything: no samples, no estimate."""
         n = self.config.parameters
-        self._augmented = np.zeros((n + 1, n + 1))  # [[R, q], [0, e]], upper triangular
-        self._weighted_square_regressors = np.zeros((n, n))  # M2 = sum w^2 phi phi^T
+        # [[R, q], [0, e]] (upper triangular, row by row from the diagonal: the entries
+        # (0, 0..n), (1, 1..n), ..., (n, n)) and the upper triangle of M2 = sum w^2 phi phi^T
+        # (n x n, likewise), as flat lists of Python floats: for a 5 x 5 factor numpy's per-call
+        # overhead costs far more than the arithmetic (see `_compile_update`).
+        self._factor_flat = [0.0] * ((n + 1) * (n + 2) // 2)
+        self._m2_flat = [0.0] * (n * (n + 1) // 2)
         self._weight_sum = 0.0
         self._weighted_mean_n = 0.0
         self._total_sum_of_squares = 0.0
-        self._theta_cache: np.ndarray | None = None
+        self._theta_cache: list[float] | None = None
         self.samples = 0
-        self._powers = np.arange(self.config.degree, -1, -1).astype(np.float64)
+        self._compile()
+
+    def _compile(self) -> None:
         lam = self.config.forgetting_factor
-        regularised_rows = n if lam < 1.0 else 0
-        self._work = np.zeros((n + 2 + regularised_rows, n + 1))
-        if regularised_rows:
-            rho = (1.0 - lam) / self.config.max_covariance
-            self._pseudo_weight = math.sqrt(rho)
-            self._work[n + 1 : 2 * n + 1, :n] = self._pseudo_weight * np.eye(n)
+        rho = (1.0 - lam) / self.config.max_covariance
+        self._update_kernel = _compile_update(self.config.degree, lam, math.sqrt(rho))
+
+    def __getstate__(self) -> dict:
+        """Pickle / deepcopy without the generated kernel (a function made by exec)."""
+        state = self.__dict__.copy()
+        del state["_update_kernel"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._compile()
 
     # ------------------------------------------------------------------------ update
     def regressor(self, x_m: ArrayLike) -> np.ndarray:
@@ -166,20 +268,9 @@ class RecursiveLeastSquares:
         if not (math.isfinite(x_m) and math.isfinite(force_n)):
             raise ValueError(f"RLS sample must be finite, got x={x_m} m, F={force_n} N")
         lam = self.config.forgetting_factor
-        n = self.config.parameters
-        phi = (x_m / self.config.x_scale_m) ** self._powers
-        # Rows of the stacked matrix: sqrt(lambda) [[R, q], [0, e]]; with lambda < 1 the
-        # regularised-forgetting pseudo-measurements sqrt(rho) [I | theta_prev]; the new sample.
-        work = self._work
-        work[: n + 1] = math.sqrt(lam) * self._augmented
-        if lam < 1.0:
-            theta_prev = self._theta_cache if self._theta_cache is not None else 0.0
-            work[n + 1 : 2 * n + 1, n] = self._pseudo_weight * theta_prev
-        work[-1, :n] = phi
-        work[-1, n] = force_n
-        self._augmented = np.linalg.qr(work, mode="r")[: n + 1]
-        self._weighted_square_regressors = (
-            lam * lam * self._weighted_square_regressors + np.outer(phi, phi)
+        self._factor_flat, self._m2_flat, theta = self._update_kernel(
+            self._factor_flat, self._m2_flat, x_m / self.config.x_scale_m, float(force_n),
+            self._theta_cache, self.samples + 1 >= self.config.parameters,
         )
         # West's weighted mean and sum of squares, with the old weights scaled by lambda.
         self._weight_sum = lam * self._weight_sum + 1.0
@@ -188,22 +279,23 @@ class RecursiveLeastSquares:
         self._weighted_mean_n += delta / self._weight_sum
         self._total_sum_of_squares += delta * (force_n - self._weighted_mean_n)
         self.samples += 1
-        self._theta_cache = self._solve_theta() if self._full_rank() else None
+        self._theta_cache = theta
 
     # ------------------------------------------------------------------------ estimate
+    @property
+    def _augmented(self) -> np.ndarray:
+        """[[R, q], [0, e]] as an (n + 1) x (n + 1) upper-triangular array."""
+        return _unflatten(self._factor_flat, self.config.parameters + 1)
+
+    @property
+    def _weighted_square_regressors(self) -> np.ndarray:
+        """M2 = sum w^2 phi phi^T, n x n symmetric."""
+        upper = _unflatten(self._m2_flat, self.config.parameters)
+        return upper + np.triu(upper, 1).T
+
     def _factor(self) -> np.ndarray:
         n = self.config.parameters
         return self._augmented[:n, :n]
-
-    def _full_rank(self) -> bool:
-        diagonal = np.abs(np.diag(self._factor()))
-        return self.samples >= self.config.parameters and bool(
-            diagonal.min() > 1e-13 * max(diagonal.max(), 1e-300)
-        )
-
-    def _solve_theta(self) -> np.ndarray:
-        n = self.config.parameters
-        return np.linalg.solve(self._factor(), self._augmented[:n, n])
 
     @property
     def ready(self) -> bool:
@@ -222,7 +314,13 @@ class RecursiveLeastSquares:
         """Coefficients in normalised units (N per z^k, z = x / x_scale_m), highest power first."""
         self._require_ready()
         assert self._theta_cache is not None
-        return self._theta_cache.copy()
+        return np.array(self._theta_cache)
+
+    def theta_list(self) -> list[float]:
+        """`theta` as a new list of floats (cheaper than the array, for per-sample readers)."""
+        self._require_ready()
+        assert self._theta_cache is not None
+        return list(self._theta_cache)
 
     @property
     def P(self) -> np.ndarray:
@@ -244,8 +342,7 @@ class RecursiveLeastSquares:
     @property
     def residual_sum_of_squares(self) -> float:
         """Forgetting-weighted sum of squared residuals of the current fit, N^2."""
-        n = self.config.parameters
-        return float(self._augmented[n, n] ** 2)
+        return self._factor_flat[-1] ** 2
 
     @property
     def total_sum_of_squares(self) -> float:
