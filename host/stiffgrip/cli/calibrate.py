@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 # Each module under stiffgrip.cli adds one `calibrate` sub-command with register(subparsers).
-CALIBRATIONS = ("calibrate_camera", "calibrate_gripper")
+CALIBRATIONS = ("calibrate_camera", "calibrate_force", "calibrate_gripper")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
