@@ -180,13 +180,4 @@ def _calibration(fields: dict) -> object:
     from stiffgrip.link import Calibration
 
     models = {model_id: name for name, model_id in SPEC.calibration_models.items()}
-    return Calibration(
-        model=models[fields["model"]],
-        tare_counts=fields["tare_counts"],
-        c0=fields["c0"],
-        c1=fields["c1"],
-        c2=fields["c2"],
-        c3=fields["c3"],
-        sensor_id=fields["sensor_id"],
-        created_unix=fields["created_unix"],
-    )
+    return Calibration.from_fields(fields, models)

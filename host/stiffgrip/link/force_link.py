@@ -284,18 +284,7 @@ class ForceLink:
                 strict=True,
             )
         )
-        return Calibration(
-            model=self._models_by_id.get(fields["model"], f"id {fields['model']}"),
-            tare_counts=fields["tare_counts"],
-            c0=fields["c0"],
-            c1=fields["c1"],
-            c2=fields["c2"],
-            c3=fields["c3"],
-            sensor_id=fields["sensor_id"],
-            created_unix=fields["created_unix"],
-            crc=fields["crc"],
-            valid=bool(fields["valid"]),
-        )
+        return Calibration.from_fields(fields, self._models_by_id)
 
     def set_calibration(self, calibration: Calibration) -> int:
         """Write the record to EEPROM (the board verifies it); returns its CRC."""

@@ -68,3 +68,17 @@ class Calibration:
     created_unix: int = 0
     crc: int = 0
     valid: bool = True
+
+    @classmethod
+    def from_fields(cls, fields: dict, model_names: dict[int, str]) -> Calibration:
+        """From CALIBRATION or SET_CALIBRATION fields; an unknown model id reads "id N"."""
+        model_id = fields["model"]
+        return cls(
+            model=model_names.get(model_id, f"id {model_id}"),
+            tare_counts=fields["tare_counts"],
+            c0=fields["c0"], c1=fields["c1"], c2=fields["c2"], c3=fields["c3"],
+            sensor_id=fields["sensor_id"],
+            created_unix=fields["created_unix"],
+            crc=fields.get("crc", 0),
+            valid=bool(fields.get("valid", True)),
+        )
