@@ -10,10 +10,10 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import calibrate, emulate, experiment, flash, monitor, vision
+from . import calibrate, emulate, experiment, flash, monitor, session, vision
 from .errors import CliError
 
-SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment, vision, calibrate)
+SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment, vision, calibrate, session)
 
 
 def build_parser() -> argparse.ArgumentParser:

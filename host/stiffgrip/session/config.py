@@ -1,0 +1,79 @@
+"""The grasp session's settings: SI units (m, N, s, rad), with the paper's sponge in mind."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from ..estimation.config import EstimationConfig
+from ..estimation.pipeline import PipelineConfig
+from ..servoing import PbvsConfig
+
+
+def session_pipeline_config() -> PipelineConfig:
+    """The estimation the session runs: the default, compensating the gripper's compliance
+    (the encoder sees the motor side, F/k_g beyond the jaw, and the grasp force is known)."""
+    base = EstimationConfig.default()
+    estimation = dataclasses.replace(
+        base, filter=dataclasses.replace(base.filter, compensate_compliance=True))
+    return PipelineConfig(estimation=estimation)
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """What the session does and where it stops.
+
+    tick_s: the control period (encoder read, force drain, safety checks), s.
+    home_joint_rad: the arm's home pose (JOINT_NAMES order), rad; home_tolerance_rad and
+        home_timeout_s: when it counts as reached, and how long it may take.
+    open_timeout_s: how long opening (and releasing) may take, s.
+    approach_step_m: the closing step per tick before contact, m.
+    contact_force_n: contact when a force reading reaches this, N.
+    backoff_m: after the fast close finds contact, open by this much (m) and let the squeeze
+        steps meet the object again: at the squeeze's 10x lower speed the pipeline's contact
+        point (and so every compression) lags the true face by 10x less.
+    squeeze_step_m, squeeze_step_period_s: the squeeze steps u_t (m) and their period (s).
+    target_compression_m: stop squeezing at this compression (the pipeline's estimate), m.
+    force_limit_n: the hard force limit, N: the squeeze stops before a step would pass it and
+        backs off if a reading reaches it.
+    torque_limit: the gripper's torque cap, a fraction of stall torque.
+    watchdog_s: no force sample for longer than this while the jaws are closed: safe stop, s.
+    hold_s: how long to hold at the end of the squeeze, s.
+    pbvs: the approach's position-based visual servo (eq. 1).
+    pipeline: the on-line estimation.
+    """
+
+    tick_s: float = 0.01
+    home_joint_rad: tuple[float, float, float, float] = (0.0, 0.2, 1.2, 0.17)
+    home_tolerance_rad: float = 0.02
+    home_timeout_s: float = 3.0
+    open_timeout_s: float = 2.0
+    approach_step_m: float = 0.2e-3
+    contact_force_n: float = 0.3
+    backoff_m: float = 1e-3
+    squeeze_step_m: float = 0.1e-3
+    squeeze_step_period_s: float = 0.05
+    target_compression_m: float = 5e-3
+    force_limit_n: float = 15.0
+    torque_limit: float = 0.5
+    watchdog_s: float = 0.05
+    hold_s: float = 0.5
+    pbvs: PbvsConfig = field(default_factory=PbvsConfig)
+    pipeline: PipelineConfig = field(default_factory=session_pipeline_config)
+
+    def __post_init__(self) -> None:
+        for name in ("tick_s", "home_tolerance_rad", "home_timeout_s", "open_timeout_s",
+                     "approach_step_m", "contact_force_n", "backoff_m", "squeeze_step_m",
+                     "squeeze_step_period_s", "target_compression_m", "force_limit_n",
+                     "torque_limit", "watchdog_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"SessionConfig.{name} must be positive, got {value}")
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
+            raise ValueError(f"SessionConfig.hold_s must be zero or positive, got {self.hold_s}")
+        if self.contact_force_n >= self.force_limit_n:
+            raise ValueError("SessionConfig.contact_force_n must be below force_limit_n")
+        if self.torque_limit > 1:
+            raise ValueError(f"SessionConfig.torque_limit is a fraction of stall torque (0-1], "
+                             f"got {self.torque_limit}")

@@ -1,0 +1,91 @@
+"""What the grasp session talks to: small Protocols that `SimRig` and (later) `HardwareRig` fill.
+
+Units are SI: seconds on the rig's clock, newtons, metres of jaw travel, radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..devices.dynamixel.gripper import GripperState
+from ..estimation.config import GripperConfig
+from ..kinematics import ArmGeometry
+
+
+@dataclass(frozen=True)
+class ForceReading:
+    """One force sample: its time t_s (s, the rig's clock) and force_n (N)."""
+
+    t_s: float
+    force_n: float
+
+
+@dataclass(frozen=True)
+class DeviceHealth:
+    """One device's health: name, ok, and a detail that says what is wrong or what was seen."""
+
+    name: str
+    ok: bool
+    detail: str
+
+
+class ForceSensor(Protocol):
+    def read(self) -> list[ForceReading]:
+        """The samples that arrived since the last call, oldest first."""
+        ...
+
+    def health(self) -> DeviceHealth: ...
+
+    def stats(self) -> dict[str, Any]: ...
+
+
+class GripperDevice(Protocol):
+    geometry: GripperConfig
+
+    def read(self) -> GripperState: ...
+
+    def move_to(self, x_m: float) -> None: ...
+
+    def set_torque_limit(self, fraction: float) -> None: ...
+
+
+class ArmDevice(Protocol):
+    def read_joint_angles(self) -> np.ndarray: ...
+
+    def command_joint_angles(self, theta: np.ndarray) -> None: ...
+
+
+class FrontCamera(Protocol):
+    def marker_uv_px(self) -> tuple[float, float] | None: ...
+
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+
+class Rig(Protocol):
+    """Everything a session needs; `sleep(s)` lets s seconds pass while the devices stream."""
+
+    force: ForceSensor
+    gripper: GripperDevice
+    arm: ArmDevice
+    camera: FrontCamera | None
+    clock: Clock
+    arm_geometry: ArmGeometry
+
+    def sleep(self, seconds: float) -> None: ...
+
+    def locate_target(self) -> np.ndarray:
+        """The object's position (m, base frame), where the grasp point must go."""
+        ...
+
+    def health(self) -> list[DeviceHealth]: ...
+
+    def servo_stats(self) -> dict[str, Any]: ...
+
+    def safe_stop(self) -> None:
+        """Torque off on every servo that still answers."""
+        ...

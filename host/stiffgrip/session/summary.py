@@ -1,0 +1,69 @@
+"""The session's summary (`summary.json`): the fitted curve, its quality, safety and statistics.
+
+Units: SI, except `coefficients_cm_n` (the paper's units, c_k in N/cm^k, highest power first).
+The figures scored against the simulation's truth (`r2` against the true law,
+`compression_rmse_m`, `true_max_force_n`) are present only when a truth is given.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..estimation.rls import EstimateNotReadyError
+from ..estimation.stiffness import StiffnessCurve
+from .machine import SessionResult
+from .sim_rig import TruthLog
+
+CURVE_POINTS = 201
+
+
+def curve_r2(curve: StiffnessCurve, reference: StiffnessCurve, x_max_m: float) -> float:
+    """R^2 of curve as a model of reference over compressions [0, x_max_m] (m)."""
+    x = np.linspace(0.0, x_max_m, CURVE_POINTS)
+    truth = reference.force_n(x)
+    residual = float(np.sum((curve.force_n(x) - truth) ** 2))
+    spread = float(np.sum((truth - truth.mean()) ** 2))
+    return 1.0 - residual / spread
+
+
+def build_summary(result: SessionResult, *, link_stats: dict[str, Any],
+                  servo_stats: dict[str, Any], truth: TruthLog | None = None,
+                  true_law: StiffnessCurve | None = None) -> dict[str, Any]:
+    """The JSON-ready summary of one session; truth and true_law score it (simulation)."""
+    pipeline = result.pipeline
+    fitted = [u for u in result.feed.updates if u.fitted]
+    summary: dict[str, Any] = {
+        "stop_reason": result.stop_reason,
+        "stop_detail": result.detail,
+        "coefficients_cm_n": None,
+        "fit_r2": None,
+        "force_limit_n": result.force_limit_n,
+        "max_force_n": result.max_force_n,
+        "contact_t_s": pipeline.contact_t_s,
+        "max_compression_m": max((u.compression_m for u in fitted), default=None),
+        "fit_samples": len(fitted),
+        "phase_durations_s": result.phase_durations_s,
+        "approach_error_m": result.approach_error_m,
+        "health": [{"device": h.name, "ok": h.ok, "detail": h.detail} for h in result.health],
+        "pipeline_counts": vars(pipeline.counts),
+        "link": link_stats,
+        "servos": servo_stats,
+    }
+    try:
+        curve = pipeline.curve()
+        summary["coefficients_cm_n"] = curve.coefficients_cm_n
+        summary["fit_r2"] = pipeline.r_squared
+    except EstimateNotReadyError:
+        curve = None
+    if truth is not None and fitted:
+        t = np.array([u.t_s for u in fitted])
+        estimated = np.array([u.compression_m for u in fitted])
+        true_compression = truth.compression_at(t)
+        summary["compression_rmse_m"] = float(np.sqrt(np.mean((estimated - true_compression)
+                                                              ** 2)))
+        summary["true_max_force_n"] = truth.max_force_n
+        if curve is not None and true_law is not None:
+            summary["r2"] = curve_r2(curve, true_law, float(true_compression.max()))
+    return summary

@@ -1,0 +1,51 @@
+"""The object between the jaws: an eq. 7 sponge in series with the gripper's compliance.
+
+The motor side of the jaw sits at x_motor (eq. 3 from the shaft angle). Past the sponge's
+contact the gripper bends by F/k_g, so the jaw sits at x_jaw = x_motor - F/k_g and the sponge
+pushes back with F = law(x_jaw - contact). The two are solved together by bisection on x_jaw
+(the residual k_g (x_motor - x_jaw) - law(x_jaw - contact) falls monotonically in x_jaw).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..sim.sponge import Sponge
+
+BISECTION_STEPS = 48  # 0.1 m / 2^48: far below a nanometre
+
+
+@dataclass(frozen=True)
+class GripContact:
+    """The jaw travel x_jaw_m (m), the sponge's compression_m (m, 0 before contact) and the
+    grasp force_n (N)."""
+
+    x_jaw_m: float
+    compression_m: float
+    force_n: float
+
+
+def sponge_contact(x_motor_m: float, t_s: float, sponge: Sponge,
+                   k_g_n_per_m: float) -> GripContact:
+    """The contact with the motor side at x_motor_m (m) at time t_s (s)."""
+    if x_motor_m <= sponge.contact_m:
+        return GripContact(x_motor_m, 0.0, 0.0)
+    # Horner in plain floats: numpy's polyval costs ~15 us a call, and this runs ~50 000 times
+    # per simulated second.
+    coefficients = sponge.law_at(t_s).coefficients_si
+
+    def law(compression_m: float) -> float:
+        force = 0.0
+        for c in coefficients:
+            force = force * compression_m + c
+        return max(0.0, force)
+
+    low, high = 0.0, x_motor_m - sponge.contact_m
+    for _ in range(BISECTION_STEPS):
+        mid = 0.5 * (low + high)
+        if k_g_n_per_m * (x_motor_m - sponge.contact_m - mid) > law(mid):
+            low = mid
+        else:
+            high = mid
+    compression = 0.5 * (low + high)
+    return GripContact(sponge.contact_m + compression, compression, law(compression))

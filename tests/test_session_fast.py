@@ -1,0 +1,121 @@
+"""The grasp session, phase 1: the fast deterministic simulated rig, end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from stiffgrip.cli.main import main
+from stiffgrip.estimation.recording import load_recording, replay
+from stiffgrip.session.config import SessionConfig, session_pipeline_config
+from stiffgrip.session.fast import FastSession, run_fast_session
+from stiffgrip.session.machine import PHASES, GraspSession, SessionError
+from stiffgrip.session.sim_rig import SimRig
+
+LIMIT_SLACK = 1.05  # the force limit may be exceeded by at most 5 %
+
+
+@pytest.fixture(scope="module")
+def session_dir(tmp_path_factory: pytest.TempPathFactory):
+    return tmp_path_factory.mktemp("session")
+
+
+@pytest.fixture(scope="module")
+def fast(session_dir) -> FastSession:
+    return run_fast_session(seed=0, out_dir=session_dir)
+
+
+def test_fast_session_estimates_eq7(fast: FastSession) -> None:
+    s = fast.summary
+    assert s["stop_reason"] == "target_compression"
+    assert s["r2"] >= 0.98
+    assert s["compression_rmse_m"] < 0.3e-3
+    assert s["max_compression_m"] >= SessionConfig().target_compression_m
+    assert s["true_max_force_n"] <= s["force_limit_n"]
+    assert len(s["coefficients_cm_n"]) == 4
+    assert tuple(s["phase_durations_s"]) == PHASES
+    assert s["approach_error_m"] <= SessionConfig().pbvs.tolerance_m
+    assert s["link"]["lost_samples"] == 0 and s["servos"]["bus"]["failures"] == 0
+    assert all(item["ok"] for item in s["health"])
+    # Released: the jaw is back at its open stop and nothing pushes on it.
+    assert fast.rig.truth.force_n[-1] == 0.0
+
+
+def test_summary_file_and_replay_reproduce_the_coefficients(fast: FastSession,
+                                                            session_dir) -> None:
+    summary = json.loads((session_dir / "summary.json").read_text())
+    assert summary["coefficients_cm_n"] == fast.summary["coefficients_cm_n"]
+    replayed = replay(load_recording(session_dir / "session.npz"), session_pipeline_config())
+    assert replayed.pipeline.curve().coefficients_cm_n == summary["coefficients_cm_n"]
+
+
+def test_same_seed_same_session(fast: FastSession) -> None:
+    again = run_fast_session(seed=0).summary
+    first = {k: v for k, v in fast.summary.items() if k != "wall_time_s"}
+    assert {k: v for k, v in again.items() if k != "wall_time_s"} == first
+
+
+def test_force_limit_is_respected() -> None:
+    limit = 6.0  # below the ~10.6 N the 5 mm target needs
+    session = run_fast_session(seed=1, config=SessionConfig(force_limit_n=limit,
+                                                            torque_limit=0.4))
+    s = session.summary
+    # The gripper's torque cap went to the MX-28 (its register counts 1023 for full stall).
+    assert session.rig.bus_core.servo(5).get("torque_limit") == round(0.4 * 1023)
+    assert s["stop_reason"] == "force_limit"
+    assert s["true_max_force_n"] <= LIMIT_SLACK * limit
+    assert s["max_force_n"] <= LIMIT_SLACK * limit
+    assert s["max_compression_m"] < SessionConfig().target_compression_m
+
+
+def test_watchdog_stops_and_opens_when_the_force_stream_stops() -> None:
+    muted_at: list[float] = []
+
+    def fault(phase: str, rig: SimRig) -> None:
+        if phase == "squeeze":
+            muted_at.append(rig.clock.now() + 0.5)
+            rig.mute_force_at(muted_at[0])
+
+    session = run_fast_session(seed=2, on_phase=fault)
+    s = session.summary
+    assert s["stop_reason"] == "watchdog"
+    squeeze_end = (session.rig.clock.now() - s["phase_durations_s"]["release"])
+    # Caught within the 50 ms limit plus one tick and the last sample's latency.
+    assert squeeze_end - muted_at[0] <= 0.05 + 2 * SessionConfig().tick_s
+    assert session.rig.truth.force_n[-1] == 0.0  # the gripper opened
+    assert session.rig.gripper.read().x_m <= 1e-3
+
+
+def test_health_check_names_what_is_missing() -> None:
+    with SimRig() as rig:
+        rig.bus_core.silence(rig.servo_config.id)  # the gripper stops answering
+        with pytest.raises(SessionError, match="gripper: ID 5 does not answer"):
+            GraspSession(rig).run()
+
+
+def test_cli_requires_fast(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["session"]) == 2
+    assert "next phase" in capsys.readouterr().err
+
+
+def test_cli_fast_writes_the_summary(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["session", "--fast", "--seed", "3", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "squeeze" in out and "stop: target_compression" in out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["seed"] == 3 and math.isfinite(summary["r2"])
+
+
+def test_a_servo_failure_mid_squeeze_stops_safely_and_keeps_the_streams() -> None:
+    def fault(phase: str, rig: SimRig) -> None:
+        if phase == "hold":
+            rig.bus_core.silence(rig.servo_config.id)  # the gripper's cable comes off
+
+    session = run_fast_session(seed=4, on_phase=fault)
+    s = session.summary
+    assert s["stop_reason"] == "device_error"
+    assert "torque off" in s["stop_detail"]
+    assert len(session.result.feed.recording().force_t_s) > 1000  # the squeeze's, all kept
+    assert s["coefficients_cm_n"] is not None
