@@ -95,9 +95,14 @@ def test_health_check_names_what_is_missing() -> None:
             GraspSession(rig).run()
 
 
-def test_cli_requires_fast(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["session"]) == 2
-    assert "next phase" in capsys.readouterr().err
+def test_cli_defaults_to_the_fast_simulated_rig_and_a_runs_folder(
+    tmp_path, monkeypatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["session", "--seed", "1"]) == 0
+    assert "fast mode" in capsys.readouterr().err
+    (run_folder,) = (tmp_path / "runs").iterdir()
+    assert json.loads((run_folder / "summary.json").read_text())["seed"] == 1
 
 
 def test_cli_fast_writes_the_summary(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,12 +1,16 @@
 """`stiffgrip session`: one grasp with on-line stiffness estimation.
 
-Phase 1 runs only the fast deterministic simulated rig (`--fast`: one simulated clock, no
-threads); the real-time (pty) simulated rig and the hardware rig come in the next phase.
+Phase 1 runs the fast deterministic simulated rig (one simulated clock, no threads), which is
+also the default so that `stiffgrip session` works in one command; the real-time (pty)
+simulated rig and the hardware rig come in the next phase.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+import time
+from pathlib import Path
 
 from ..session.fast import run_fast_session
 from ..session.machine import SessionError
@@ -19,16 +23,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--fast", action="store_true",
                         help="the simulated rig in fast deterministic mode (simulated clock)")
     parser.add_argument("--out", metavar="DIR",
-                        help="write summary.json and session.npz (the raw streams) here")
+                        help="write summary.json and session.npz (the raw streams) here "
+                             "(default: a new timestamped folder under runs/)")
     parser.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     if not args.fast:
-        raise CliError("only --fast (the simulated rig on a simulated clock) is supported so "
-                       "far; the real-time simulated rig (ptys) and the hardware rig come in "
-                       "the next phase")
+        print("stiffgrip session: running the simulated rig in fast mode (--fast); the "
+              "real-time (pty) and hardware rigs come in the next phase", file=sys.stderr)
+    if args.out is None:
+        args.out = str(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
     try:
         session = run_fast_session(args.seed, out_dir=args.out,
                                    on_phase=lambda name, rig: print(
