@@ -23,24 +23,20 @@ from typing import Any
 
 import numpy as np
 
-from ..devices.dynamixel import BusConfig, DynamixelBus, Gripper, ServoChain
+from ..devices.dynamixel import BusConfig, Gripper
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
-from ..emulators.dynamixel import DynamixelBusCore, InProcessPortHandler
-from ..emulators.firmware_twin import FirmwareTwin
 from ..emulators.inprocess import InProcessTransport
 from ..estimation.config import EstimationConfig
 from ..estimation.models import angle_to_jaw
 from ..kinematics import ArmGeometry, forward
 from ..link import ForceLink
 from ..sim.clock import SimulatedClock
-from ..sim.demo_board import factory_calibrated_eeprom
-from ..sim.force_sensor import FlexiForceParams, SensorChain, SensorChainParams
+from ..sim.inprocess_rig import open_force_board, open_servo_chain
 from ..sim.sponge import Sponge
 from .devices import DeviceHealth, ForceReading
 from .world import GripContact, sponge_contact
 
 PUMP_STEP_S = 0.002  # the force link is serviced this often while the rig sleeps
-TWIN_STEP_S = 1e-3
 OPEN_SETTLE_S = 1.5  # the MX-28 opens fully well within this at its default speed
 
 
@@ -127,22 +123,12 @@ class SimRig:
         self._object_placed = False
         self.bus_config = BusConfig.default_rig("sim:dynamixel")
         self.servo_config = self.bus_config.servo("gripper")
-        self.bus_core = DynamixelBusCore({s.id: s.model for s in self.bus_config.servos})
-        self.bus_core.set_external_torque(self.servo_config.id, self._shaft_torque_nm)
-        port = InProcessPortHandler(self.bus_core, self.clock)
-        port.openPort()
-        self.chain = ServoChain(DynamixelBus(port, self.bus_config.retries), self.bus_config)
-        self.chain.configure()
-        self.chain.enable_torque()
-        sensor = SensorChainParams(flexiforce=FlexiForceParams(
-            noise_s=self.params.force_noise_n * FlexiForceParams.k_s_per_n,
-            seed=self.params.seed))
-        self.twin = FirmwareTwin(force_source=self._force_at, sensor=SensorChain(sensor),
-                                 eeprom=factory_calibrated_eeprom(sensor))
-        self._transport = _MutableTransport(self.twin, self.clock, step_s=TWIN_STEP_S)
-        self.link = ForceLink(lambda: self._transport, clock=self.clock,
-                              sleep=self.clock.advance, reconnect=False)
-        self.link.open()
+        servos = open_servo_chain(self.bus_config, self.clock, self.servo_config.id,
+                                  self._shaft_torque_nm)
+        self.bus_core, self.chain = servos.bus_core, servos.chain
+        board = open_force_board(self._force_at, self.params.force_noise_n, self.params.seed,
+                                 self.clock, transport_type=_MutableTransport)
+        self.twin, self._transport, self.link = board.twin, board.transport, board.link
         self.force = LinkForceSensor(self.link)
         self.gripper = Gripper(self.chain, geometry=self.config.gripper, sleep=self.sleep)
         self.arm = DynamixelArm(self.chain)

@@ -25,22 +25,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..calibration.gripper import LinkForceProbe, TrackedMarker
-from ..devices.dynamixel import BusConfig, DynamixelBus, Gripper, ServoChain
-from ..emulators.dynamixel import DynamixelBusCore, InProcessPortHandler
-from ..emulators.firmware_twin import FirmwareTwin
-from ..emulators.inprocess import InProcessTransport
+from ..devices.dynamixel import BusConfig, Gripper
 from ..estimation.config import EstimationConfig
 from ..estimation.models import angle_to_jaw
-from ..link import ForceLink
 from ..vision.sources import FrameSource, RawFrame
 from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene
 from ..vision.synthetic_rig import front_camera
 from .clock import SimulatedClock
-from .demo_board import factory_calibrated_eeprom
-from .force_sensor import FlexiForceParams, SensorChain, SensorChainParams
+from .inprocess_rig import open_force_board, open_servo_chain
 
 PUMP_STEP_S = 0.01  # the force link is serviced this often while the rig sleeps
-TWIN_STEP_S = 1e-3
 BLOCK_BGR = (150, 120, 90)  # a grey-blue metal block: not red, so the marker tracker ignores it
 MARKER_RADIUS_M = 0.005
 
@@ -121,22 +115,11 @@ class RigidBlockRig:
         self.servo_config = servo
         # Only the gripper on this bus: the calibration never moves the arm.
         bus_config = BusConfig(port=rig.port, servos=(servo,))
-        self.bus_core = DynamixelBusCore({servo.id: servo.model})
-        self.bus_core.set_external_torque(servo.id, self._shaft_torque_nm)
-        port = InProcessPortHandler(self.bus_core, self.clock)
-        port.openPort()
-        self.chain = ServoChain(DynamixelBus(port, bus_config.retries), bus_config)
-        self.chain.configure()
-        self.chain.enable_torque()
-        sensor = SensorChainParams(flexiforce=FlexiForceParams(
-            noise_s=self.params.force_noise_n * FlexiForceParams.k_s_per_n,
-            seed=self.params.seed))
-        self.twin = FirmwareTwin(force_source=self._force_at, sensor=SensorChain(sensor),
-                                 eeprom=factory_calibrated_eeprom(sensor))
-        self._transport = InProcessTransport(self.twin, self.clock, step_s=TWIN_STEP_S)
-        self.link = ForceLink(lambda: self._transport, clock=self.clock,
-                              sleep=self.clock.advance, reconnect=False)
-        self.link.open()
+        servos = open_servo_chain(bus_config, self.clock, servo.id, self._shaft_torque_nm)
+        self.bus_core, self.chain = servos.bus_core, servos.chain
+        board = open_force_board(self._force_at, self.params.force_noise_n, self.params.seed,
+                                 self.clock)
+        self.twin, self._transport, self.link = board.twin, board.transport, board.link
         self.gripper = Gripper(self.chain, geometry=self.config.gripper, sleep=self.sleep)
         self.force = LinkForceProbe(self.link, self.sleep)
         self.camera: TrackedMarker | None = None
