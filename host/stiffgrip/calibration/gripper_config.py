@@ -12,15 +12,10 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 from pathlib import Path
 
 from ..estimation.config import ConfigError, EstimationConfig, config_from_dict
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from ..toml_files import tomllib
 
 SECTION = "gripper"
 KEY = "k_g_n_per_cm"

@@ -26,8 +26,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-import tomllib
-
+from ..toml_files import tomllib
 from .errors import PointsFileError
 from .units import grams_to_newtons
 

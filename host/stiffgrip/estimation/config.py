@@ -24,15 +24,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 only
-    import tomli as tomllib
+from ..toml_files import read_toml
 
 CM = 1e-2  # metres per centimetre
 
@@ -390,12 +386,7 @@ def config_from_dict(data: dict[str, Any]) -> EstimationConfig:
 def load_config(path: str | Path) -> EstimationConfig:
     """Read an estimation TOML file; `ConfigError` names any bad or unknown key."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as error:
-        raise ConfigError(f"cannot read the estimation config {path}: {error.strerror}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ConfigError(f"{path} is not valid TOML: {error}") from None
+    data = read_toml(path, ConfigError, "the estimation config")
     try:
         return config_from_dict(data)
     except ConfigError as error:

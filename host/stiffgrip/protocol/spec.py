@@ -8,15 +8,11 @@ from __future__ import annotations
 
 import binascii
 import struct
-import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised only on 3.10
-    import tomli as tomllib
+from ..toml_files import tomllib
 
 FIELD_FORMATS: dict[str, str] = {"u8": "B", "u16": "H", "u32": "I", "i32": "i", "f32": "f"}
 FIELD_CPP_TYPES: dict[str, str] = {

@@ -28,18 +28,13 @@ rad, rad/s and fractions here, once. Example (the rig's default is `BusConfig.de
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ...toml_files import read_toml
 from .errors import DynamixelConfigError
 from .tables import MODELS, RPM, Model
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 POWER_LOSS_POLICIES = ("restore", "stop")
 AX_ONLY = ("compliance_margin", "compliance_slope")
@@ -238,12 +233,7 @@ def bus_config_from_dict(data: dict[str, Any]) -> BusConfig:
 def load_bus_config(path: str | Path) -> BusConfig:
     """Read a bus TOML file; errors name the file and the offending key."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise DynamixelConfigError(f"cannot read {path}: {error.strerror}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise DynamixelConfigError(f"{path} is not valid TOML: {error}") from None
+    data = read_toml(path, DynamixelConfigError, "the Dynamixel bus config")
     try:
         return bus_config_from_dict(data)
     except DynamixelConfigError as error:
