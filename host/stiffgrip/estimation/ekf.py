@@ -4,7 +4,8 @@ State x: the jaw's closing travel, m (0 at the open stop). With
 `filter.estimate_camera_offset` the state is [x, b]: b is the camera's pixel offset,
 p = (f/d) x + p0 + b, a slow random walk (the paper's Fig. 7 image error is an offset).
 
-Each `step(u, theta, p, force)` is one filterpy `predict` then one `update` with whatever
+Each `step(u, theta, p, force)` is one filterpy `predict` then one `update` (on
+`ScalarStateEKF`, filterpy's class with a float fast path for one state) with whatever
 arrived: the encoder angle, the camera pixel, both or neither (the sensors run at different
 rates). filterpy's `predict_update` is not used: it linearises before predicting (open upstream
 bug), so the Jacobian would be taken at the previous posterior.
@@ -37,10 +38,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from .config import EstimationConfig
 from .consistency import gate_threshold
+from .scalar_ekf import ScalarStateEKF
 
 ENCODER, CAMERA = "encoder", "camera"
 
@@ -85,7 +86,7 @@ class CompressionEKF:
         options = config.filter
         self.estimates_offset = options.estimate_camera_offset
         dim_x = 2 if self.estimates_offset else 1
-        self.kf = ExtendedKalmanFilter(dim_x=dim_x, dim_z=2)
+        self.kf = ScalarStateEKF(dim_x=dim_x, dim_z=2)
         self.kf.x = np.zeros((dim_x, 1))
         self.kf.x[0, 0] = x0_m
         self.kf.P = np.eye(dim_x)
