@@ -17,10 +17,13 @@ from ..kinematics import ArmGeometry
 
 @dataclass(frozen=True)
 class ForceReading:
-    """One force sample: its time t_s (s, the rig's clock) and force_n (N)."""
+    """One force sample: its time t_s (s, the rig's clock) and force_n (N); t_mcu_us (the
+    board's own timestamp, us) and raw_counts (the ADC reading), when the sensor has them."""
 
     t_s: float
     force_n: float
+    t_mcu_us: int | None = None
+    raw_counts: int | None = None
 
 
 @dataclass(frozen=True)

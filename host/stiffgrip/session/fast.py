@@ -14,6 +14,7 @@ from typing import Any
 
 from .config import SessionConfig
 from .machine import GraspSession, SessionResult
+from .observer import SessionObserver
 from .output import write_session
 from .sim_rig import SimRig, SimRigParams
 from .summary import build_summary
@@ -31,7 +32,8 @@ class FastSession:
 def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                      out_dir: str | Path | None = None,
                      on_phase: Callable[[str, SimRig], object] | None = None,
-                     params: SimRigParams | None = None) -> FastSession:
+                     params: SimRigParams | None = None,
+                     observers: list[SessionObserver] | None = None) -> FastSession:
     """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given.
 
     on_phase(name, rig) is called as each phase begins (a test can inject a fault there).
@@ -44,7 +46,7 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
             if on_phase is not None:
                 on_phase(name, rig)
 
-        result = GraspSession(rig, config, phase).run()
+        result = GraspSession(rig, config, phase, observers).run()
         summary = build_summary(result, link_stats=rig.force.stats(),
                                 servo_stats=rig.servo_stats(), truth=rig.truth,
                                 true_law=params.sponge.law)

@@ -9,6 +9,8 @@ the recording (`estimation.recording.replay`) re-runs the same estimation.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..estimation.pipeline import PipelineUpdate, StiffnessPipeline
@@ -20,8 +22,10 @@ _RANK = {stream: rank for rank, stream in enumerate(STREAM_TIE_ORDER)}
 class EventFeed:
     """Buffers command (m), encoder (rad) and force (N) events; times in seconds."""
 
-    def __init__(self, pipeline: StiffnessPipeline) -> None:
+    def __init__(self, pipeline: StiffnessPipeline,
+                 on_update: Callable[[PipelineUpdate], object] | None = None) -> None:
         self.pipeline = pipeline
+        self.on_update = on_update or (lambda _update: None)
         self.updates: list[PipelineUpdate] = []
         self._pending: list[tuple[float, int, int, str, float]] = []
         self._count = 0
@@ -51,6 +55,7 @@ class EventFeed:
         update = self.pipeline.flush()
         if update is not None:
             self.updates.append(update)
+            self.on_update(update)
 
     def _feed(self, stream: str, t_s: float, value: float) -> None:
         # A sample whose mapped time fell behind an event already fed (the clock map moved):
@@ -63,6 +68,7 @@ class EventFeed:
         update = self._handlers[stream](t_s, value)
         if update is not None:
             self.updates.append(update)
+            self.on_update(update)
 
     def recording(self) -> Recording:
         """What has been fed so far, as a `Recording`."""

@@ -30,6 +30,7 @@ from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
 from .devices import DeviceHealth, Rig
 from .feed import EventFeed
+from .observer import SessionObserver, SessionObservers
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
           "release")
@@ -68,12 +69,15 @@ class GraspSession:
     """One grasp on `rig`. `on_phase(name)` is called as each phase begins."""
 
     def __init__(self, rig: Rig, config: SessionConfig | None = None,
-                 on_phase: Callable[[str], object] | None = None) -> None:
+                 on_phase: Callable[[str], object] | None = None,
+                 observers: list[SessionObserver] | None = None) -> None:
         self.rig = rig
         self.config = config or SessionConfig()
         self.on_phase = on_phase or (lambda _name: None)
+        self.observers = SessionObservers(observers)
         self.pipeline = StiffnessPipeline(self.config.pipeline)
-        self.feed = EventFeed(self.pipeline)
+        self.feed = EventFeed(self.pipeline,
+                              lambda update: self.observers.update(update, self.pipeline))
         self._durations: dict[str, float] = {}
         self._phase: str | None = None
         self._phase_start_s = 0.0
@@ -92,6 +96,7 @@ class GraspSession:
         self._home()
         self._enter("locate")
         goal = np.asarray(self.rig.locate_target(), dtype=float)
+        self.observers.target(self.rig.clock.now(), goal, {"source": "rig"})
         self._enter("approach")
         self._approach(goal)
         self._enter("open")
@@ -120,6 +125,7 @@ class GraspSession:
         if release_failure:
             detail = f"{detail}; {release_failure}" if detail else release_failure
         self._enter(None)
+        self.observers.stop(self.rig.clock.now(), reason, detail)
         return SessionResult(reason, detail, dict(self._durations), health, self._max_force_n,
                              self.pipeline, self.feed, self.config.force_limit_n,
                              self.approach_error_m)
@@ -131,6 +137,7 @@ class GraspSession:
             self._durations[self._phase] = now - self._phase_start_s
         self._phase, self._phase_start_s = phase, now
         if phase is not None:
+            self.observers.phase(now, phase)
             self.on_phase(phase)
 
     def _health(self) -> list[DeviceHealth]:
@@ -246,8 +253,10 @@ class GraspSession:
         u_m = target_m - self._target_m
         self.rig.gripper.move_to(target_m)
         self._target_m = target_m
+        now = self.rig.clock.now()
+        self.observers.command(now, "gripper", {"target_m": target_m, "u_m": u_m})
         if self._estimating:
-            self.feed.push(COMMAND, self.rig.clock.now(), u_m)
+            self.feed.push(COMMAND, now, u_m)
 
     def _wait(self, seconds: float) -> None:
         end = self.rig.clock.now() + seconds
@@ -258,6 +267,8 @@ class GraspSession:
         """Let one tick pass; drain the force, read the encoder, feed, check safety."""
         self.rig.sleep(self.config.tick_s)
         readings = self.rig.force.read()
+        if readings:
+            self.observers.force(readings)
         for reading in readings:
             if self._estimating:
                 self.feed.push(FORCE, reading.t_s, reading.force_n)
@@ -267,6 +278,7 @@ class GraspSession:
             self._latest_force_n = readings[-1].force_n
         state = self.rig.gripper.read()
         now = self.rig.clock.now()
+        self.observers.gripper(now, state)
         if self._estimating:
             self.feed.push(ENCODER, now, state.theta_rad)
             self.feed.release(self._last_force_t_s)

@@ -18,7 +18,6 @@ board would.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -27,49 +26,15 @@ from ..devices.dynamixel import BusConfig, Gripper
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from ..emulators.inprocess import InProcessTransport
 from ..estimation.config import EstimationConfig
-from ..estimation.models import angle_to_jaw
-from ..kinematics import ArmGeometry, forward
+from ..kinematics import ArmGeometry
 from ..link import ForceLink
 from ..sim.clock import SimulatedClock
 from ..sim.inprocess_rig import open_force_board, open_servo_chain
-from ..sim.sponge import Sponge
 from .devices import DeviceHealth, ForceReading
-from .world import GripContact, sponge_contact
+from .sim_world import SimRigParams, SimWorld
 
 PUMP_STEP_S = 0.002  # the force link is serviced this often while the rig sleeps
 OPEN_SETTLE_S = 1.5  # the MX-28 opens fully well within this at its default speed
-
-
-@dataclass(frozen=True)
-class SimRigParams:
-    """The simulated rig's hidden truth.
-
-    sponge: the object (eq. 7 by default, contact at 60 mm of travel); target_pose_rad: the
-    arm pose (JOINT_NAMES order, rad) whose grasp point is where the object sits;
-    force_noise_n: the FlexiForce's noise, N; seed: every random draw.
-    """
-
-    sponge: Sponge = field(default_factory=Sponge)
-    target_pose_rad: tuple[float, float, float, float] = (0.5, 0.6, 0.9, 0.07)
-    force_noise_n: float = 0.05
-    seed: int = 0
-
-
-@dataclass
-class TruthLog:
-    """What really happened, at every twin sample: t (s), compression (m), force (N)."""
-
-    t_s: list[float] = field(default_factory=list)
-    compression_m: list[float] = field(default_factory=list)
-    force_n: list[float] = field(default_factory=list)
-
-    @property
-    def max_force_n(self) -> float:
-        return max(self.force_n, default=0.0)
-
-    def compression_at(self, t_s: np.ndarray) -> np.ndarray:
-        """The true compression (m) at times t_s (s), interpolated between samples."""
-        return np.interp(t_s, np.asarray(self.t_s), np.asarray(self.compression_m))
 
 
 class _MutableTransport(InProcessTransport):
@@ -89,7 +54,8 @@ class LinkForceSensor:
         self.link = link
 
     def read(self) -> list[ForceReading]:
-        return [ForceReading(s.t_host_s, s.force_n) for s in self.link.read_samples()
+        return [ForceReading(s.t_host_s, s.force_n, s.t_mcu_us, s.raw_counts)
+                for s in self.link.read_samples()
                 if s.force_n is not None]
 
     def health(self) -> DeviceHealth:
@@ -117,12 +83,10 @@ class SimRig:
         self.params = params or SimRigParams()
         self.config = config or EstimationConfig.default()
         self.clock = SimulatedClock()
-        self.truth = TruthLog()
-        # The object goes between the jaws once they are open (at power-up the MX-28 sits at
-        # 0 rad, past the sponge's face).
-        self._object_placed = False
         self.bus_config = BusConfig.default_rig("sim:dynamixel")
         self.servo_config = self.bus_config.servo("gripper")
+        self.world = SimWorld(self.params, self.config, self.servo_config)
+        self.truth = self.world.truth
         servos = open_servo_chain(self.bus_config, self.clock, self.servo_config.id,
                                   self._shaft_torque_nm)
         self.bus_core, self.chain = servos.bus_core, servos.chain
@@ -136,7 +100,7 @@ class SimRig:
         self.camera = None  # phase 1 runs without the front camera
         self.gripper.move_to(self.config.gripper.travel_min_m)
         self.sleep(OPEN_SETTLE_S)
-        self._object_placed = True
+        self.world.object_placed = True
 
     # ------------------------------------------------------------------ time and faults
     def sleep(self, seconds: float) -> None:
@@ -153,7 +117,7 @@ class SimRig:
     def locate_target(self) -> np.ndarray:
         """Where the object is (m, base frame): the simulation knows it. Phase 1 has no
         stereo locator yet; on hardware this is the stereo cameras' triangulation."""
-        return forward(np.asarray(self.params.target_pose_rad, dtype=float), self.arm_geometry)
+        return self.world.target_position_m(self.arm_geometry)
 
     # ------------------------------------------------------------------ health and stats
     def health(self) -> list[DeviceHealth]:
@@ -186,33 +150,14 @@ class SimRig:
     def _servo(self):
         return self.bus_core.servos[self.servo_config.id]
 
-    def _joint_angle(self, servo_angle_rad: float) -> float:
-        return self.servo_config.direction * servo_angle_rad + self.servo_config.offset_rad
-
-    def _contact(self, servo_angle_rad: float) -> GripContact:
-        x_motor = float(angle_to_jaw(self._joint_angle(servo_angle_rad), self.config.gripper))
-        if not self._object_placed:
-            return GripContact(x_motor, 0.0, 0.0)
-        return sponge_contact(x_motor, self.clock.now(), self.params.sponge,
-                              self.config.gripper.k_g_n_per_m)
-
     def _shaft_torque_nm(self, servo_angle_rad: float) -> float:
-        """The sponge's push on the shaft (N m, servo frame): F through eq. 3's lever arm."""
-        g = self.config.gripper
-        theta = self._joint_angle(servo_angle_rad)
-        force = self._contact(servo_angle_rad).force_n
-        # dx/dtheta = -a sin(theta + alpha): a closing force F pushes theta up (opening).
-        return self.servo_config.direction * force * g.a_m * math.sin(theta + g.alpha_rad)
+        return self.world.shaft_torque_nm(servo_angle_rad, self.clock.now())
 
     def _force_at(self, t_s: float) -> float:
-        """The contact force (N) at time t_s, for the twin's FlexiForce; logged as truth."""
+        """The contact force (N) at time t_s, for the twin's FlexiForce."""
         servo = self._servo()
         servo.advance_to(t_s)  # a no-op when the bus has already moved it past t_s
-        contact = self._contact(servo.angle_rad)
-        self.truth.t_s.append(t_s)
-        self.truth.compression_m.append(contact.compression_m)
-        self.truth.force_n.append(contact.force_n)
-        return contact.force_n
+        return self.world.sample_force(servo.angle_rad, t_s)
 
     def close(self) -> None:
         self.link.close()

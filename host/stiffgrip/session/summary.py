@@ -14,7 +14,7 @@ import numpy as np
 from ..estimation.rls import EstimateNotReadyError
 from ..estimation.stiffness import StiffnessCurve
 from .machine import SessionResult
-from .sim_rig import TruthLog
+from .sim_world import TruthLog
 
 CURVE_POINTS = 201
 

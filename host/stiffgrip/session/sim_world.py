@@ -1,0 +1,113 @@
+"""`SimWorld`: what the simulated rigs simulate, apart from how their drivers reach it.
+
+The object between the jaws (an eq. 7 sponge in series with the gripper's compliance,
+`world.sponge_contact`), where it sits on the table, and the truth log a session is scored
+against. Both simulated rigs use it: the fast one (`sim_rig.SimRig`, in-process transports on a
+simulated clock) and the real-time one (ptys on the wall clock). It knows nothing of either:
+it is asked, at a time and a servo angle, what the object does.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..devices.dynamixel.config import ServoConfig
+from ..estimation.config import EstimationConfig
+from ..estimation.models import angle_to_jaw
+from ..kinematics import ArmGeometry, forward
+from ..sim.sponge import Sponge
+from .world import GripContact, sponge_contact
+
+
+@dataclass(frozen=True)
+class SimRigParams:
+    """The simulated rig's hidden truth.
+
+    sponge: the object (eq. 7 by default, contact at 60 mm of travel); target_pose_rad: the
+    arm pose (JOINT_NAMES order, rad) whose grasp point is where the object sits;
+    force_noise_n: the FlexiForce's noise, N; seed: every random draw.
+    """
+
+    sponge: Sponge = field(default_factory=Sponge)
+    target_pose_rad: tuple[float, float, float, float] = (0.5, 0.6, 0.9, 0.07)
+    force_noise_n: float = 0.05
+    seed: int = 0
+
+
+@dataclass
+class TruthLog:
+    """What really happened, at every force sample: t (s), compression (m), force (N),
+    and the jaw's travel (m)."""
+
+    t_s: list[float] = field(default_factory=list)
+    compression_m: list[float] = field(default_factory=list)
+    force_n: list[float] = field(default_factory=list)
+    x_jaw_m: list[float] = field(default_factory=list)
+
+    @property
+    def max_force_n(self) -> float:
+        return max(self.force_n, default=0.0)
+
+    def compression_at(self, t_s: np.ndarray) -> np.ndarray:
+        """The true compression (m) at times t_s (s), interpolated between samples."""
+        return np.interp(t_s, np.asarray(self.t_s), np.asarray(self.compression_m))
+
+
+class SimWorld:
+    """The simulated object, its place and the truth.
+
+    params: the hidden truth; config: the estimation config (the gripper's geometry and k_g);
+    gripper_servo: the gripper servo's bus config (direction and offset from servo to joint).
+    Thread-safe: a real-time rig asks from its emulator threads.
+    """
+
+    def __init__(self, params: SimRigParams, config: EstimationConfig,
+                 gripper_servo: ServoConfig) -> None:
+        self.params = params
+        self.config = config
+        self.gripper_servo = gripper_servo
+        self.truth = TruthLog()
+        # The object goes between the jaws once they are open (at power-up the MX-28 sits at
+        # 0 rad, past the sponge's face).
+        self.object_placed = False
+        self._lock = threading.Lock()
+
+    def joint_angle_rad(self, servo_angle_rad: float) -> float:
+        """The gripper joint's theta (rad, eq. 3) at a servo shaft angle (rad)."""
+        servo = self.gripper_servo
+        return servo.direction * servo_angle_rad + servo.offset_rad
+
+    def contact(self, servo_angle_rad: float, t_s: float) -> GripContact:
+        """The jaw, the compression and the force at a shaft angle (rad) and time (s)."""
+        x_motor = float(angle_to_jaw(self.joint_angle_rad(servo_angle_rad), self.config.gripper))
+        if not self.object_placed:
+            return GripContact(x_motor, 0.0, 0.0)
+        return sponge_contact(x_motor, t_s, self.params.sponge,
+                              self.config.gripper.k_g_n_per_m)
+
+    def shaft_torque_nm(self, servo_angle_rad: float, t_s: float) -> float:
+        """The object's push on the gripper's shaft (N m, servo frame): F through eq. 3's lever."""
+        g = self.config.gripper
+        theta = self.joint_angle_rad(servo_angle_rad)
+        force = self.contact(servo_angle_rad, t_s).force_n
+        # dx/dtheta = -a sin(theta + alpha): a closing force F pushes theta up (opening).
+        return self.gripper_servo.direction * force * g.a_m * math.sin(theta + g.alpha_rad)
+
+    def sample_force(self, servo_angle_rad: float, t_s: float) -> float:
+        """The contact force (N) the FlexiForce feels at t_s (s); logged as truth."""
+        contact = self.contact(servo_angle_rad, t_s)
+        with self._lock:
+            truth = self.truth
+            truth.t_s.append(t_s)
+            truth.compression_m.append(contact.compression_m)
+            truth.force_n.append(contact.force_n)
+            truth.x_jaw_m.append(contact.x_jaw_m)
+        return contact.force_n
+
+    def target_position_m(self, arm_geometry: ArmGeometry) -> np.ndarray:
+        """Where the object's grasp point is (m, base frame): the truth a locator estimates."""
+        return forward(np.asarray(self.params.target_pose_rad, dtype=float), arm_geometry)
