@@ -23,9 +23,11 @@ class EventFeed:
     """Buffers command (m), encoder (rad) and force (N) events; times in seconds."""
 
     def __init__(self, pipeline: StiffnessPipeline,
-                 on_update: Callable[[PipelineUpdate], object] | None = None) -> None:
+                 on_update: Callable[[PipelineUpdate], object] | None = None,
+                 on_fed: Callable[[str, float, float], object] | None = None) -> None:
         self.pipeline = pipeline
         self.on_update = on_update or (lambda _update: None)
+        self.on_fed = on_fed or (lambda _stream, _t_s, _value: None)
         self.updates: list[PipelineUpdate] = []
         self._pending: list[tuple[float, int, int, str, float]] = []
         self._count = 0
@@ -65,6 +67,7 @@ class EventFeed:
         times, values = self._streams[stream]
         times.append(t_s)
         values.append(value)
+        self.on_fed(stream, t_s, value)
         update = self._handlers[stream](t_s, value)
         if update is not None:
             self.updates.append(update)

@@ -77,7 +77,9 @@ class GraspSession:
         self.observers = SessionObservers(observers)
         self.pipeline = StiffnessPipeline(self.config.pipeline)
         self.feed = EventFeed(self.pipeline,
-                              lambda update: self.observers.update(update, self.pipeline))
+                              lambda update: self.observers.update(update, self.pipeline),
+                              self.observers.fed)
+        self._stop_request: tuple[str, str] | None = None
         self._durations: dict[str, float] = {}
         self._phase: str | None = None
         self._phase_start_s = 0.0
@@ -90,6 +92,11 @@ class GraspSession:
         self.approach_error_m: float | None = None
 
     # ------------------------------------------------------------------ the run
+    def request_stop(self, reason: str = "interrupted", detail: str = "stop requested") -> None:
+        """Ask the session to stop safely at its next tick (safe from a signal handler or
+        another thread): the squeeze ends, the gripper opens, the log closes normally."""
+        self._stop_request = (reason, detail)
+
     def run(self) -> SessionResult:
         health = self._health()
         self._enter("home")
@@ -265,6 +272,8 @@ class GraspSession:
 
     def _tick(self) -> None:
         """Let one tick pass; drain the force, read the encoder, feed, check safety."""
+        if self._stop_request is not None and self._guarded:
+            raise _SafeStop(*self._stop_request)
         self.rig.sleep(self.config.tick_s)
         readings = self.rig.force.read()
         if readings:

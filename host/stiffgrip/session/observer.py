@@ -40,6 +40,10 @@ class SessionObserver:
     def command(self, t_s: float, device: str, values: dict[str, float]) -> None:
         """A command sent at t_s: device "gripper" (target_m, u_m) or "arm" (theta per joint)."""
 
+    def fed(self, stream: str, t_s: float, value: float) -> None:
+        """One event fed to the estimation, exactly as fed (stream: `recording.COMMAND`,
+        `ENCODER`, `CAMERA` or `FORCE`): replaying these reproduces the session's estimates."""
+
     def update(self, update: PipelineUpdate, pipeline: StiffnessPipeline) -> None:
         """The estimation completed a position update (EKF and, in contact, RLS outputs)."""
 
@@ -83,6 +87,9 @@ class SessionObservers(SessionObserver):
 
     def command(self, t_s: float, device: str, values: dict[str, float]) -> None:
         self._call("command", t_s, device, values)
+
+    def fed(self, stream: str, t_s: float, value: float) -> None:
+        self._call("fed", stream, t_s, value)
 
     def update(self, update: PipelineUpdate, pipeline: StiffnessPipeline) -> None:
         self._call("update", update, pipeline)
