@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import socket
 
+import numpy as np
 import pytest
 
 from stiffgrip.cli.main import main
 from stiffgrip.estimation.recording import load_recording, replay
 from stiffgrip.session.config import SessionConfig, session_pipeline_config
 from stiffgrip.session.fast import FastSession, run_fast_session
+from stiffgrip.session.log import PHASE_TOPIC
+from stiffgrip.session.log_reader import read_session_log
 from stiffgrip.session.machine import PHASES, GraspSession, SessionError
 from stiffgrip.session.sim_rig import SimRig
+from stiffgrip.session.sim_world import SimRigParams
 
 LIMIT_SLACK = 1.05  # the force limit may be exceeded by at most 5 %
 
@@ -81,7 +87,8 @@ def test_watchdog_stops_and_opens_when_the_force_stream_stops() -> None:
     session = run_fast_session(seed=2, on_phase=fault)
     s = session.summary
     assert s["stop_reason"] == "watchdog"
-    squeeze_end = (session.rig.clock.now() - s["phase_durations_s"]["release"])
+    phases = s["phase_durations_s"]
+    squeeze_end = session.rig.clock.now() - phases["release"] - phases.get("retreat", 0.0)
     # Caught within the 50 ms limit plus one tick and the last sample's latency.
     assert squeeze_end - muted_at[0] <= 0.05 + 2 * SessionConfig().tick_s
     assert session.rig.truth.force_n[-1] == 0.0  # the gripper opened
@@ -95,13 +102,12 @@ def test_health_check_names_what_is_missing() -> None:
             GraspSession(rig).run()
 
 
-def test_cli_defaults_to_the_fast_simulated_rig_and_a_runs_folder(
-    tmp_path, monkeypatch, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_cli_writes_a_timestamped_run_folder_under_runs(tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
-    assert main(["session", "--seed", "1"]) == 0
-    assert "fast mode" in capsys.readouterr().err
+    assert main(["session", "--fast", "--seed", "1"]) == 0
     (run_folder,) = (tmp_path / "runs").iterdir()
+    assert sorted(p.name for p in run_folder.iterdir()) == [
+        "report.html", "session.mcap", "session.npz", "summary.json"]
     assert json.loads((run_folder / "summary.json").read_text())["seed"] == 1
 
 
@@ -120,7 +126,70 @@ def test_a_servo_failure_mid_squeeze_stops_safely_and_keeps_the_streams() -> Non
 
     session = run_fast_session(seed=4, on_phase=fault)
     s = session.summary
-    assert s["stop_reason"] == "device_error"
+    assert s["stop_reason"] == "dynamixel_failure"
     assert "torque off" in s["stop_detail"]
     assert len(session.result.feed.recording().force_t_s) > 1000  # the squeeze's, all kept
     assert s["coefficients_cm_n"] is not None
+
+
+def test_a_target_out_of_reach_is_a_clear_session_error(tmp_path) -> None:
+    def far_target(phase: str, rig: SimRig) -> None:
+        if phase == "locate":  # e.g. a [target] position_mm a metre away
+            rig.locate_target = lambda: np.array([1.0, 0.0, 0.1])
+
+    params = SimRigParams(vision=False)
+    with pytest.raises(SessionError, match=r"\(1000, 0, 100\) mm cannot be reached: .*"
+                                           "move the object closer"):
+        run_fast_session(seed=0, params=params, out_dir=tmp_path, on_phase=far_target)
+    # The log was closed as it stood: it reads back, with the phases up to the approach.
+    log = read_session_log(tmp_path / "session.mcap")
+    assert [m.data["phase"] for m in log.topic(PHASE_TOPIC)][-1] == "approach"
+
+
+def test_a_retreat_out_of_reach_is_reported_and_the_grasp_kept() -> None:
+    # The grasp pose is nearly straight up: lifting from it leaves the workspace.
+    params = SimRigParams(target_pose_rad=(0.5, 0.2, 0.1, 0.0), vision=False)
+    s = run_fast_session(seed=0, params=params).summary
+    assert s["stop_reason"] == "target_compression" and s["r2"] >= 0.98
+    assert "retreat failed" in s["stop_detail"] and "the arm stays there" in s["stop_detail"]
+
+
+def test_damage_mid_squeeze_is_flagged_by_the_change_detector(tmp_path, capsys) -> None:
+    soften_at_s = 9.0  # rig clock: about 3 s into the squeeze
+    assert main(["session", "--fast", "--soften-at", str(soften_at_s), "--soften-by", "0.3",
+                 "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    (alarm,) = summary["change_alarms"]
+    assert alarm["direction"] == "softer"
+    assert soften_at_s <= alarm["t_s"] <= soften_at_s + 1.0
+    assert "stiffness change: softer" in capsys.readouterr().out
+
+
+def test_an_undamaged_object_raises_no_change_alarm(fast: FastSession) -> None:
+    assert fast.summary["change_alarms"] == []
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--soften-at", "-1"], "--soften-at -1.0: give a time in seconds"),
+    (["--soften-at", "5", "--soften-by", "1.5"], "--soften-by 1.5: give a fraction"),
+    (["--rig", "rig.toml", "--soften-at", "5"], "with --rig the object is real"),
+])
+def test_bad_damage_options_are_clear_errors(arguments, message, capsys) -> None:
+    assert main(["session", *arguments]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_the_cli_serves_the_live_view_on_loopback(tmp_path, capsys) -> None:
+    assert main(["session", "--fast", "--view", "0", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"live view at http://127\.0\.0\.1:\d+/", out)
+    assert "stop: target_compression" in out
+
+
+def test_a_view_port_in_use_is_a_clear_error(capsys) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["session", "--fast", "--view", str(port)]) == 2
+    assert "--view" in capsys.readouterr().err

@@ -10,10 +10,22 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from . import calibrate, emulate, experiment, flash, monitor, session, vision
+from . import (
+    calibrate,
+    doctor,
+    emulate,
+    experiment,
+    export,
+    flash,
+    monitor,
+    replay,
+    session,
+    vision,
+)
 from .errors import CliError
 
-SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment, vision, calibrate, session)
+SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment, vision, calibrate, session, replay,
+                      export, doctor)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,54 +1,235 @@
 """`stiffgrip session`: one grasp with on-line stiffness estimation.
 
-Phase 1 runs the fast deterministic simulated rig (one simulated clock, no threads), which is
-also the default so that `stiffgrip session` works in one command; the real-time (pty)
-simulated rig and the hardware rig come in the next phase.
+    stiffgrip session                      the simulated rig in real time: ptys, firmware twin
+    stiffgrip session --firmware simavr    ... with the real firmware ELF under simavr
+    stiffgrip session --fast               the simulated rig on a simulated clock (deterministic)
+    stiffgrip session --rig rig.toml       the real rig (see host/docs/rigs.md)
+
+Ctrl-C or SIGTERM asks the session to stop safely: the squeeze ends, the gripper opens and the
+summary and recording are written; the exit status is then 128 + the signal's number (130,
+143). A second signal aborts at once (torque off). A signal while the rig is still starting
+ends the run with nothing written.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+import dataclasses
+import math
+import os
+import signal
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
+from ..devices.dynamixel import DynamixelError
+from ..emulators.simavr import SimavrError
 from ..session.fast import run_fast_session
-from ..session.machine import SessionError
+from ..session.machine import GraspSession, SessionError
+from ..session.observer import SessionObserver
+from ..session.progress import ProgressPrinter
+from ..session.rig_config import RigConfigError
+from ..session.runner import run_session
+from ..session.sim_rig import SimRig
+from ..session.sim_world import SimRigParams
+from ..session.view import SessionView, ViewServerError
 from .errors import CliError
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _InterruptedBeforeStart(Exception):
+    def __init__(self, signal_name: str, exit_code: int) -> None:
+        super().__init__(signal_name)
+        self.signal_name, self.exit_code = signal_name, exit_code
+
+
+class SignalStop:
+    """SIGINT/SIGTERM -> the session's `request_stop`; a second one -> KeyboardInterrupt."""
+
+    def __init__(self) -> None:
+        self.signal_name: str | None = None
+        self.exit_code = 0
+        self._session: GraspSession | None = None
+
+    @contextmanager
+    def installed(self) -> Iterator[SignalStop]:
+        previous = {number: signal.signal(number, self._handle) for number in STOP_SIGNALS}
+        try:
+            yield self
+        finally:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
+
+    def attach(self, session: GraspSession) -> None:
+        """The session is about to run (`run_session`'s on_start)."""
+        if self.signal_name is not None:
+            raise _InterruptedBeforeStart(self.signal_name, self.exit_code)
+        self._session = session
+
+    def _handle(self, number: int, _frame: object) -> None:
+        name = signal.Signals(number).name
+        if self.signal_name is not None:
+            raise KeyboardInterrupt
+        self.signal_name, self.exit_code = name, 128 + number
+        # os.write, not print: a handler may interrupt a print to the same stream.
+        os.write(2, f"stiffgrip session: {name}: stopping safely (the gripper opens, the "
+                    f"log is written); send it again to abort at once\n".encode())
+        if self._session is not None:
+            self._session.request_stop("interrupted", f"{name} received")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "session", help="one grasp: squeeze an object and estimate its stiffness curve")
-    parser.add_argument("--fast", action="store_true",
-                        help="the simulated rig in fast deterministic mode (simulated clock)")
+        "session", help="one grasp: squeeze an object and estimate its stiffness curve",
+        description="One grasp. Default: the simulated rig in real time (ptys, the real "
+                    "drivers); --fast: deterministic, on a simulated clock; --rig: hardware.")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--fast", action="store_true",
+                      help="the simulated rig in fast deterministic mode (simulated clock, "
+                           "in-process transports)")
+    mode.add_argument("--rig", metavar="FILE",
+                      help="the real rig, its ports and cameras from this TOML file "
+                           "(host/docs/rigs.md)")
+    parser.add_argument("--firmware", choices=("twin", "simavr"), default=None,
+                        help="the simulated force board: the Python firmware twin (default) "
+                             "or the real firmware ELF under simavr (real-time mode only)")
     parser.add_argument("--out", metavar="DIR",
-                        help="write summary.json and session.npz (the raw streams) here "
-                             "(default: a new timestamped folder under runs/)")
-    parser.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
+                        help="the run folder: session.mcap (every raw stream), summary.json, "
+                             "report.html and session.npz (default: a new timestamped folder "
+                             "under runs/)")
+    parser.add_argument("--soften-at", type=float, metavar="S", default=None,
+                        help="simulated rigs: the object softens (damage) at S seconds on "
+                             "the rig's clock (the squeeze begins about 6 s in)")
+    parser.add_argument("--soften-by", type=float, metavar="FRACTION", default=0.3,
+                        help="how much softer it gets then (default 0.3: 30%% softer)")
+    parser.add_argument("--view", nargs="?", type=int, const=0, default=None, metavar="PORT",
+                        help="serve a live page on 127.0.0.1 (on PORT; default a free one)")
+    parser.add_argument("--images", action="store_true",
+                        help="record the cameras' frames (JPEG) in session.mcap too")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the simulation's seed (default 0; simulated rigs only)")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.fast:
-        print("stiffgrip session: running the simulated rig in fast mode (--fast); the "
-              "real-time (pty) and hardware rigs come in the next phase", file=sys.stderr)
+    if args.firmware is not None and (args.fast or args.rig):
+        raise CliError("--firmware chooses the real-time simulated rig's force board; with "
+                       + ("--fast the board is always the in-process twin" if args.fast else
+                          "--rig the rig config names the force port (sim:simavr for simavr)"))
+    if args.soften_at is not None and args.rig:
+        raise CliError("--soften-at damages the simulated object; with --rig the object is "
+                       "real")
+    if args.soften_at is not None and not (math.isfinite(args.soften_at)
+                                           and args.soften_at >= 0):
+        raise CliError(f"--soften-at {args.soften_at}: give a time in seconds, 0 or more")
+    if not (math.isfinite(args.soften_by) and 0 < args.soften_by < 1):
+        raise CliError(f"--soften-by {args.soften_by}: give a fraction between 0 and 1 "
+                       "(0.3: 30% softer)")
     if args.out is None:
         args.out = str(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
+    stop = SignalStop()
+    view = _open_view(args.view)
+    observers: list[SessionObserver] = [] if view is None else [view]
     try:
-        session = run_fast_session(args.seed, out_dir=args.out,
-                                   on_phase=lambda name, rig: print(
-                                       f"[t = {rig.clock.now():6.3f} s] {name}", flush=True))
-    except SessionError as error:
+        with stop.installed():
+            summary = (_run_fast(args, stop, observers) if args.fast
+                       else _run_on_rig(args, stop, observers))
+    except _InterruptedBeforeStart as interrupted:
+        raise CliError(f"{interrupted.signal_name} before the grasp began: nothing was run",
+                       interrupted.exit_code) from None
+    except (SessionError, RigConfigError, SimavrError) as error:
         raise CliError(str(error)) from None
-    s = session.summary
+    finally:
+        if view is not None:
+            view.close()
+    _print_result(summary, args.out, simulated_clock=args.fast)
+    return stop.exit_code
+
+
+def _sim_params(args: argparse.Namespace) -> SimRigParams:
+    """The simulated world: the seed, and the object's damage if asked for."""
+    params = SimRigParams(seed=args.seed)
+    if args.soften_at is None:
+        return params
+    sponge = dataclasses.replace(params.sponge, change_time_s=args.soften_at,
+                                 change_factor=1.0 - args.soften_by)
+    return dataclasses.replace(params, sponge=sponge)
+
+
+def _open_view(port: int | None) -> SessionView | None:
+    """The live page, or None without --view."""
+    if port is None:
+        return None
+    try:
+        view = SessionView(port=port)
+    except (ValueError, ViewServerError) as error:
+        raise CliError(f"--view: {error}") from None
+    print(f"stiffgrip session: live view at {view.url}", flush=True)
+    return view
+
+
+def _run_fast(args: argparse.Namespace, stop: SignalStop,
+              observers: list[SessionObserver]) -> dict[str, Any]:
+    printer = ProgressPrinter()
+
+    def on_phase(_name: str, rig: SimRig) -> None:
+        # The rig exists only inside run_fast_session: its counters are bound as it starts.
+        printer.link_stats, printer.servo_stats = rig.force.stats, rig.servo_stats
+
+    session = run_fast_session(args.seed, out_dir=args.out, on_phase=on_phase,
+                               params=_sim_params(args),
+                               observers=[printer, *observers], on_start=stop.attach,
+                               images=args.images)
+    return session.summary
+
+
+def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
+                observers: list[SessionObserver]) -> dict[str, Any]:
+    scoring: dict[str, Any] = {}
+    if args.rig:
+        from ..session.hardware_rig import HardwareRig
+        from ..session.rig_config import load_rig_config
+
+        rig = HardwareRig(load_rig_config(args.rig))
+        extra: dict[str, Any] = {"rig": str(args.rig)}
+    else:
+        from ..session.pty_rig import PtyRig
+        firmware = args.firmware or "twin"
+        print(f"stiffgrip session: the simulated rig in real time, force board: {firmware} "
+              "(--fast for the deterministic mode)", flush=True)
+        try:
+            rig = PtyRig(_sim_params(args), firmware=firmware)
+        except DynamixelError as error:
+            raise SessionError(f"the simulated rig did not start: {error}") from None
+        scoring = {"truth": rig.truth, "true_law": rig.params.sponge.law}
+        extra = {"seed": args.seed, "firmware": firmware}
+    with rig:
+        try:
+            printer = ProgressPrinter(link_stats=rig.force.stats, servo_stats=rig.servo_stats)
+            run = run_session(rig, observers=[printer, *observers], out_dir=args.out,
+                              on_start=stop.attach, extra=extra, images=args.images,
+                              **scoring)
+        except KeyboardInterrupt:
+            rig.safe_stop()  # aborted by a second signal: let the servos go limp
+            raise
+    return run.summary
+
+
+def _print_result(s: dict[str, Any], out: str, simulated_clock: bool) -> None:
     coefficients = s["coefficients_cm_n"]
     curve = ("no fit" if coefficients is None else
              "F = " + " ".join(f"{c:+.4g}" for c in coefficients) + " (x^3..x^0, x in cm, N)")
     r2 = s.get("r2")
+    if simulated_clock:
+        timing = f"{s['simulated_time_s']:.2f} s simulated in {s['wall_time_s']:.2f} s"
+    else:
+        timing = f"{s['session_time_s']:.2f} s"
     print(f"stop: {s['stop_reason']} ({s['stop_detail']}); {curve}; "
           f"R2 vs truth {r2 if r2 is None else f'{r2:.4f}'}; "
-          f"max force {s['max_force_n']:.2f} N of {s['force_limit_n']:g} N; "
-          f"{s['simulated_time_s']:.2f} s simulated in {s['wall_time_s']:.2f} s"
-          + (f"; written to {args.out}" if args.out else ""))
-    return 0
+          f"max force {s['max_force_n']:.2f} N of {s['force_limit_n']:g} N; {timing}; "
+          f"written to {out}")
+    for alarm in s.get("change_alarms", []):
+        print(f"stiffness change: {alarm['direction']} at t = {alarm['t_s']:.2f} s")

@@ -6,18 +6,27 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from ..estimation.change import ChangeDetectorConfig
 from ..estimation.config import EstimationConfig
 from ..estimation.pipeline import PipelineConfig
 from ..servoing import PbvsConfig
 
+SESSION_DETECTOR_REFERENCE_S = 2.0
+
 
 def session_pipeline_config() -> PipelineConfig:
     """The estimation the session runs: the default, compensating the gripper's compliance
-    (the encoder sees the motor side, F/k_g beyond the jaw, and the grasp force is known)."""
+    (the encoder sees the motor side, F/k_g beyond the jaw, and the grasp force is known).
+
+    The change detector learns its reference over the first 2 s of contact, not the default
+    4 s: a session's squeeze lasts about 4.5 s, and with 4 s of learning it would have
+    watched for damage only in the last half second."""
     base = EstimationConfig.default()
     estimation = dataclasses.replace(
         base, filter=dataclasses.replace(base.filter, compensate_compliance=True))
-    return PipelineConfig(estimation=estimation)
+    return PipelineConfig(estimation=estimation,
+                          detector=ChangeDetectorConfig(
+                              reference_s=SESSION_DETECTOR_REFERENCE_S))
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,14 @@ class SessionConfig:
         backs off if a reading reaches it.
     torque_limit: the gripper's torque cap, a fraction of stall torque.
     watchdog_s: no force sample for longer than this while the jaws are closed: safe stop, s.
+    camera_timeout_s: no front camera frame for longer than this from the close to the end
+        of the hold: the camera has failed, safe stop, s (a frame without the marker is a
+        frame: losing the marker is not a failure, the EKF carries on with the encoder).
     hold_s: how long to hold at the end of the squeeze, s.
+    fuse_camera: feed the front camera's frames to the EKF (False: the camera is still read,
+        reported and watched, and the EKF runs on the encoder alone).
+    retreat_lift_m: after the release, lift the grasp point by this much (m, base z) before
+        going home.
     pbvs: the approach's position-based visual servo (eq. 1).
     pipeline: the on-line estimation.
     """
@@ -58,7 +74,10 @@ class SessionConfig:
     force_limit_n: float = 15.0
     torque_limit: float = 0.5
     watchdog_s: float = 0.05
+    camera_timeout_s: float = 0.5
     hold_s: float = 0.5
+    fuse_camera: bool = True
+    retreat_lift_m: float = 0.05
     pbvs: PbvsConfig = field(default_factory=PbvsConfig)
     pipeline: PipelineConfig = field(default_factory=session_pipeline_config)
 
@@ -66,12 +85,14 @@ class SessionConfig:
         for name in ("tick_s", "home_tolerance_rad", "home_timeout_s", "open_timeout_s",
                      "approach_step_m", "contact_force_n", "backoff_m", "squeeze_step_m",
                      "squeeze_step_period_s", "target_compression_m", "force_limit_n",
-                     "torque_limit", "watchdog_s"):
+                     "torque_limit", "watchdog_s", "camera_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SessionConfig.{name} must be positive, got {value}")
-        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
-            raise ValueError(f"SessionConfig.hold_s must be zero or positive, got {self.hold_s}")
+        for name in ("hold_s", "retreat_lift_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"SessionConfig.{name} must be zero or positive, got {value}")
         if self.contact_force_n >= self.force_limit_n:
             raise ValueError("SessionConfig.contact_force_n must be below force_limit_n")
         if self.torque_limit > 1:

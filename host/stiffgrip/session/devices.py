@@ -1,4 +1,4 @@
-"""What the grasp session talks to: small Protocols that `SimRig` and (later) `HardwareRig` fill.
+"""What the grasp session talks to: small Protocols that `SimRig` and `HardwareRig` fill.
 
 Units are SI: seconds on the rig's clock, newtons, metres of jaw travel, radians.
 """
@@ -6,13 +6,17 @@ Units are SI: seconds on the rig's clock, newtons, metres of jaw travel, radians
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from ..devices.dynamixel.gripper import GripperState
 from ..estimation.config import GripperConfig
 from ..kinematics import ArmGeometry
+
+if TYPE_CHECKING:  # cameras.py and locate.py import this module
+    from .cameras import CameraFrame
+    from .locate import LocatedTarget
 
 
 @dataclass(frozen=True)
@@ -62,7 +66,30 @@ class ArmDevice(Protocol):
 
 
 class FrontCamera(Protocol):
-    def marker_uv_px(self) -> tuple[float, float] | None: ...
+    """The camera on the jaw marker (`cameras.SessionCamera`: `SimCamera`,
+    `LiveSessionCamera`); its frames' p_px go to the EKF."""
+
+    name: str
+    rate_hz: float
+
+    def read(self) -> list[CameraFrame]:
+        """The frames captured since the last call, oldest first; raises
+        `vision.CameraUnavailable` when the camera has failed."""
+        ...
+
+    def health(self) -> DeviceHealth: ...
+
+    def stats(self) -> dict[str, Any]: ...
+
+
+class TargetLocator(Protocol):
+    """Where the target is (`locate.StereoLocator`)."""
+
+    def locate(self) -> LocatedTarget:
+        """The target's centre in the base frame; `locate.LocateError` if it is not seen."""
+        ...
+
+    def health(self) -> list[DeviceHealth]: ...
 
 
 class Clock(Protocol):
@@ -70,7 +97,11 @@ class Clock(Protocol):
 
 
 class Rig(Protocol):
-    """Everything a session needs; `sleep(s)` lets s seconds pass while the devices stream."""
+    """Everything a session needs; `sleep(s)` lets s seconds pass while the devices stream.
+
+    camera: the front camera (None: the EKF runs on the encoder alone). A rig with a stereo
+    pair also has `locator: TargetLocator`; without one the session asks `locate_target()`.
+    """
 
     force: ForceSensor
     gripper: GripperDevice
@@ -82,7 +113,8 @@ class Rig(Protocol):
     def sleep(self, seconds: float) -> None: ...
 
     def locate_target(self) -> np.ndarray:
-        """The object's position (m, base frame), where the grasp point must go."""
+        """The object's position (m, base frame), where the grasp point must go (used only
+        when the rig has no `locator`)."""
         ...
 
     def health(self) -> list[DeviceHealth]: ...

@@ -1,4 +1,4 @@
-"""The fast deterministic session: `SimRig` on one simulated clock, the session, the summary.
+"""The fast deterministic session: `SimRig` on one simulated clock, through `run_session`.
 
 The same seed gives the same summary, bit for bit, apart from `wall_time_s`.
 """
@@ -15,9 +15,8 @@ from typing import Any
 from .config import SessionConfig
 from .machine import GraspSession, SessionResult
 from .observer import SessionObserver
-from .output import write_session
+from .runner import run_session
 from .sim_rig import SimRig, SimRigParams
-from .summary import build_summary
 
 
 @dataclass
@@ -33,28 +32,27 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                      out_dir: str | Path | None = None,
                      on_phase: Callable[[str, SimRig], object] | None = None,
                      params: SimRigParams | None = None,
-                     observers: list[SessionObserver] | None = None) -> FastSession:
+                     observers: list[SessionObserver] | None = None,
+                     on_start: Callable[[GraspSession], object] | None = None,
+                     images: bool = False) -> FastSession:
     """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given.
 
-    on_phase(name, rig) is called as each phase begins (a test can inject a fault there).
+    on_phase(name, rig) is called as each phase begins (a test can inject a fault there);
+    on_start(session) once before it runs (a signal handler's hook).
+    `wall_time_s` counts the rig's set-up too; `simulated_time_s` is the rig's clock at the end.
     """
     params = dataclasses.replace(params or SimRigParams(), seed=seed)
-    config = config or SessionConfig()
     started = time.perf_counter()
     with SimRig(params) as rig:
         def phase(name: str) -> None:
             if on_phase is not None:
                 on_phase(name, rig)
 
-        result = GraspSession(rig, config, phase, observers).run()
-        summary = build_summary(result, link_stats=rig.force.stats(),
-                                servo_stats=rig.servo_stats(), truth=rig.truth,
-                                true_law=params.sponge.law)
-    summary["seed"] = seed
-    summary["torque_limit"] = config.torque_limit
-    summary["target_compression_m"] = config.target_compression_m
-    summary["wall_time_s"] = time.perf_counter() - started
-    summary["simulated_time_s"] = rig.clock.now()
-    if out_dir is not None:
-        write_session(out_dir, summary, result.feed.recording())
-    return FastSession(summary, result, rig)
+        def amend(summary: dict[str, Any]) -> None:
+            summary["wall_time_s"] = time.perf_counter() - started
+            summary["simulated_time_s"] = rig.clock.now()
+
+        run = run_session(rig, config, observers, out_dir, on_phase=phase, on_start=on_start,
+                          truth=rig.truth, true_law=params.sponge.law, extra={"seed": seed},
+                          images=images, amend_summary=amend)
+    return FastSession(run.summary, run.result, rig)

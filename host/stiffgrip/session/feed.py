@@ -9,18 +9,20 @@ the recording (`estimation.recording.replay`) re-runs the same estimation.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 
 from ..estimation.pipeline import PipelineUpdate, StiffnessPipeline
-from ..estimation.recording import COMMAND, ENCODER, FORCE, STREAM_TIE_ORDER, Recording
+from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE, STREAM_TIE_ORDER, Recording
 
 _RANK = {stream: rank for rank, stream in enumerate(STREAM_TIE_ORDER)}
 
 
 class EventFeed:
-    """Buffers command (m), encoder (rad) and force (N) events; times in seconds."""
+    """Buffers command (m), encoder (rad), camera (px; NaN: marker not found) and force (N)
+    events; times in seconds."""
 
     def __init__(self, pipeline: StiffnessPipeline,
                  on_update: Callable[[PipelineUpdate], object] | None = None,
@@ -33,11 +35,14 @@ class EventFeed:
         self._count = 0
         self._last_fed_t_s = -np.inf
         self._streams: dict[str, tuple[list[float], list[float]]] = {
-            COMMAND: ([], []), ENCODER: ([], []), FORCE: ([], [])}
+            COMMAND: ([], []), ENCODER: ([], []), CAMERA: ([], []), FORCE: ([], [])}
         self._handlers = {COMMAND: pipeline.on_command, ENCODER: pipeline.on_encoder,
-                          FORCE: pipeline.on_force}
+                          CAMERA: pipeline.on_camera, FORCE: pipeline.on_force}
 
-    def push(self, stream: str, t_s: float, value: float) -> None:
+    def push(self, stream: str, t_s: float, value: float | None) -> None:
+        """Buffer one event; a camera frame without the marker has value None (or NaN)."""
+        if value is None:
+            value = math.nan
         self._pending.append((t_s, _RANK[stream], self._count, stream, value))
         self._count += 1
 
@@ -68,6 +73,7 @@ class EventFeed:
         times.append(t_s)
         values.append(value)
         self.on_fed(stream, t_s, value)
+        # The pipeline counts a NaN frame as "marker not found", as it does None.
         update = self._handlers[stream](t_s, value)
         if update is not None:
             self.updates.append(update)
@@ -79,5 +85,7 @@ class EventFeed:
             times, values = self._streams[stream]
             return np.asarray(times, dtype=float), np.asarray(values, dtype=float)
 
+        camera_t, camera_p = arrays(CAMERA)
         return Recording.from_streams(force=arrays(FORCE), encoder=arrays(ENCODER),
+                                      camera=(camera_t, camera_p, np.isfinite(camera_p)),
                                       commands=arrays(COMMAND))

@@ -1,39 +1,57 @@
-"""The grasp session's state machine (phase 1: no locate/approach by PBVS yet).
+"""The grasp session's state machine.
 
-    health -> home -> locate -> approach (PBVS) -> open -> close (until contact)
-      -> squeeze (steps u_t) -> hold -> release
+    health -> home -> locate (stereo) -> approach (PBVS) -> open -> close (until contact)
+      -> squeeze (steps u_t) -> hold -> release -> retreat (lift, home)
 
 The close is fast (coarse contact); the squeeze opens by `backoff_m` and meets the object again
 at its own slow pace, and only from there are the streams fed to the estimation.
 
-Every tick (`SessionConfig.tick_s`) drains the force sensor, reads the gripper's encoder and
-feeds both, with the commands, to the `StiffnessPipeline` (through `EventFeed`). Safety, from
-the first closing step until the release:
+Every tick (`SessionConfig.tick_s`) drains the force sensor, reads the gripper's encoder and,
+from the close to the end of the hold, the front camera's frames (the marker's pixel along
+the jaw axis, eq. 2's p), and feeds them, with the commands, to the `StiffnessPipeline`
+(through `EventFeed`) while estimating. A frame without the marker is fed as "not found": the
+EKF carries on with the encoder alone. Safety, from the first closing step until the release:
 - force limit: no squeeze step is taken that the last step's force rise says would pass the
   limit; a reading at or above it backs the jaw off one step and ends the squeeze;
 - watchdog: no force sample for more than `watchdog_s` -> stop closing and open the gripper;
-- a device failure -> open the gripper, and torque off everything if even that fails.
-The gripper's torque is capped at `torque_limit` before it moves.
+- the front camera fails (raises, or no frame for `camera_timeout_s`) -> "camera_failure";
+- the Dynamixel bus fails (a transaction out of retries) -> "dynamixel_failure";
+- any other device failure -> "device_error";
+each opens the gripper, and torques everything off if even that fails. The gripper's torque
+is capped at `torque_limit` before it moves.
+
+`request_stop(reason, detail)` works in every phase: before the grasp it aborts the home or
+the approach (the arm held where it is); from the close on it ends the grasp as a safe stop.
+Either way the gripper opens and `run` returns a result with that stop_reason; the retreat is
+skipped after a requested stop or a bus failure (the arm stays put).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..devices.dynamixel.errors import DynamixelError
 from ..estimation.pipeline import StiffnessPipeline
-from ..estimation.recording import COMMAND, ENCODER, FORCE
+from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
+from ..kinematics import UnreachableTargetError, forward
 from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
 from .devices import DeviceHealth, Rig
 from .feed import EventFeed
+from .locate import LocatedTarget, LocateError
 from .observer import SessionObserver, SessionObservers
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
-          "release")
+          "release", "retreat")
+# Failures after which the arm stays where it is: a bus that cannot be trusted (and after
+# any requested stop: whoever asked wants the rig still).
+NO_RETREAT = ("dynamixel_failure", "device_error")
 
 
 class SessionError(RuntimeError):
@@ -52,7 +70,11 @@ class _SafeStop(Exception):
 class SessionResult:
     """What a session did: stop_reason and its detail, the time of each phase (s), the
     health report, the largest force read (N), the pipeline, the event feed (its updates and
-    recording), the force limit (N) and how far from the target the approach ended (m)."""
+    recording), the force limit (N) and how far from the target the approach ended (m);
+    target_m: the goal the approach went to (m, base frame), located: the stereo locator's
+    result (None when the rig has no stereo pair), grasp_point_m: where the approach put
+    the grasp point (m, base frame, from the arm's encoders), camera_stats: each camera's
+    counters."""
 
     stop_reason: str
     detail: str
@@ -63,6 +85,10 @@ class SessionResult:
     feed: EventFeed
     force_limit_n: float
     approach_error_m: float | None
+    target_m: np.ndarray | None = None
+    located: LocatedTarget | None = None
+    grasp_point_m: np.ndarray | None = None
+    camera_stats: dict[str, Any] | None = None
 
 
 class GraspSession:
@@ -80,6 +106,7 @@ class GraspSession:
                               lambda update: self.observers.update(update, self.pipeline),
                               self.observers.fed)
         self._stop_request: tuple[str, str] | None = None
+        self._next_tick_s: float | None = None  # when the next tick is due (rig clock, s)
         self._durations: dict[str, float] = {}
         self._phase: str | None = None
         self._phase_start_s = 0.0
@@ -89,30 +116,41 @@ class GraspSession:
         self._max_force_n = 0.0
         self._guarded = False  # watchdog and force limit armed
         self._estimating = False  # streams go to the pipeline (and the recording)
+        self._stoppable = False  # a requested stop ends the session at the next check
+        self._camera_active = False  # the front camera is read (and watched) every tick
+        self._last_frame_t_s = -math.inf
         self.approach_error_m: float | None = None
+        self.target_m: np.ndarray | None = None
+        self.located: LocatedTarget | None = None
+        self.grasp_point_m: np.ndarray | None = None
 
     # ------------------------------------------------------------------ the run
     def request_stop(self, reason: str = "interrupted", detail: str = "stop requested") -> None:
-        """Ask the session to stop safely at its next tick (safe from a signal handler or
-        another thread): the squeeze ends, the gripper opens, the log closes normally."""
+        """Ask the session to stop safely at its next tick or arm step, in any phase (safe
+        from a signal handler or another thread): the home or approach ends with the arm held
+        where it is, or the grasp ends; the gripper opens, there is no retreat, and `run`
+        returns normally with this reason (the log closes normally). Ignored once the release
+        has begun."""
         self._stop_request = (reason, detail)
 
     def run(self) -> SessionResult:
         health = self._health()
-        self._enter("home")
-        self._home()
-        self._enter("locate")
-        goal = np.asarray(self.rig.locate_target(), dtype=float)
-        self.observers.target(self.rig.clock.now(), goal, {"source": "rig"})
-        self._enter("approach")
-        self._approach(goal)
-        self._enter("open")
-        self.rig.gripper.set_torque_limit(self.config.torque_limit)
-        self._open()
         reason, detail = "released", ""
+        grasping = False
+        self._stoppable = True
         try:
-            self._guarded = True
+            self._enter("home")
+            self._home()
+            self._enter("locate")
+            goal = self._locate()
+            self._enter("approach")
+            self._approach(goal)
+            self._enter("open")
+            self.rig.gripper.set_torque_limit(self.config.torque_limit)
+            self._open()
+            grasping = self._guarded = True
             self._enter("close")
+            self._start_camera()
             self._close_to_contact()
             self._enter("squeeze")
             self._back_off()
@@ -121,21 +159,58 @@ class GraspSession:
             self._wait(self.config.hold_s)
         except _SafeStop as stop:
             reason, detail = stop.reason, str(stop)
+        except DynamixelError as error:
+            reason, detail = "dynamixel_failure", f"{type(error).__name__}: {error}"
+        except SessionError:
+            raise
         except Exception as error:  # any device failure mid-grasp ends in a safe stop
+            if not grasping:
+                raise
             reason, detail = "device_error", f"{type(error).__name__}: {error}"
-        self._guarded = self._estimating = False
+        self._guarded = self._estimating = self._stoppable = self._camera_active = False
+        if not grasping:
+            self._hold_arm()
         # The estimation ends with the grasp: the release (the jaw leaving the sponge, force 0
         # at negative compression) is not the object's law and would bend the fit.
         self.feed.finish()
         self._enter("release")
-        release_failure = self._release()
-        if release_failure:
-            detail = f"{detail}; {release_failure}" if detail else release_failure
+        failure = self._release()
+        if not failure and reason not in NO_RETREAT and self._stop_request is None:
+            self._enter("retreat")
+            failure = self._retreat()
+        if failure:
+            detail = f"{detail}; {failure}" if detail else failure
         self._enter(None)
         self.observers.stop(self.rig.clock.now(), reason, detail)
         return SessionResult(reason, detail, dict(self._durations), health, self._max_force_n,
                              self.pipeline, self.feed, self.config.force_limit_n,
-                             self.approach_error_m)
+                             self.approach_error_m, self.target_m, self.located,
+                             self.grasp_point_m, self._camera_stats())
+
+    def _camera_stats(self) -> dict[str, Any]:
+        cameras: dict[str, Any] = {}
+        if self.rig.camera is not None:
+            cameras["front"] = self.rig.camera.stats()
+        locator = getattr(self.rig, "locator", None)
+        for camera in getattr(locator, "cameras", ()):
+            cameras[camera.name] = camera.stats()
+        return cameras
+
+    def _check_stop(self) -> None:
+        if self._stop_request is not None and self._stoppable:
+            raise _SafeStop(*self._stop_request)
+
+    def _sleep(self, seconds: float) -> None:
+        """The rig's sleep, for the home and the approach: a requested stop ends them."""
+        self._check_stop()
+        self.rig.sleep(seconds)
+
+    def _hold_arm(self) -> None:
+        """Stopped before the grasp: keep the arm where it is (the approach's last goal may
+        be ahead of it). Best effort: the bus may be what failed."""
+        # Nothing more to do if this fails too: the release torques off if it must.
+        with contextlib.suppress(Exception):
+            self.rig.arm.command_joint_angles(self.rig.arm.read_joint_angles())
 
     # ------------------------------------------------------------------ phases
     def _enter(self, phase: str | None) -> None:
@@ -148,13 +223,34 @@ class GraspSession:
             self.on_phase(phase)
 
     def _health(self) -> list[DeviceHealth]:
+        """Every device's own report, then the streams: force samples and front camera
+        frames must actually arrive within 2 x watchdog_s."""
         self._enter("health")
         report = list(self.rig.health())
+        camera = self.rig.camera
+        camera_error = ""
         self.rig.force.read()  # drop what queued before the session
-        self.rig.sleep(2 * self.config.watchdog_s)
+        try:
+            if camera is not None:
+                camera.read()
+        except Exception as error:
+            camera_error = f"{type(error).__name__}: {error}"
+        window_s = 2 * self.config.watchdog_s
+        self.rig.sleep(window_s)
         samples = self.rig.force.read()
         report.append(DeviceHealth("force stream", bool(samples),
-                                   f"{len(samples)} samples in {2 * self.config.watchdog_s:g} s"))
+                                   f"{len(samples)} samples in {window_s:g} s"))
+        if camera is not None:
+            frames = []
+            if not camera_error:
+                try:
+                    frames = camera.read()
+                except Exception as error:
+                    camera_error = f"{type(error).__name__}: {error}"
+            seen = sum(frame.p_px is not None for frame in frames)
+            report.append(DeviceHealth(
+                "front camera stream", bool(frames) and not camera_error,
+                camera_error or f"{len(frames)} frames in {window_s:g} s, marker in {seen}"))
         missing = [item for item in report if not item.ok]
         if missing:
             lines = "; ".join(f"{item.name}: {item.detail}" for item in missing)
@@ -174,20 +270,67 @@ class GraspSession:
                 raise SessionError(f"the arm did not reach home in "
                                    f"{self.config.home_timeout_s:g} s (off by "
                                    f"{math.degrees(error):.1f} deg)")
-            self.rig.sleep(self.config.tick_s)
+            self._sleep(self.config.tick_s)
+
+    def _locate(self) -> np.ndarray:
+        """The target in the base frame: the rig's stereo locator, or the rig's own answer
+        when it has no stereo pair."""
+        locator = getattr(self.rig, "locator", None)
+        if locator is None:
+            goal = np.asarray(self.rig.locate_target(), dtype=float)
+            self.observers.target(self.rig.clock.now(), goal, {"source": "rig"})
+        else:
+            try:
+                located = locator.locate()
+            except LocateError as error:
+                raise SessionError(f"locate failed: {error}") from None
+            for frame in located.frames:
+                self.observers.detection(frame.t_s, frame.camera, frame.uv_px, frame.image)
+            goal = np.asarray(located.position_m, dtype=float)
+            self.located = located
+            self.observers.target(self.rig.clock.now(), goal,
+                                  {"source": "stereo", **located.to_json()})
+        self.target_m = goal
+        return goal
+
+    def _servo_to(self, goal_m: np.ndarray) -> tuple[bool, float, int]:
+        """PBVS (eq. 1) of the grasp point to goal_m (m, base frame): converged, the final
+        error (m) and the steps taken; ServoingError if it diverged."""
+        servo = PositionBasedServo(self.rig.arm, self.rig.arm_geometry, self.config.pbvs,
+                                   self.rig.clock, self._sleep)
+        outcome = servo.run(goal_m)
+        return outcome.converged, outcome.final_error_m, outcome.iterations
 
     def _approach(self, goal_m: np.ndarray) -> None:
-        """PBVS (eq. 1) of the grasp point to goal_m (m, base frame)."""
-        servo = PositionBasedServo(self.rig.arm, self.rig.arm_geometry, self.config.pbvs,
-                                   self.rig.clock, self.rig.sleep)
         try:
-            outcome = servo.run(goal_m)
+            converged, error_m, steps = self._servo_to(goal_m)
+        except UnreachableTargetError as error:
+            x, y, z = goal_m * 1000
+            raise SessionError(f"the target at ({x:.0f}, {y:.0f}, {z:.0f}) mm cannot be "
+                               f"reached: {error}; move the object closer to the arm") from None
         except ServoingError as error:
             raise SessionError(f"the approach failed: {error}") from None
-        if not outcome.converged:
-            raise SessionError(f"the approach did not converge in {outcome.iterations} steps "
-                               f"({outcome.final_error_m * 1000:.1f} mm short of the target)")
-        self.approach_error_m = outcome.final_error_m
+        if not converged:
+            raise SessionError(f"the approach did not converge in {steps} steps "
+                               f"({error_m * 1000:.1f} mm short of the target)")
+        self.approach_error_m = error_m
+        self.grasp_point_m = forward(self.rig.arm.read_joint_angles(), self.rig.arm_geometry)
+
+    def _retreat(self) -> str:
+        """Lift the grasp point by retreat_lift_m, then home. Returns "" or what went wrong
+        (the grasp is over: a retreat that fails is reported, not raised)."""
+        try:
+            if self.config.retreat_lift_m > 0:
+                here = forward(self.rig.arm.read_joint_angles(), self.rig.arm_geometry)
+                lifted = here + np.array([0.0, 0.0, self.config.retreat_lift_m])
+                converged, error_m, _ = self._servo_to(lifted)
+                if not converged:
+                    return (f"retreat: the lift stopped {error_m * 1000:.1f} mm short; the arm "
+                            "stays there")
+            self._home()
+        except (SessionError, ServoingError, UnreachableTargetError, DynamixelError) as error:
+            return f"retreat failed ({type(error).__name__}: {error}); the arm stays there"
+        return ""
 
     def _open(self) -> None:
         """Open fully and wait for it; raise SessionError if it does not get there."""
@@ -270,11 +413,57 @@ class GraspSession:
         while self.rig.clock.now() < end:
             self._tick()
 
+    def _start_camera(self) -> None:
+        """Watch the front camera from now on (its backlog from before is dropped)."""
+        if self.rig.camera is None:
+            return
+        self._camera_active = True
+        self._last_frame_t_s = now = self.rig.clock.now()
+        self._read_camera(now)
+
+    def _read_camera(self, encoder_t_s: float) -> None:
+        """The front camera's new frames: reported, fed while estimating, and watched.
+
+        A frame is fed at encoder_t_s, the tick's encoder reading, so the two are fused in
+        one EKF update. Fed at its own time, a frame would open an update of its own: a
+        prediction (more process noise) with the camera's weak correction (its sigma is 40x
+        the encoder's), scored between encoder readings: on seeds 0-3 the compression RMSE
+        was 39-53 um that way against 32-42 um this way. A frame is at most a tick old when
+        read; the jaw moves at most ~20 um in a tick, 1/50 of the camera's noise.
+        """
+        try:
+            frames = self.rig.camera.read()
+        except Exception as error:
+            raise _SafeStop("camera_failure", f"the front camera failed "
+                            f"({type(error).__name__}: {error})") from None
+        for frame in frames:
+            self.observers.detection(frame.t_s, frame.camera, frame.uv_px, frame.image)
+            if self._estimating and self.config.fuse_camera:
+                self.feed.push(CAMERA, encoder_t_s, frame.p_px)
+            self._last_frame_t_s = frame.t_s
+        silent_s = self.rig.clock.now() - self._last_frame_t_s
+        if silent_s > self.config.camera_timeout_s:
+            raise _SafeStop("camera_failure", f"no front camera frame for {silent_s:.2f} s "
+                            f"(limit {self.config.camera_timeout_s:g} s)")
+
+    def _sleep_to_next_tick(self) -> None:
+        """Sleep until the next tick is due: ticks keep their period on the wall clock however
+        long a tick's reads took (a fixed sleep after them stretched 10 ms ticks to 11-13 ms,
+        and every squeeze step with them). More than a tick behind (after a phase that does
+        not tick, or a stall), the schedule restarts from now instead of rushing to catch up."""
+        tick_s = self.config.tick_s
+        now = self.rig.clock.now()
+        due = self._next_tick_s
+        if due is None or now > due + tick_s:
+            due = now + tick_s
+        self.rig.sleep(max(0.0, due - now))
+        self._next_tick_s = due + tick_s
+
     def _tick(self) -> None:
-        """Let one tick pass; drain the force, read the encoder, feed, check safety."""
-        if self._stop_request is not None and self._guarded:
-            raise _SafeStop(*self._stop_request)
-        self.rig.sleep(self.config.tick_s)
+        """Let one tick pass; drain the force, read the encoder and the front camera, feed,
+        check safety."""
+        self._check_stop()
+        self._sleep_to_next_tick()
         readings = self.rig.force.read()
         if readings:
             self.observers.force(readings)
@@ -290,6 +479,9 @@ class GraspSession:
         self.observers.gripper(now, state)
         if self._estimating:
             self.feed.push(ENCODER, now, state.theta_rad)
+        if self._camera_active:
+            self._read_camera(now)
+        if self._estimating:
             self.feed.release(self._last_force_t_s)
         if not self._guarded:
             return

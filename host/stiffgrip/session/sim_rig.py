@@ -6,31 +6,43 @@ The real drivers run against the emulators in-process (the pattern of `sim.rigid
 - the firmware twin's FlexiForce feels the same contact force (with seeded conductance noise)
   through its analogue chain and a factory calibration, read by the real `ForceLink` in poll
   mode;
-- the world (`world.sponge_contact`): an eq. 7 sponge in series with the gripper's compliance.
+- the world (`world.sponge_contact`): an eq. 7 sponge in series with the gripper's compliance;
+- the cameras (`cameras.SimCamera`, `SimRigParams.vision`): the front camera renders the jaw's
+  marker where the truth says the jaw was at each frame's time (eq. 2 with the estimation
+  config's camera), the downward stereo pair renders the red block at the object's place, and
+  `locator` (`locate.StereoLocator`, with the pair's exact calibration) finds it.
 
-`truth` logs, at every twin sample (1 kHz), the time, the sponge's compression and the force,
-so a session can be scored against what really happened. The object's place in the base frame
-is `locate_target()` (the truth: the stereo locator is the next phase). `mute_force_at(t_s)`
-makes the force board fall silent from t_s on (the watchdog's fault), as an unplugged or hung
-board would.
+`truth` logs, at every twin sample (1 kHz), the time, the sponge's compression, the force and
+the jaw's travel, so a session can be scored against what really happened; `truth.target_m`
+is the object's true place.
+
+Faults, each from a simulated time on:
+- `mute_force_at(t_s)`: the force board falls silent (the watchdog's fault), as an unplugged
+  or hung board would;
+- `hide_marker(start_s, duration_s)`: the front camera loses the marker (a hand in front);
+- `fail_camera_at(t_s, silent)`: the front camera stops delivering, or its driver fails;
+- `dynamixel_storm(start_s, duration_s, drop_rate, corrupt_rate)`: the bus emulator drops or
+  garbles status packets over a burst (to the microsecond: the rig's clock switches it).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
 from ..devices.dynamixel import BusConfig, Gripper
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
+from ..emulators.dynamixel import BusFaults, DynamixelBusCore
 from ..emulators.inprocess import InProcessTransport
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
-from ..link import ForceLink
 from ..sim.clock import SimulatedClock
 from ..sim.inprocess_rig import open_force_board, open_servo_chain
-from .devices import DeviceHealth, ForceReading
+from .cameras import SimCamera, sim_front_camera
+from .device_health import ChainRigReports
+from .link_force import LinkForceSensor
+from .locate import StereoLocator, sim_stereo_locator
 from .sim_world import SimRigParams, SimWorld
 
 PUMP_STEP_S = 0.002  # the force link is serviced this often while the rig sleeps
@@ -47,42 +59,44 @@ class _MutableTransport(InProcessTransport):
         return b"" if self.clock.now() >= self.mute_from_s else data
 
 
-class LinkForceSensor:
-    """A session `ForceSensor` over a poll-mode `ForceLink`."""
+class _StormClock(SimulatedClock):
+    """The rig's simulated clock, which also switches the bus emulator's reply faults on and
+    off at scheduled times: every bus poll moves this clock, so a storm starts and ends where
+    it should even inside one transaction's retries (the rig's ticks are far coarser)."""
 
-    def __init__(self, link: ForceLink) -> None:
-        self.link = link
+    def __init__(self) -> None:
+        super().__init__()
+        self.bus_core: DynamixelBusCore | None = None
+        self._storms: list[tuple[float, float, BusFaults]] = []
+        self._next_change_s = math.inf
 
-    def read(self) -> list[ForceReading]:
-        return [ForceReading(s.t_host_s, s.force_n, s.t_mcu_us, s.raw_counts)
-                for s in self.link.read_samples()
-                if s.force_n is not None]
+    def add_storm(self, start_s: float, end_s: float, faults: BusFaults) -> None:
+        self._storms.append((start_s, end_s, faults))
+        self._apply(self.now())
 
-    def health(self) -> DeviceHealth:
-        board = self.link.board
-        if board is None:
-            return DeviceHealth("force board", False, "no HELLO: the board is not connected")
-        if not board.calibration_valid:
-            return DeviceHealth("force board", False, "uncalibrated: run `stiffgrip calibrate "
-                                "force` first")
-        if not board.streaming:
-            return DeviceHealth("force board", False, "not streaming force samples")
-        version = ".".join(str(v) for v in board.firmware_version)
-        return DeviceHealth("force board", True, f"{board.board}, firmware {version}, "
-                            f"{board.sample_rate_hz} Hz, calibrated")
+    def advance(self, seconds: float) -> float:
+        now = super().advance(seconds)
+        if now >= self._next_change_s:
+            self._apply(now)
+        return now
 
-    def stats(self) -> dict[str, Any]:
-        return self.link.stats.as_dict()
+    def _apply(self, now: float) -> None:
+        if self.bus_core is None:
+            return
+        active = [faults for start, end, faults in self._storms if start <= now < end]
+        self.bus_core.faults = active[-1] if active else BusFaults()
+        later = [t for start, end, _ in self._storms for t in (start, end) if t > now]
+        self._next_change_s = min(later, default=math.inf)
 
 
-class SimRig:
+class SimRig(ChainRigReports):
     """The simulated rig (see the module docstring). Call `close()` when done."""
 
     def __init__(self, params: SimRigParams | None = None,
                  config: EstimationConfig | None = None) -> None:
         self.params = params or SimRigParams()
         self.config = config or EstimationConfig.default()
-        self.clock = SimulatedClock()
+        self.clock = _StormClock()
         self.bus_config = BusConfig.default_rig("sim:dynamixel")
         self.servo_config = self.bus_config.servo("gripper")
         self.world = SimWorld(self.params, self.config, self.servo_config)
@@ -90,6 +104,7 @@ class SimRig:
         servos = open_servo_chain(self.bus_config, self.clock, self.servo_config.id,
                                   self._shaft_torque_nm)
         self.bus_core, self.chain = servos.bus_core, servos.chain
+        self.clock.bus_core = self.bus_core
         board = open_force_board(self._force_at, self.params.force_noise_n, self.params.seed,
                                  self.clock, transport_type=_MutableTransport)
         self.twin, self._transport, self.link = board.twin, board.transport, board.link
@@ -97,7 +112,14 @@ class SimRig:
         self.gripper = Gripper(self.chain, geometry=self.config.gripper, sleep=self.sleep)
         self.arm = DynamixelArm(self.chain)
         self.arm_geometry = geometry_limits_from_chain(self.chain, ArmGeometry())
-        self.camera = None  # phase 1 runs without the front camera
+        self.camera: SimCamera | None = None
+        self.locator: StereoLocator | None = None
+        if self.params.vision:
+            seed = self.params.seed
+            self.camera = sim_front_camera(self.world, self.clock, self.sleep, seed)
+            self.locator = sim_stereo_locator(
+                self.world, self.world.target_position_m(self.arm_geometry), self.clock,
+                self.sleep, seed)
         self.gripper.move_to(self.config.gripper.travel_min_m)
         self.sleep(OPEN_SETTLE_S)
         self.world.object_placed = True
@@ -114,38 +136,32 @@ class SimRig:
         """From t_s (s) on, no byte of the force board reaches the host."""
         self._transport.mute_from_s = t_s
 
+    def hide_marker(self, start_s: float, duration_s: float) -> None:
+        """The front camera does not see the marker in [start_s, start_s + duration_s)."""
+        self._front().hide("marker", start_s, duration_s)
+
+    def fail_camera_at(self, t_s: float, silent: bool = True) -> None:
+        """From t_s (s) on the front camera delivers nothing (silent) or raises."""
+        self._front().fail_at(t_s, silent)
+
+    def dynamixel_storm(self, start_s: float, duration_s: float, drop_rate: float = 1.0,
+                        corrupt_rate: float = 0.0) -> None:
+        """Over [start_s, start_s + duration_s) the bus drops (drop_rate) or garbles
+        (corrupt_rate, one bit flipped) each status packet; seeded, so repeatable."""
+        self.clock.add_storm(start_s, start_s + duration_s,
+                             BusFaults(drop_rate, corrupt_rate, self.params.seed))
+
+    def _front(self) -> SimCamera:
+        if self.camera is None:
+            raise ValueError("this SimRig has no front camera (SimRigParams.vision is False)")
+        return self.camera
+
     def locate_target(self) -> np.ndarray:
-        """Where the object is (m, base frame): the simulation knows it. Phase 1 has no
-        stereo locator yet; on hardware this is the stereo cameras' triangulation."""
+        """Where the object is (m, base frame), from the simulation's truth: used only
+        without vision (`locator` is None); with it the stereo pair finds the block."""
         return self.world.target_position_m(self.arm_geometry)
 
     # ------------------------------------------------------------------ health and stats
-    def health(self) -> list[DeviceHealth]:
-        report = [self.force.health()]
-        for servo in self.bus_config.servos:
-            try:
-                self.chain.bus.ping(servo.id)
-            except Exception as error:  # any failure means the same thing here: not answering
-                report.append(DeviceHealth(servo.name, False, f"ID {servo.id} does not answer "
-                                           f"({error})"))
-            else:
-                report.append(DeviceHealth(servo.name, True, f"{servo.model} ID {servo.id}"))
-        report.append(DeviceHealth("front camera", True, "not fitted: phase 1 runs without "
-                                   "vision"))
-        return report
-
-    def servo_stats(self) -> dict[str, Any]:
-        bus = self.chain.bus.stats
-        chain = self.chain.stats
-        return {"bus": {"transactions": bus.transactions, "retries": bus.retries,
-                        "timeouts": bus.timeouts, "corrupt_replies": bus.corrupt_replies,
-                        "failures": bus.failures, "sync_writes": bus.sync_writes},
-                "chain": {"power_losses": chain.power_losses, "restores": chain.restores,
-                          "status_errors": chain.status_errors, "cycles": chain.cycles}}
-
-    def safe_stop(self) -> None:
-        self.chain.safe_stop()
-
     # ------------------------------------------------------------------ the world
     def _servo(self):
         return self.bus_core.servos[self.servo_config.id]

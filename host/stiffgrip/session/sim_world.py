@@ -30,23 +30,38 @@ class SimRigParams:
     sponge: the object (eq. 7 by default, contact at 60 mm of travel); target_pose_rad: the
     arm pose (JOINT_NAMES order, rad) whose grasp point is where the object sits;
     force_noise_n: the FlexiForce's noise, N; seed: every random draw.
+    block_size_m: the red block's (x, y, z) extent in the base frame, m (the stereo cameras
+        see it; its centre is the grasp point).
+    stereo_look_at_m: where the downward stereo pair points (base frame, m): above the
+        workspace, so that the block is well inside both views.
+    front_jitter_px: the front camera's marker noise, px (vibration, rolling shutter and
+        detector noise together; None: the estimation config's camera sigma_px, so the
+        filter's model of the camera is right).
+    vision: the rig has its cameras (the front camera for the EKF, the stereo pair to locate
+        the block); False: encoder-only estimation and the target's place from the truth.
     """
 
     sponge: Sponge = field(default_factory=Sponge)
     target_pose_rad: tuple[float, float, float, float] = (0.5, 0.6, 0.9, 0.07)
     force_noise_n: float = 0.05
     seed: int = 0
+    block_size_m: tuple[float, float, float] = (0.04, 0.04, 0.04)
+    stereo_look_at_m: tuple[float, float, float] = (0.22, 0.12, 0.0)
+    front_jitter_px: float | None = None
+    vision: bool = True
 
 
 @dataclass
 class TruthLog:
     """What really happened, at every force sample: t (s), compression (m), force (N),
-    and the jaw's travel (m)."""
+    and the jaw's travel (m); target_m: where the object's grasp point really is (m, base
+    frame; None until a rig places it)."""
 
     t_s: list[float] = field(default_factory=list)
     compression_m: list[float] = field(default_factory=list)
     force_n: list[float] = field(default_factory=list)
     x_jaw_m: list[float] = field(default_factory=list)
+    target_m: np.ndarray | None = None
 
     @property
     def max_force_n(self) -> float:
@@ -55,6 +70,17 @@ class TruthLog:
     def compression_at(self, t_s: np.ndarray) -> np.ndarray:
         """The true compression (m) at times t_s (s), interpolated between samples."""
         return np.interp(t_s, np.asarray(self.t_s), np.asarray(self.compression_m))
+
+    def x_jaw_at(self, t_s: float) -> float | None:
+        """The jaw's travel (m) at the last sample at or before t_s (s); None before any.
+
+        Scans back from the newest sample: a camera asks for a time within a tick of now.
+        """
+        times = self.t_s
+        k = len(times) - 1
+        while k >= 0 and times[k] > t_s:
+            k -= 1
+        return self.x_jaw_m[k] if k >= 0 else None
 
 
 class SimWorld:
@@ -109,5 +135,13 @@ class SimWorld:
         return contact.force_n
 
     def target_position_m(self, arm_geometry: ArmGeometry) -> np.ndarray:
-        """Where the object's grasp point is (m, base frame): the truth a locator estimates."""
-        return forward(np.asarray(self.params.target_pose_rad, dtype=float), arm_geometry)
+        """Where the object's grasp point is (m, base frame): the truth a locator estimates.
+        The red block's centre sits there; the truth log keeps it for scoring."""
+        position = forward(np.asarray(self.params.target_pose_rad, dtype=float), arm_geometry)
+        self.truth.target_m = position
+        return position
+
+    def x_jaw_at(self, t_s: float) -> float | None:
+        """The jaw's true travel (m) at time t_s (s): what the front camera sees."""
+        with self._lock:
+            return self.truth.x_jaw_at(t_s)

@@ -2,7 +2,9 @@
 
 Units: SI, except `coefficients_cm_n` (the paper's units, c_k in N/cm^k, highest power first).
 The figures scored against the simulation's truth (`r2` against the true law,
-`compression_rmse_m`, `true_max_force_n`) are present only when a truth is given.
+`compression_rmse_m`, `true_max_force_n`, `target_error_m`: the located target's distance
+from the object's true place, `grasp_error_m`: the grasp point's after the approach) are
+present only when a truth is given.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..estimation.change import SOFTER
 from ..estimation.rls import EstimateNotReadyError
 from ..estimation.stiffness import StiffnessCurve
 from .machine import SessionResult
@@ -26,6 +29,15 @@ def curve_r2(curve: StiffnessCurve, reference: StiffnessCurve, x_max_m: float) -
     residual = float(np.sum((curve.force_n(x) - truth) ** 2))
     spread = float(np.sum((truth - truth.mean()) ** 2))
     return 1.0 - residual / spread
+
+
+def _target(result: SessionResult) -> dict[str, Any] | None:
+    """Where the session went: the stereo locator's result, or the rig's own answer."""
+    if result.located is not None:
+        return {"source": "stereo", **result.located.to_json()}
+    if result.target_m is not None:
+        return {"source": "rig", "position_m": [float(v) for v in result.target_m]}
+    return None
 
 
 def build_summary(result: SessionResult, *, link_stats: dict[str, Any],
@@ -46,8 +58,14 @@ def build_summary(result: SessionResult, *, link_stats: dict[str, Any],
         "fit_samples": len(fitted),
         "phase_durations_s": result.phase_durations_s,
         "approach_error_m": result.approach_error_m,
+        "target": _target(result),
+        "cameras": result.camera_stats,
         "health": [{"device": h.name, "ok": h.ok, "detail": h.detail} for h in result.health],
         "pipeline_counts": vars(pipeline.counts),
+        # The change detector's alarms: a stiffness change (damage) during the squeeze.
+        "change_alarms": [{"t_s": alarm.t_s,
+                           "direction": "softer" if alarm.direction == SOFTER else "stiffer"}
+                          for alarm in pipeline.alarms],
         "link": link_stats,
         "servos": servo_stats,
     }
@@ -66,4 +84,9 @@ def build_summary(result: SessionResult, *, link_stats: dict[str, Any],
         summary["true_max_force_n"] = truth.max_force_n
         if curve is not None and true_law is not None:
             summary["r2"] = curve_r2(curve, true_law, float(true_compression.max()))
+    if truth is not None and truth.target_m is not None:
+        for key, position in (("target_error_m", result.target_m),
+                              ("grasp_error_m", result.grasp_point_m)):
+            if position is not None:
+                summary[key] = float(np.linalg.norm(np.asarray(position) - truth.target_m))
     return summary

@@ -1,0 +1,263 @@
+"""The rig's devices on serial ports: `SerialRig` (the real drivers, the wall clock) and
+`HardwareRig` (a `SerialRig` opened from a rig config TOML, `rig_config.RigConfig`).
+
+`SerialRig` is what the session talks to on hardware and in the real-time simulation alike:
+the Dynamixel chain through dynamixel-sdk on a serial port (an adapter, or the bus emulator's
+pty), and the force board through the `ForceLink`'s reader thread on another (the Arduino,
+or the firmware twin's / simavr's pty). Only what is behind the ports differs, so the
+real-time simulated rig (`pty_rig.PtyRig`) starts its emulators and then opens this same
+device layer on their paths.
+
+Time: `RigClock`, seconds since the rig opened on the monotonic clock; the force link stamps
+its samples on the same clock, so a sample's time and the session's clock agree.
+"""
+
+from __future__ import annotations
+
+import select
+import time
+from collections.abc import Callable
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..devices.dynamixel import BusConfig, DynamixelBus, DynamixelError, Gripper, ServoChain
+from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
+from ..devices.dynamixel.port import LowLatencyPortHandler
+from ..estimation.config import EstimationConfig
+from ..kinematics import ArmGeometry
+from ..link import ForceLink, LinkError, open_link
+from ..vision.calibration import StereoCalibration
+from ..vision.errors import CameraUnavailable, VisionError
+from ..vision.extrinsics import load_extrinsics
+from ..vision.sources import LiveCamera
+from .cameras import LiveSessionCamera, SessionCamera
+from .device_health import ChainRigReports
+from .link_force import LinkForceSensor
+from .locate import StereoLocator
+from .machine import SessionError
+from .rig_config import RigConfig
+
+OPEN_TIMEOUT_S = 3.0  # opening the gripper fully at rig start-up
+
+
+class RigClock:
+    """Seconds (monotonic) since the rig was opened."""
+
+    def __init__(self) -> None:
+        self._start = time.monotonic()
+
+    def now(self) -> float:
+        return time.monotonic() - self._start
+
+
+class WaitingPortHandler(LowLatencyPortHandler):
+    """The driver's PortHandler, but a read that finds nothing waits for the port (select,
+    up to `wait_s`) instead of returning at once.
+
+    dynamixel-sdk waits for a reply by calling readPort in a tight loop. Each call holds the
+    GIL, so the threads the session depends on meanwhile (the force link's reader; in
+    simulation the emulators' pty threads, which must answer the very packet being waited
+    for) get it only at Python's 5 ms forced switches: measured on the pty rig, the bus
+    emulator's thread then ran in slices up to 88 ms apart and whole transactions timed out
+    6 times in a row. Waiting in select releases the GIL until a byte arrives.
+
+    And `clearPort`, which the SDK calls before each packet it sends, also drops what is
+    left in the input: the SDK's own only drains the output, so the reply to an attempt that
+    had timed out stayed queued and was taken as the answer to a later packet to that servo
+    (a ping then failed inside the SDK with an IndexError on the stale, empty reply).
+    """
+
+    wait_s = 0.5e-3
+
+    def clearPort(self) -> None:
+        super().clearPort()
+        self.ser.reset_input_buffer()
+
+    def readPort(self, length: int) -> bytes:
+        if not self.ser.in_waiting:
+            select.select([self.ser.fileno()], [], [], self.wait_s)
+        return super().readPort(length)
+
+
+def _open_bus(config: BusConfig) -> DynamixelBus:
+    """`DynamixelBus.open`, on a `WaitingPortHandler`."""
+    port = WaitingPortHandler(config.port, config.latency_timer_ms)
+    port.baudrate = config.baud
+    try:
+        opened = port.openPort()
+    except (OSError, ValueError) as error:  # serial.SerialException is an OSError
+        raise SessionError(f"the Dynamixel bus: cannot open {config.port}: {error}; check the "
+                           "adapter is plugged in and you may use it (`stiffgrip doctor`)"
+                           ) from None
+    if not opened:
+        raise SessionError(f"the Dynamixel bus: {config.port} refused baud {config.baud}")
+    return DynamixelBus(port, config.retries)
+
+
+def open_chain(bus_config: BusConfig) -> ServoChain:
+    """Open, configure and torque up the servo chain; SessionError says what to check."""
+    chain = ServoChain(_open_bus(bus_config), bus_config)
+    try:
+        chain.configure()
+        chain.enable_torque()
+    except DynamixelError as error:
+        chain.close()
+        raise SessionError(f"the Dynamixel bus on {bus_config.port}: {error}; check the servos' "
+                           "power, IDs and baud (`stiffgrip doctor`)") from None
+    return chain
+
+
+class SerialRig(ChainRigReports):
+    """The real drivers on serial ports (see the module docstring). Call `close()` when done.
+
+    bus_config: the Dynamixel bus (`port` a device or a pty path); force_port: the force
+    board's serial device, or `sim:firmware` / `sim:simavr` (`link.open_link` starts the
+    emulator); force_baud: its baud; config: the estimation config (the gripper's geometry);
+    clock: the rig's clock (a new `RigClock` by default); closers: what to close after the
+    devices, last first (a simulated rig's emulators).
+    """
+
+    def __init__(self, bus_config: BusConfig, force_port: str, force_baud: int,
+                 config: EstimationConfig | None = None, *, clock: RigClock | None = None,
+                 closers: list[Callable[[], object]] | None = None) -> None:
+        self.config = config or EstimationConfig.default()
+        self.clock = clock or RigClock()
+        self.bus_config = bus_config
+        self._closers = list(closers or [])
+        self._closed = False
+        try:
+            self.chain = open_chain(bus_config)
+            self._closers.append(self.chain.close)
+            self.link = self._open_link(force_port, force_baud)
+            self._closers.append(self.link.close)
+        except BaseException:
+            self.close()
+            raise
+        self.force = LinkForceSensor(self.link)
+        self.gripper = Gripper(self.chain, geometry=self.config.gripper, sleep=self.sleep)
+        self.arm = DynamixelArm(self.chain)
+        self.arm_geometry = geometry_limits_from_chain(self.chain, ArmGeometry())
+        # Set by the rig that has them (`attach_cameras`); without a locator the session asks
+        # `locate_target()`, without a front camera the EKF runs on the encoder alone.
+        self.camera: SessionCamera | None = None
+        self.locator: StereoLocator | None = None
+
+    def attach_cameras(self, camera: SessionCamera | None,
+                       locator: StereoLocator | None) -> None:
+        """The front camera and the stereo locator; closed with the rig."""
+        self.camera, self.locator = camera, locator
+        for device in ([camera] if camera else []) + list(locator.cameras if locator else ()):
+            self._closers.append(device.close)
+
+    def _open_link(self, port: str, baud: int) -> ForceLink:
+        try:
+            link = open_link(port, baud, clock=self.clock)
+        except (LinkError, OSError) as error:
+            raise SessionError(f"the force board on {port}: {error}") from None
+        link.start()
+        return link
+
+    # ------------------------------------------------------------------ the session's Rig
+    def sleep(self, seconds: float) -> None:
+        """A real sleep; the link's reader and the servos go on meanwhile."""
+        if seconds > 0:
+            time.sleep(seconds)
+
+    def locate_target(self) -> np.ndarray:
+        """Asked only when the rig has no stereo locator."""
+        raise SessionError("no way to locate the target: add the stereo cameras ([cameras."
+                           "stereo_left], [cameras.stereo_right], cameras.base_from_left) or "
+                           "the object's place ([target] position_mm) to the rig config")
+
+    def open_gripper(self, timeout_s: float = OPEN_TIMEOUT_S) -> None:
+        """Open the gripper fully and wait (at most timeout_s, s) until it has stopped there."""
+        g = self.gripper.geometry
+        self.gripper.move_to(g.travel_min_m)
+        deadline = self.clock.now() + timeout_s
+        while self.clock.now() < deadline:
+            state = self.gripper.read()
+            if not state.servo.moving and state.x_m <= g.travel_min_m + 0.5e-3:
+                return
+            self.sleep(0.02)
+        raise SessionError(f"the gripper did not open within {timeout_s:g} s")
+
+    # ------------------------------------------------------------------ lifecycle
+    def close(self) -> None:
+        """Close the devices, then whatever was handed in `closers`; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        errors: list[BaseException] = []
+        while self._closers:
+            closer = self._closers.pop()
+            try:
+                closer()
+            except Exception as error:  # close the rest regardless; report the first
+                errors.append(error)
+        if errors:
+            raise errors[0]
+
+    def __enter__(self) -> SerialRig:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+class HardwareRig(SerialRig):
+    """The real rig, from a rig config (`rig_config.load_rig_config`).
+
+    Its cameras are the config's: the front camera (`LiveSessionCamera` with the jaw axis) for
+    the EKF and the stereo pair behind a `StereoLocator`, each read by its own thread.
+    capture_factory: OpenCV's `VideoCapture` by default (a test hands in another).
+    """
+
+    def __init__(self, rig_config: RigConfig, config: EstimationConfig | None = None, *,
+                 capture_factory: Callable[..., Any] = cv2.VideoCapture) -> None:
+        self.rig_config = rig_config
+        super().__init__(rig_config.bus, rig_config.force_port, rig_config.force_baud, config)
+        try:
+            self._open_cameras(capture_factory)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open_cameras(self, capture_factory: Callable[..., Any]) -> None:
+        cameras = self.rig_config.cameras
+
+        def open_camera(role: str, **options: Any) -> LiveSessionCamera:
+            index = cameras[role].index
+            try:
+                source = LiveCamera(index, clock=self.clock.now,
+                                    capture_factory=capture_factory)
+            except CameraUnavailable as error:
+                raise SessionError(f"the {role} camera (index {index}): {error}") from None
+            camera = LiveSessionCamera(role, source, **options)
+            self._closers.append(camera.close)  # closed even if a later camera fails
+            return camera.start()
+
+        front = None
+        if "front" in cameras:
+            front = open_camera("front", axis=cameras["front"].jaw_axis)
+        locator = None
+        stereo = self.rig_config.stereo
+        if stereo is not None:
+            try:
+                calibration = StereoCalibration.load(stereo.calibration)
+                base_from_left = load_extrinsics(stereo.base_from_left)
+            except (OSError, ValueError, KeyError, VisionError) as error:
+                raise SessionError(f"the stereo calibration ({stereo.calibration}, "
+                                   f"{stereo.base_from_left}): {error}; run `stiffgrip "
+                                   "calibrate stereo` again") from None
+            left = open_camera("stereo_left", track=False)
+            right = open_camera("stereo_right", track=False)
+            locator = StereoLocator(left, right, calibration, base_from_left,
+                                    stereo.block_size_m)
+        self.camera, self.locator = front, locator
+
+    def locate_target(self) -> np.ndarray:
+        if self.rig_config.target_position_m is None:
+            return super().locate_target()
+        return np.asarray(self.rig_config.target_position_m, dtype=float)

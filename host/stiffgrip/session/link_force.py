@@ -1,0 +1,41 @@
+"""`LinkForceSensor`: the session's `ForceSensor` over a `ForceLink`, for every rig.
+
+The link may run its reader in the owner's thread (`poll()`, the fast rig on a simulated clock)
+or in its own thread (`start()`, the real-time and hardware rigs); `read()` only drains the
+link's queue, so it works the same either way.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..link import ForceLink
+from .devices import DeviceHealth, ForceReading
+
+
+class LinkForceSensor:
+    """A session `ForceSensor` over a `ForceLink` (samples in N, times on the link's clock)."""
+
+    def __init__(self, link: ForceLink) -> None:
+        self.link = link
+
+    def read(self) -> list[ForceReading]:
+        return [ForceReading(s.t_host_s, s.force_n, s.t_mcu_us, s.raw_counts)
+                for s in self.link.read_samples()
+                if s.force_n is not None]
+
+    def health(self) -> DeviceHealth:
+        board = self.link.board
+        if board is None:
+            return DeviceHealth("force board", False, "no HELLO: the board is not connected")
+        if not board.calibration_valid:
+            return DeviceHealth("force board", False, "uncalibrated: run `stiffgrip calibrate "
+                                "force` first")
+        if not board.streaming:
+            return DeviceHealth("force board", False, "not streaming force samples")
+        version = ".".join(str(v) for v in board.firmware_version)
+        return DeviceHealth("force board", True, f"{board.board}, firmware {version}, "
+                            f"{board.sample_rate_hz} Hz, calibrated")
+
+    def stats(self) -> dict[str, Any]:
+        return self.link.stats.as_dict()

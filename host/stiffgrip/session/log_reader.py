@@ -1,0 +1,348 @@
+"""Reading a session log (`session.log`) back, even one cut short by a crash.
+
+    contents = read_session_log("session.mcap")
+    contents.truncated                 # no footer: the writer did not finish
+    contents.topic("/force")           # [LoggedMessage(log_time_ns, data), ...] in file order
+    contents.recording()               # /estimation/input as an `estimation.recording.Recording`
+    contents.pipeline_config()         # the session's estimation settings (None if not logged)
+
+The file is read record by record from the start (mcap's `StreamReader`), never through the
+summary at its end, so a file cut anywhere reads the same way: every message of every complete
+chunk (each checked against its CRC), then `truncated` with what stopped the reading. A file
+that does not begin with MCAP's magic is refused with `SessionLogError`.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import dataclasses
+import json
+import math
+import struct
+import typing
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import zstandard
+from mcap.exceptions import McapError
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+from ..estimation.pipeline import PipelineConfig
+from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE, Recording, RecordingError
+from .log import (
+    ESTIMATION_METADATA,
+    FORMAT,
+    INPUT_TOPIC,
+    PIPELINE_CONFIG_KEY,
+    SESSION_METADATA,
+    STOP_TOPIC,
+)
+
+MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
+# What a cut or damaged record raises inside mcap's reader (a short read, a bad length, a chunk
+# that does not decompress or fails its CRC, text that is not UTF-8).
+_UNREADABLE = (McapError, EOFError, struct.error, ValueError, zstandard.ZstdError)
+
+
+class SessionLogError(ValueError):
+    """The file is missing, not an MCAP file, or not a session log that can be used."""
+
+
+class LoggedMessage(NamedTuple):
+    """One message: its log_time (ns, the rig's clock) and its JSON payload."""
+
+    log_time_ns: int
+    data: dict[str, Any]
+
+
+@dataclass
+class SessionLogContents:
+    """What `read_session_log` found.
+
+    metadata: each metadata record's name -> its key-values (strings); messages: topic ->
+    its decoded messages in file order (JSON channels; topics not asked for are left out);
+    schema_names: topic -> its schema's name; undecoded: topic -> the number of messages of
+    channels that are not JSON (kept out of `messages`); chunks: the complete chunks read;
+    truncated: the file has no complete footer (detail says where the reading stopped).
+    """
+
+    path: Path
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    messages: dict[str, list[LoggedMessage]] = field(default_factory=dict)
+    schema_names: dict[str, str] = field(default_factory=dict)
+    undecoded: dict[str, int] = field(default_factory=dict)
+    chunks: int = 0
+    truncated: bool = False
+    detail: str = ""
+
+    def topic(self, name: str) -> list[LoggedMessage]:
+        """The messages of one topic ([] when there are none)."""
+        return self.messages.get(name, [])
+
+    @property
+    def is_session_log(self) -> bool:
+        """Written by `session.log` (its metadata says so)."""
+        return self.metadata.get(SESSION_METADATA, {}).get("format") == FORMAT
+
+    @property
+    def end_time_s(self) -> float | None:
+        """The latest log_time of any message read, s (None: no messages)."""
+        latest = [m.log_time_ns for messages in self.messages.values() for m in messages]
+        return max(latest) * 1e-9 if latest else None
+
+    def session_config(self) -> dict[str, Any]:
+        """The session's settings as logged (JSON, SI units), {} when not in the file."""
+        text = self.metadata.get(SESSION_METADATA, {}).get("session_config")
+        if text is None:
+            return {}
+        try:
+            settings = json.loads(text)
+        except ValueError:
+            raise SessionLogError(f"{self.path}: the logged session settings are not JSON"
+                                  ) from None
+        return settings if isinstance(settings, dict) else {}
+
+    def stop(self) -> dict[str, Any] | None:
+        """The /stop message (t_s, reason, detail), None when the log has none."""
+        stops = self.topic(STOP_TOPIC)
+        return stops[-1].data if stops else None
+
+    def pipeline_config(self) -> PipelineConfig | None:
+        """The estimation settings the session ran with (None when not in the file)."""
+        text = self.metadata.get(ESTIMATION_METADATA, {}).get(PIPELINE_CONFIG_KEY)
+        if text is None:
+            return None
+        try:
+            return pipeline_config_from_json(text)
+        except SessionLogError as error:
+            raise SessionLogError(f"{self.path}: the logged estimation settings cannot be "
+                                  f"used: {error}") from None
+
+    def recording(self) -> Recording:
+        """Every event the session fed to the estimation (/estimation/input) as a Recording;
+        a camera frame without the marker comes back as not found."""
+        streams: dict[str, tuple[list[float], list[float]]] = {
+            stream: ([], []) for stream in (COMMAND, ENCODER, CAMERA, FORCE)}
+        for index, message in enumerate(self.topic(INPUT_TOPIC)):
+            data = message.data
+            try:
+                times, values = streams[data["stream"]]
+                value = data.get("value")
+                if value is None:
+                    value = float(data["value_text"]) if "value_text" in data else math.nan
+                times.append(float(data["t_s"]))
+                values.append(float(value))
+            except (KeyError, TypeError, ValueError) as error:
+                raise SessionLogError(f"{self.path}: {INPUT_TOPIC} message {index} is "
+                                      f"malformed ({type(error).__name__}: {error}): "
+                                      f"{data!r}") from None
+
+        def arrays(stream: str) -> tuple[np.ndarray, np.ndarray]:
+            times, values = streams[stream]
+            return np.asarray(times, dtype=float), np.asarray(values, dtype=float)
+
+        camera_t, camera_p = arrays(CAMERA)
+        try:
+            return Recording.from_streams(force=arrays(FORCE), encoder=arrays(ENCODER),
+                                          camera=(camera_t, camera_p, np.isfinite(camera_p)),
+                                          commands=arrays(COMMAND))
+        except RecordingError as error:
+            raise SessionLogError(f"{self.path}: {INPUT_TOPIC} is not a valid recording: "
+                                  f"{error}") from None
+
+
+def read_session_log(path: str | Path, topics: Iterable[str] | None = None) -> SessionLogContents:
+    """Read an MCAP file written by `SessionLog`, complete or cut short (module docstring).
+
+    topics: decode only these (None: all); the others are skipped, which is quicker.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SessionLogError(f"no session log at {path}: the file does not exist")
+    wanted = None if topics is None else set(topics)
+    contents = SessionLogContents(path)
+    try:
+        stream = path.open("rb")
+    except OSError as error:
+        raise SessionLogError(f"cannot open {path}: {error.strerror}") from None
+    with stream:
+        head = stream.read(len(MAGIC))
+        if head != MAGIC:
+            if MAGIC.startswith(head):
+                contents.truncated = True
+                contents.detail = f"the file ends after {len(head)} bytes, inside MCAP's magic"
+                return contents
+            raise SessionLogError(f"{path} is not an MCAP file (it does not begin with MCAP's "
+                                  "magic bytes)")
+        stream.seek(0)
+        _read_records(StreamReader(stream, emit_chunks=True, validate_crcs=True), contents,
+                      wanted)
+    return contents
+
+
+def _read_records(reader: StreamReader, contents: SessionLogContents,
+                  wanted: set[str] | None) -> None:
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    records = reader.records
+    footer = False
+    while True:
+        try:
+            record = next(records)
+            inner = breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else [
+                record]
+        except StopIteration:
+            break
+        except _UNREADABLE as error:
+            contents.truncated = True
+            where = ("after its footer, in the closing magic" if footer else
+                     f"after {contents.chunks} complete chunk(s)")
+            contents.detail = (f"the file is cut short or damaged {where} "
+                               f"({type(error).__name__}: {str(error) or 'end of file'}); "
+                               "everything before that was read")
+            return
+        if isinstance(record, Chunk):
+            contents.chunks += 1
+        for item in inner:
+            if isinstance(item, Schema):
+                schemas[item.id] = item
+            elif isinstance(item, Channel):
+                channels[item.id] = item
+                schema = schemas.get(item.schema_id)
+                if schema is not None:
+                    contents.schema_names[item.topic] = schema.name
+            elif isinstance(item, Message):
+                _add_message(item, channels, contents, wanted)
+            elif isinstance(item, Metadata):
+                contents.metadata[item.name] = dict(item.metadata)
+            elif isinstance(item, Footer):
+                footer = True
+    if not footer:  # the reader stops only at a footer; be explicit all the same
+        contents.truncated = True
+        contents.detail = "the file has no footer"
+
+
+def _add_message(message: Message, channels: dict[int, Channel], contents: SessionLogContents,
+                 wanted: set[str] | None) -> None:
+    channel = channels.get(message.channel_id)
+    if channel is None:
+        raise SessionLogError(f"{contents.path}: a message on channel {message.channel_id}, "
+                              "which was never declared (not a valid MCAP file)")
+    topic = channel.topic
+    if wanted is not None and topic not in wanted:
+        return
+    if channel.message_encoding != "json":
+        contents.undecoded[topic] = contents.undecoded.get(topic, 0) + 1
+        return
+    try:
+        data = json.loads(message.data)
+    except ValueError as error:
+        raise SessionLogError(f"{contents.path}: a message on {topic} is not JSON "
+                              f"({error})") from None
+    contents.messages.setdefault(topic, []).append(LoggedMessage(message.log_time, data))
+
+
+# ------------------------------------------------------------------------------ settings
+def pipeline_config_from_json(text: str) -> PipelineConfig:
+    """The inverse of `log.pipeline_config_to_json`; keys it does not know are refused."""
+    try:
+        data = json.loads(text)
+    except ValueError as error:
+        raise SessionLogError(f"not JSON ({error})") from None
+    return _dataclass_from_dict(PipelineConfig, data, "PipelineConfig")
+
+
+def _dataclass_from_dict(kind: type, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise SessionLogError(f"{where} must be an object, got {data!r}")
+    hints = typing.get_type_hints(kind)
+    names = [item.name for item in dataclasses.fields(kind)]
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise SessionLogError(f"{where} has unknown field(s) {', '.join(unknown)} (a log from "
+                              "another stiffgrip version?)")
+    values = {}
+    for name in names:
+        if name not in data:
+            continue  # a field this log predates: its default
+        value, hint = data[name], hints[name]
+        if dataclasses.is_dataclass(hint):
+            value = _dataclass_from_dict(hint, value, f"{where}.{name}")
+        elif isinstance(value, list):
+            value = tuple(value)
+        values[name] = value
+    try:
+        return kind(**values)
+    except (TypeError, ValueError) as error:
+        raise SessionLogError(f"{where}: {error}") from None
+
+
+# ------------------------------------------------------------------------------ CSV export
+IMAGE_SCHEMA_NAME = "foxglove.CompressedImage"
+
+
+def flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    """A JSON value as flat columns: nested keys joined with ".", list items by index
+    ("joint_rad.0"); an empty object or list is one empty cell."""
+    if isinstance(data, dict) and data:
+        columns: dict[str, Any] = {}
+        for key, value in data.items():
+            columns.update(flatten(value, f"{prefix}.{key}" if prefix else str(key)))
+        return columns
+    if isinstance(data, list) and data:
+        columns = {}
+        for index, value in enumerate(data):
+            columns.update(flatten(value, f"{prefix}.{index}" if prefix else str(index)))
+        return columns
+    if isinstance(data, dict | list):
+        return {prefix: ""}
+    return {prefix: data}
+
+
+def csv_name(topic: str) -> str:
+    """The file stem for a topic: "/camera/front/detection" -> "camera_front_detection"."""
+    stem = "_".join(part for part in topic.split("/") if part)
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in stem) or "root"
+
+
+def export_csv(contents: SessionLogContents, out_dir: str | Path) -> dict[str, Path]:
+    """One CSV per topic in out_dir (created): log_time_ns, then the payload's flattened
+    fields (the union over the topic's messages, in first-seen order). Image topics
+    (foxglove.CompressedImage) are written as one file per frame in a folder named like the
+    topic, and their CSV lists the files instead of the base64 data. Returns topic -> CSV.
+    Raises OSError when out_dir cannot be written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    for topic, messages in contents.messages.items():
+        stem = csv_name(topic)
+        image = contents.schema_names.get(topic) == IMAGE_SCHEMA_NAME
+        rows = []
+        for index, message in enumerate(messages):
+            data = dict(message.data)
+            if image and isinstance(data.get("data"), str):
+                folder = out / stem
+                folder.mkdir(exist_ok=True)
+                name = f"{index:06d}.{data.get('format') or 'bin'}"
+                (folder / name).write_bytes(base64.b64decode(data.pop("data")))
+                data["file"] = f"{stem}/{name}"
+            rows.append({"log_time_ns": message.log_time_ns, **flatten(data)})
+        columns = list(dict.fromkeys(key for row in rows for key in row))
+        # A field that is null in some messages and a list or object in others (the fit's
+        # coefficients before it is ready): its items' columns say it all, blank when null.
+        parents = {column for column in columns
+                   if any(other.startswith(column + ".") for other in columns)
+                   and all(row.get(column) in (None, "") for row in rows)}
+        columns = [column for column in columns if column not in parents]
+        path = out / f"{stem}.csv"
+        with path.open("w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=columns, restval="", extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+        written[topic] = path
+    return written

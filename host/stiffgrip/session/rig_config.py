@@ -1,0 +1,307 @@
+"""The rig config TOML for `stiffgrip session --rig FILE`: where each device of the real rig is.
+
+    [force]
+    port = "/dev/ttyACM0"        # the force board; or "sim:firmware" / "sim:simavr"
+    baud = 1000000               # optional (the protocol's default baud)
+
+    [dynamixel]
+    port = "/dev/ttyUSB0"        # the U2D2 / USB2Dynamixel adapter
+    baud = 1000000               # optional, like latency_timer_ms, return_delay_us, retries
+                                 # and power_loss_policy (see host/docs/dynamixel.md)
+    # The paper's servos (4 x AX-18A, MX-28 gripper) with their IDs (defaults 1-5):
+    servo_ids = { base_yaw = 1, shoulder = 2, elbow = 3, wrist_pitch = 4, gripper = 5 }
+    # ...or a whole bus file (models, limits, gains), relative to this file:
+    # bus_file = "dynamixel.toml"
+
+    [cameras]                    # optional: the stereo pair and the front camera
+    base_from_left = "base_from_left.json"  # the left camera's pose in the arm's base frame
+    block_size_mm = [25.0, 25.0, 25.0]       # the red block's size (default 25 mm cube)
+    [cameras.stereo_left]        # stereo_left and stereo_right come together
+    index = 0                    # /dev/video0
+    calibration = "stereo.json"  # the pair's calibration (`stiffgrip calibrate stereo`)
+    [cameras.stereo_right]
+    index = 1
+    [cameras.front]              # the EKF's camera (eq. 2's f/d and p0: the estimation config)
+    index = 2
+    jaw_axis = [1.0, 0.0]        # the jaw's direction in its image (`stiffgrip calibrate gripper`)
+
+    [target]                     # optional: the object's place, instead of the stereo cameras
+    position_mm = [200.0, 0.0, 40.0]
+
+Everything is checked on loading; an error (`RigConfigError`) names the file, the key and what
+to write there. Units: the file is in millimetres where it has lengths; `RigConfig` is SI.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..devices.dynamixel import BusConfig, DynamixelConfigError, load_bus_config
+from ..protocol import load_spec
+from ..toml_files import read_toml
+
+CAMERA_ROLES = ("stereo_left", "stereo_right", "front")
+_TOP_KEYS = ("force", "dynamixel", "cameras", "target")
+_FORCE_KEYS = ("port", "baud")
+_BUS_KEYS = ("port", "baud", "latency_timer_ms", "return_delay_us", "retries",
+             "power_loss_policy")
+_DYNAMIXEL_KEYS = (*_BUS_KEYS, "servo_ids", "bus_file")
+_CAMERA_KEYS = ("index", "calibration", "jaw_axis")
+_CAMERAS_KEYS = (*CAMERA_ROLES, "base_from_left", "block_size_mm")
+DEFAULT_BLOCK_SIZE_M = (0.025, 0.025, 0.025)
+_TARGET_KEYS = ("position_mm",)
+_EXAMPLES = {
+    "force.port": 'port = "/dev/ttyACM0" (the force board\'s serial device, or "sim:firmware")',
+    "dynamixel.port": 'port = "/dev/ttyUSB0" (the Dynamixel adapter\'s serial device)',
+}
+
+
+class RigConfigError(ValueError):
+    """The rig config cannot be used; the message names the key and what to write."""
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """One camera: its OpenCV index (/dev/videoN), its calibration file, if any, and (the
+    front camera) the jaw's unit direction (u, v) in its image."""
+
+    index: int
+    calibration: Path | None = None
+    jaw_axis: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class StereoSetup:
+    """What locating the block with the stereo pair needs: the pair's calibration file, the
+    left camera's pose in the base frame (an extrinsics file) and the block's size, m."""
+
+    calibration: Path
+    base_from_left: Path
+    block_size_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """The real rig's devices.
+
+    force_port / force_baud: the force board; bus: the Dynamixel bus (its port and servos);
+    cameras: by role (`CAMERA_ROLES`), only those configured; target_position_m: the object's
+    place in the base frame (m) when given instead of the stereo cameras; path: the file read.
+    """
+
+    force_port: str
+    force_baud: int
+    bus: BusConfig
+    cameras: dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
+    stereo: StereoSetup | None = None
+    target_position_m: tuple[float, float, float] | None = None
+    path: Path | None = None
+
+
+class _Reader:
+    """Typed access to one table of the file, with errors that name the key."""
+
+    def __init__(self, path: Path, table: str, data: Any, allowed: tuple[str, ...]) -> None:
+        self.path, self.table = path, table
+        if not isinstance(data, dict):
+            raise self.error(f"[{table}] must be a table, e.g. [{table}] on a line of its own")
+        self.data = data
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            where = f"[{table}]" if table else "at the top level"
+            raise self.error(f"unknown key {self._key(unknown[0])}; allowed {where}: "
+                             f"{', '.join(allowed)}")
+
+    def error(self, message: str) -> RigConfigError:
+        return RigConfigError(f"{self.path}: {message}")
+
+    def _key(self, key: str) -> str:
+        return f"{self.table}.{key}" if self.table else key
+
+    def get(self, key: str, kind: type, default: Any = None, *, required: bool = False,
+            example: str = "") -> Any:
+        if key not in self.data:
+            if required:
+                hint = _EXAMPLES.get(self._key(key), example)
+                raise self.error(f"missing {self._key(key)}: write {hint} in [{self.table}]")
+            return default
+        value = self.data[key]
+        numeric = kind is float and isinstance(value, int)
+        if isinstance(value, bool) or not (isinstance(value, kind) or numeric):
+            raise self.error(f"{self._key(key)} = {value!r} has the wrong type: expected "
+                             f"{_KIND_NAMES.get(kind, kind.__name__)}"
+                             + (f", e.g. {example}" if example else ""))
+        return float(value) if numeric else value
+
+    def path_value(self, key: str) -> Path | None:
+        """A file named relative to the config file; it must exist."""
+        text = self.get(key, str, example=f'{key} = "file.json"')
+        if text is None:
+            return None
+        file = Path(text).expanduser()
+        if not file.is_absolute():
+            file = self.path.parent / file
+        if not file.is_file():
+            raise self.error(f"{self._key(key)} = {text!r}: no such file {file}; write the path "
+                             "of an existing file (relative to the rig config)")
+        return file
+
+
+_KIND_NAMES = {str: "a string in quotes", int: "an integer", float: "a number",
+               dict: "a table", list: "an array"}
+
+
+def _force(path: Path, data: Any) -> tuple[str, int]:
+    table = _Reader(path, "force", data, _FORCE_KEYS)
+    port = table.get("port", str, required=True, example='port = "/dev/ttyACM0"')
+    if not port.strip():
+        raise table.error(f"force.port is empty: write {_EXAMPLES['force.port']}")
+    baud = table.get("baud", int, load_spec().default_baud, example="baud = 1000000")
+    if baud <= 0:
+        raise table.error(f"force.baud = {baud}: must be a positive baud, e.g. 1000000")
+    return port, baud
+
+
+def _bus(path: Path, data: Any) -> BusConfig:
+    table = _Reader(path, "dynamixel", data, _DYNAMIXEL_KEYS)
+    port = table.get("port", str, required=True, example='port = "/dev/ttyUSB0"')
+    if not port.strip():
+        raise table.error(f"dynamixel.port is empty: write {_EXAMPLES['dynamixel.port']}")
+    bus_file = table.path_value("bus_file")
+    if bus_file is not None:
+        others = sorted(set(table.data) - {"port", "bus_file"})
+        if others:
+            raise table.error(f"dynamixel.{others[0]} cannot be given with bus_file: set it in "
+                              f"{bus_file} instead")
+        try:
+            base = load_bus_config(bus_file)
+        except DynamixelConfigError as error:
+            raise table.error(f"dynamixel.bus_file: {error}") from None
+        return dataclasses.replace(base, port=port)
+    base = BusConfig.default_rig(port)
+    kinds = {"baud": int, "latency_timer_ms": float, "return_delay_us": int, "retries": int,
+             "power_loss_policy": str}
+    settings = {key: table.get(key, kind, getattr(base, key)) for key, kind in kinds.items()}
+    servos = base.servos
+    ids = table.get("servo_ids", dict, {},
+                    example="servo_ids = { gripper = 5 }")
+    names = [s.name for s in servos]
+    for name, servo_id in ids.items():
+        if name not in names:
+            raise table.error(f"dynamixel.servo_ids.{name}: no such servo; the rig's servos "
+                              f"are {', '.join(names)}")
+        if isinstance(servo_id, bool) or not isinstance(servo_id, int):
+            raise table.error(f"dynamixel.servo_ids.{name} = {servo_id!r} has the wrong type: "
+                              "expected an integer ID, e.g. 5")
+    servos = tuple(dataclasses.replace(s, id=ids.get(s.name, s.id)) for s in servos)
+    try:
+        return dataclasses.replace(base, servos=servos, **settings)
+    except DynamixelConfigError as error:
+        raise table.error(f"[dynamixel]: {error}") from None
+
+
+def _numbers(table: _Reader, key: str, count: int, example: str) -> list[float] | None:
+    values = table.get(key, list, example=example)
+    if values is None:
+        return None
+    if len(values) != count or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                       and math.isfinite(v) for v in values):
+        raise table.error(f"{table.table}.{key} = {values!r}: expected {count} numbers, e.g. "
+                          f"{example}")
+    return [float(v) for v in values]
+
+
+def _cameras(path: Path, data: Any) -> tuple[dict[str, CameraConfig], StereoSetup | None]:
+    top = _Reader(path, "cameras", data, _CAMERAS_KEYS)
+    cameras = {}
+    for role in CAMERA_ROLES:
+        if role not in top.data:
+            continue
+        table = _Reader(path, f"cameras.{role}", top.data[role], _CAMERA_KEYS)
+        index = table.get("index", int, required=True, example="index = 0 (for /dev/video0)")
+        if index < 0:
+            raise table.error(f"cameras.{role}.index = {index}: must be 0 or more (/dev/videoN)")
+        axis = _numbers(table, "jaw_axis", 2, "jaw_axis = [1.0, 0.0]")
+        if axis is not None:
+            if role != "front":
+                raise table.error(f"cameras.{role}.jaw_axis: only the front camera has one")
+            norm = math.hypot(*axis)
+            if norm == 0:
+                raise table.error("cameras.front.jaw_axis = [0, 0]: give the jaw's direction "
+                                  "in the image, e.g. jaw_axis = [1.0, 0.0]")
+            axis = [v / norm for v in axis]
+        cameras[role] = CameraConfig(index, table.path_value("calibration"),
+                                     None if axis is None else (axis[0], axis[1]))
+    indices = [c.index for c in cameras.values()]
+    duplicates = sorted({i for i in indices if indices.count(i) > 1})
+    if duplicates:
+        raise top.error(f"camera index {duplicates[0]} is used by two cameras; give each "
+                        "camera its own index")
+    return cameras, _stereo(top, cameras)
+
+
+def _stereo(top: _Reader, cameras: dict[str, CameraConfig]) -> StereoSetup | None:
+    pair = [role for role in ("stereo_left", "stereo_right") if role in cameras]
+    if not pair:
+        return None
+    if len(pair) == 1:
+        other = "stereo_right" if pair[0] == "stereo_left" else "stereo_left"
+        raise top.error(f"[cameras.{pair[0]}] without [cameras.{other}]: the stereo pair "
+                        f"needs both cameras; add [cameras.{other}] with its index")
+    calibration = cameras["stereo_left"].calibration or cameras["stereo_right"].calibration
+    if calibration is None:
+        raise top.error("the stereo pair has no calibration: write calibration = "
+                        '"stereo.json" in [cameras.stereo_left] (from `stiffgrip calibrate '
+                        "stereo`)")
+    base_from_left = top.path_value("base_from_left")
+    if base_from_left is None:
+        raise top.error('missing cameras.base_from_left: write base_from_left = '
+                        '"base_from_left.json" (the left camera\'s pose in the arm\'s base '
+                        "frame) in [cameras]")
+    size_mm = _numbers(top, "block_size_mm", 3, "block_size_mm = [25.0, 25.0, 25.0]")
+    if size_mm is not None and min(size_mm) <= 0:
+        raise top.error(f"cameras.block_size_mm = {size_mm}: sizes must be positive")
+    size_m = DEFAULT_BLOCK_SIZE_M if size_mm is None else tuple(v / 1000 for v in size_mm)
+    return StereoSetup(calibration, base_from_left, (size_m[0], size_m[1], size_m[2]))
+
+
+def _target(path: Path, data: Any) -> tuple[float, float, float]:
+    table = _Reader(path, "target", data, _TARGET_KEYS)
+    example = "position_mm = [200.0, 0.0, 40.0]"
+    position = table.get("position_mm", list, required=True, example=example)
+    if len(position) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                                     and math.isfinite(v) for v in position):
+        raise table.error(f"target.position_mm = {position!r}: expected three numbers "
+                          f"(x, y, z in mm, base frame), e.g. {example}")
+    x, y, z = (float(v) / 1000.0 for v in position)
+    return x, y, z
+
+
+def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
+    """Check and convert a parsed rig config; `path` is for messages and relative files."""
+    top = _Reader(path, "", data, _TOP_KEYS)
+    for table in ("force", "dynamixel"):
+        if table not in data:
+            raise top.error(f"missing [{table}] table: add [{table}] with "
+                            f"{_EXAMPLES[table + '.port']}")
+    force_port, force_baud = _force(path, data["force"])
+    cameras, stereo = _cameras(path, data["cameras"]) if "cameras" in data else ({}, None)
+    return RigConfig(
+        force_port=force_port,
+        force_baud=force_baud,
+        bus=_bus(path, data["dynamixel"]),
+        cameras=cameras,
+        stereo=stereo,
+        target_position_m=_target(path, data["target"]) if "target" in data else None,
+        path=path,
+    )
+
+
+def load_rig_config(path: str | Path) -> RigConfig:
+    """Read and check the rig config at path; RigConfigError says what is wrong and where."""
+    path = Path(path)
+    return rig_config_from_dict(read_toml(path, RigConfigError, "the rig config"), path)

@@ -1,0 +1,81 @@
+"""`run_session`: one grasp on any rig, its summary and its files; what every path runs.
+
+The fast deterministic session (`fast.run_fast_session`), the real-time simulated rig
+(`pty_rig.PtyRig`) and the hardware (`hardware_rig.HardwareRig`) differ only in the rig handed
+in; the session, the summary and the output are this one function.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..estimation.stiffness import StiffnessCurve
+from .config import SessionConfig
+from .devices import Rig
+from .machine import GraspSession, SessionResult
+from .observer import SessionObserver
+from .run_folder import RunFolder
+from .sim_world import TruthLog
+from .summary import build_summary
+
+
+@dataclass
+class SessionRun:
+    """A finished session: its summary (JSON-ready), its result and the rig it ran on."""
+
+    summary: dict[str, Any]
+    result: SessionResult
+    rig: Rig
+
+
+def run_session(rig: Rig, config: SessionConfig | None = None,
+                observers: list[SessionObserver] | None = None,
+                out_dir: str | Path | None = None, *,
+                on_phase: Callable[[str], object] | None = None,
+                on_start: Callable[[GraspSession], object] | None = None,
+                truth: TruthLog | None = None, true_law: StiffnessCurve | None = None,
+                extra: dict[str, Any] | None = None, images: bool = False,
+                amend_summary: Callable[[dict[str, Any]], object] | None = None) -> SessionRun:
+    """Run one `GraspSession` on rig and summarise it; with out_dir, write its run folder
+    (`run_folder.RunFolder`: session.mcap from the start, then summary.json, report.html and
+    session.npz).
+
+    on_phase(name): as each phase begins; on_start(session): once, before it runs (to hand
+    a signal handler its `request_stop`). truth and true_law (a simulation's) score the fit.
+    extra: more summary entries (also the log's header); images: record the cameras' JPEG
+    frames in the log; amend_summary(summary): a last change before it is written. Adds
+    `session_time_s` (s, on the rig's clock) and `wall_time_s` (s) of the session itself.
+    SessionError (the health check, the approach) propagates, the log closed as it stands.
+    """
+    config = config or SessionConfig()
+    wall_started = time.perf_counter()
+    started_s = rig.clock.now()
+    folder = None if out_dir is None else RunFolder(out_dir, config, extra, images)
+    observers = list(observers or []) + ([folder.log] if folder is not None else [])
+    session = GraspSession(rig, config, on_phase, observers)
+    try:
+        if on_start is not None:
+            on_start(session)
+        result = session.run()
+    except BaseException:
+        if folder is not None:
+            folder.abandon()
+        raise
+    summary = build_summary(result, link_stats=rig.force.stats(),
+                            servo_stats=rig.servo_stats(), truth=truth, true_law=true_law)
+    summary["torque_limit"] = config.torque_limit
+    summary["target_compression_m"] = config.target_compression_m
+    summary["session_time_s"] = rig.clock.now() - started_s
+    summary["wall_time_s"] = time.perf_counter() - wall_started
+    summary.update(extra or {})
+    if session.observers.errors:
+        summary["observer_errors"] = dict(session.observers.errors)
+    if amend_summary is not None:
+        amend_summary(summary)
+    if folder is not None:
+        folder.finish(summary, result, truth=truth, true_law=true_law)
+    return SessionRun(summary, result, rig)

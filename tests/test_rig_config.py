@@ -1,0 +1,199 @@
+"""The rig config TOML: what it gives, its clear errors (also through the CLI), and a
+HardwareRig opened from one (on a Dynamixel bus emulator's pty and `sim:firmware`)."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from stiffgrip.cli.main import main
+from stiffgrip.devices.dynamixel import BusConfig
+from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
+from stiffgrip.protocol import load_spec
+from stiffgrip.session.hardware_rig import HardwareRig
+from stiffgrip.session.machine import SessionError
+from stiffgrip.session.rig_config import RigConfigError, load_rig_config
+
+GOOD = """
+[force]
+port = "/dev/ttyACM0"
+
+[dynamixel]
+port = "/dev/ttyUSB0"
+baud = 1000000
+latency_timer_ms = 1
+servo_ids = { gripper = 7 }
+
+[cameras]
+base_from_left = "base_from_left.json"
+block_size_mm = [30, 30, 20]
+
+[cameras.stereo_left]
+index = 0
+calibration = "stereo.json"
+
+[cameras.stereo_right]
+index = 1
+calibration = "stereo.json"
+
+[cameras.front]
+index = 2
+jaw_axis = [3.0, 4.0]
+
+[target]
+position_mm = [200, 0.0, 40.5]
+"""
+
+
+def _write(folder: Path, text: str, name: str = "rig.toml") -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_a_full_config_loads_in_si_units(tmp_path) -> None:
+    (tmp_path / "stereo.json").write_text("{}")
+    (tmp_path / "base_from_left.json").write_text("{}")
+    config = load_rig_config(_write(tmp_path, GOOD))
+    assert config.force_port == "/dev/ttyACM0"
+    assert config.force_baud == load_spec().default_baud
+    assert config.bus.port == "/dev/ttyUSB0" and config.bus.latency_timer_ms == 1.0
+    ids = {servo.name: servo.id for servo in config.bus.servos}
+    assert ids == {"base_yaw": 1, "shoulder": 2, "elbow": 3, "wrist_pitch": 4, "gripper": 7}
+    assert config.cameras["stereo_left"].calibration == tmp_path / "stereo.json"
+    assert config.cameras["front"].index == 2 and config.cameras["front"].calibration is None
+    assert config.cameras["front"].jaw_axis == pytest.approx((0.6, 0.8))
+    assert config.stereo is not None
+    assert config.stereo.calibration == tmp_path / "stereo.json"
+    assert config.stereo.base_from_left == tmp_path / "base_from_left.json"
+    assert config.stereo.block_size_m == pytest.approx((0.03, 0.03, 0.02))
+    assert config.target_position_m == pytest.approx((0.2, 0.0, 0.0405))
+
+
+def test_a_bus_file_gives_the_servos(tmp_path) -> None:
+    _write(tmp_path, """
+        [bus]
+        port = "/dev/ignored"
+        [[servo]]
+        name = "gripper"
+        id = 9
+        model = "MX-28"
+        min_deg = -30
+        max_deg = 120
+    """, "bus.toml")
+    config = load_rig_config(_write(tmp_path, """
+        [force]
+        port = "sim:firmware"
+        [dynamixel]
+        port = "/dev/ttyUSB3"
+        bus_file = "bus.toml"
+    """))
+    assert config.bus.port == "/dev/ttyUSB3"
+    assert [(s.name, s.id) for s in config.bus.servos] == [("gripper", 9)]
+    assert math.isclose(config.bus.servos[0].max_rad, math.radians(120))
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("[force]\nport = '/dev/ttyACM0'\n", "missing [dynamixel] table"),
+    ("[dynamixel]\nport = '/dev/ttyUSB0'\n", "missing [force] table"),
+    ("[force]\nbaud = 9600\n[dynamixel]\nport = 'x'\n",
+     'missing force.port: write port = "/dev/ttyACM0"'),
+    ("[force]\nport = 'a'\n[dynamixel]\nbaud = 1\n", "missing dynamixel.port"),
+    ("[force]\nprot = 'a'\n[dynamixel]\nport = 'b'\n",
+     "unknown key force.prot; allowed [force]: port, baud"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[camera]\n",
+     "unknown key camera; allowed at the top level"),
+    ("[force]\nport = 'a'\nbaud = 'fast'\n[dynamixel]\nport = 'b'\n",
+     "force.baud = 'fast' has the wrong type: expected an integer"),
+    ("[force]\nport = 3\n[dynamixel]\nport = 'b'\n",
+     "force.port = 3 has the wrong type: expected a string"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\nservo_ids = { claw = 5 }\n",
+     "dynamixel.servo_ids.claw: no such servo"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\nservo_ids = { gripper = 1 }\n",
+     "servo id 1 is used twice"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[cameras.front]\nindex = 0\n"
+     "calibration = 'nope.json'\n", "cameras.front.calibration = 'nope.json': no such file"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[cameras.front]\nindex = 0\n"
+     "[cameras.stereo_left]\nindex = 0\n", "camera index 0 is used by two cameras"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[cameras.stereo_left]\nindex = 0\n",
+     "[cameras.stereo_left] without [cameras.stereo_right]"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[cameras.stereo_left]\nindex = 0\n"
+     "[cameras.stereo_right]\nindex = 1\n", "the stereo pair has no calibration"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[cameras.front]\nindex = 0\n"
+     "jaw_axis = [0, 0]\n", "cameras.front.jaw_axis = [0, 0]"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[cameras.front]\nindex = 0\n"
+     "jaw_axis = [1, 'x']\n", "expected 2 numbers"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[target]\nposition_mm = [1, 2]\n",
+     "expected three numbers"),
+])
+def test_bad_configs_name_the_key_and_what_to_write(tmp_path, text: str,
+                                                    expected: str) -> None:
+    path = _write(tmp_path, text)
+    with pytest.raises(RigConfigError) as caught:
+        load_rig_config(path)
+    message = str(caught.value)
+    assert expected in message
+    assert message.startswith(str(path))
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    (None, "cannot read the rig config"),
+    ("[force\nport = 1", "is not valid TOML"),
+    ("[force]\nport = 'a'\nspeed = 1\n[dynamixel]\nport = 'b'\n", "unknown key force.speed"),
+    ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\nretries = 'many'\n",
+     "dynamixel.retries = 'many' has the wrong type"),
+    ("[dynamixel]\nport = 'b'\n[force]\n", "missing force.port"),
+])
+def test_the_cli_reports_a_bad_rig_config_in_one_line(tmp_path, capsys, text: str | None,
+                                                       expected: str) -> None:
+    path = tmp_path / "rig.toml" if text is None else _write(tmp_path, text)
+    code = main(["session", "--rig", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code != 0
+    assert expected in err and err.startswith("stiffgrip session: ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_firmware_flag_with_a_rig_is_refused(tmp_path, capsys) -> None:
+    assert main(["session", "--rig", "rig.toml", "--firmware", "simavr"]) != 0
+    assert "the rig config names the force port" in capsys.readouterr().err
+
+
+def test_a_hardware_rig_opens_from_its_config_and_reports_health(tmp_path) -> None:
+    bus_config = BusConfig.default_rig()
+    core = DynamixelBusCore({s.id: s.model for s in bus_config.servos})
+    with open_pty_bus(core) as bus:
+        path = _write(tmp_path, f"""
+            [force]
+            port = "sim:firmware"
+            [dynamixel]
+            port = "{bus.path}"
+            latency_timer_ms = 10
+            retries = 5
+            [target]
+            position_mm = [150, 20, 30]
+        """)
+        with HardwareRig(load_rig_config(path)) as rig:
+            health = {item.name: item for item in rig.health()}
+            assert all(item.ok for item in health.values()), health
+            assert "calibrated" in health["force board"].detail
+            assert rig.locate_target() == pytest.approx([0.15, 0.02, 0.03])
+            samples = rig.force.link.read_samples(timeout_s=1.0)
+            assert samples and rig.force.read() is not None
+            # The gripper moves on the emulated bus through the real driver.
+            rig.open_gripper()
+            assert rig.gripper.read().x_m <= 1e-3
+
+
+def test_a_hardware_rig_with_no_board_says_which_port(tmp_path) -> None:
+    path = _write(tmp_path, """
+        [force]
+        port = "/dev/ttyNOPE9"
+        [dynamixel]
+        port = "/dev/ttyNOPE8"
+    """)
+    with pytest.raises(SessionError, match="/dev/ttyNOPE8"):
+        HardwareRig(load_rig_config(path))

@@ -1,0 +1,118 @@
+"""Ctrl-C and SIGTERM: `stiffgrip session` stops safely and still writes its log.
+
+The contract (cli/session.py): the first signal asks the session to stop; the gripper opens,
+summary.json (stop_reason "interrupted"), a cleanly closed session.mcap, report.html and
+session.npz are written, no traceback, and the
+exit status is 128 + the signal's number (130 for SIGINT, 143 for SIGTERM). A second signal
+aborts at once, still without a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stiffgrip.session.log import ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC
+from stiffgrip.session.log_reader import read_session_log
+
+CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
+SETTLE_S = 0.3  # into the squeeze before the signal
+
+
+def _signal_in_squeeze(arguments: list[str], out: Path, signals: list[signal.Signals],
+                       gap_s: float = 0.0) -> tuple[int, str, str]:
+    """Run the CLI, send `signals` (gap_s apart) once it prints the squeeze phase."""
+    with subprocess.Popen([*CLI, "session", *arguments, "--out", str(out)],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          stdin=subprocess.DEVNULL) as process:
+        lines = []
+        sent = False
+        assert process.stdout is not None
+        for line in process.stdout:
+            lines.append(line)
+            if line.rstrip().endswith("] squeeze") and not sent:
+                time.sleep(SETTLE_S)
+                for number in signals:
+                    process.send_signal(number)
+                    time.sleep(gap_s)
+                sent = True
+        stdout = "".join(lines)
+        _, stderr = process.communicate(timeout=60)
+    assert sent, f"the session never reached the squeeze:\n{stdout}\n{stderr}"
+    return process.returncode, stdout, stderr
+
+
+def _assert_stopped_safely(out: Path, stdout: str, stderr: str) -> dict:
+    assert "Traceback" not in stderr
+    assert "stopping safely" in stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stop_reason"] == "interrupted"
+    assert "stop: interrupted" in stdout
+    # The log holds the squeeze up to the stop.
+    with np.load(out / "session.npz") as streams:
+        assert sum(streams[name].size for name in streams.files) > 0
+    # ... and session.mcap was closed cleanly, with the stop and the release in it.
+    log = read_session_log(out / "session.mcap")
+    assert not log.truncated, log.detail
+    assert log.stop()["reason"] == "interrupted"
+    assert "release" in [message.data["phase"] for message in log.topic(PHASE_TOPIC)]
+    assert (out / "report.html").is_file()
+    return summary
+
+
+def test_ctrl_c_in_fast_mode_stops_safely_and_writes_the_log(tmp_path) -> None:
+    code, stdout, stderr = _signal_in_squeeze(["--fast"], tmp_path, [signal.SIGINT])
+    assert code == 128 + signal.SIGINT
+    summary = _assert_stopped_safely(tmp_path, stdout, stderr)
+    assert "SIGINT" in summary["stop_detail"]
+    assert "release" in stdout  # the gripper was opened
+
+
+def test_sigterm_on_the_real_time_rig_stops_safely_and_writes_the_log(tmp_path) -> None:
+    code, stdout, stderr = _signal_in_squeeze([], tmp_path, [signal.SIGTERM])
+    assert code == 128 + signal.SIGTERM
+    summary = _assert_stopped_safely(tmp_path, stdout, stderr)
+    assert "SIGTERM" in summary["stop_detail"]
+    assert summary["max_force_n"] < summary["force_limit_n"]
+    assert summary["link"]["lost_samples"] == 0
+
+
+def test_kill_9_mid_squeeze_leaves_the_log_readable_to_its_last_second(tmp_path) -> None:
+    """SIGKILL: nothing runs at exit, yet session.mcap reads back (without its footer) up to
+    within a second of the kill, since it is flushed chunk by chunk as the session goes."""
+    killed_after_s = 1.5
+    with subprocess.Popen([*CLI, "session", "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                          stderr=subprocess.DEVNULL, text=True,
+                          stdin=subprocess.DEVNULL) as process:
+        assert process.stdout is not None
+        for line in process.stdout:
+            if line.rstrip().endswith("] squeeze"):
+                squeeze_t_s = float(line.split("=")[1].split("s]")[0])
+                time.sleep(killed_after_s)
+                process.kill()
+                break
+        process.wait(timeout=30)
+    assert process.returncode == -signal.SIGKILL
+    log = read_session_log(tmp_path / "session.mcap")
+    assert log.truncated
+    phases = [message.data["phase"] for message in log.topic(PHASE_TOPIC)]
+    assert phases[-1] == "squeeze"
+    forces = log.topic(FORCE_TOPIC)
+    # The rig's clock runs with the wall clock: the kill came ~killed_after_s into the squeeze.
+    assert forces[-1].data["t_s"] >= squeeze_t_s + killed_after_s - 1.0
+    assert log.topic(ESTIMATE_TOPIC) and log.recording().duration_s > 0
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_a_second_ctrl_c_aborts_without_a_traceback(tmp_path) -> None:
+    code, _stdout, stderr = _signal_in_squeeze(["--fast"], tmp_path,
+                                               [signal.SIGINT, signal.SIGINT], gap_s=0.01)
+    assert code == 130
+    assert "Traceback" not in stderr
+    assert stderr.rstrip().endswith("interrupted")
