@@ -51,6 +51,11 @@ def test_replay_with_the_logged_settings_reproduces_the_session(logged, tmp_path
     assert written == json.loads(json.dumps(s))
     assert load_recording(tmp_path / "run" / "session.npz").equals(
         session.result.feed.recording())
+    # ... and, like a session's folder, a report and a session.mcap that replays to the same.
+    assert (tmp_path / "run" / "report.html").is_file()
+    again = replay_session_log(tmp_path / "run" / "session.mcap")
+    assert again.summary["coefficients_cm_n"] == s["coefficients_cm_n"]
+    assert again.summary["r2"] == s["r2"]
 
 
 def test_the_same_settings_give_identical_results(logged) -> None:
@@ -73,6 +78,9 @@ def test_other_settings_give_another_valid_fit(logged, tmp_path: Path) -> None:
     assert s["matches_session"] is False
     assert s["settings_source"] == "log, estimation replaced"
     assert s["estimation_file"] == str(settings)
+    # The replay's own log carries the settings it used: replaying it gives its own fit.
+    again = replay_session_log(tmp_path / "other" / "session.mcap")
+    assert again.summary["coefficients_cm_n"] == coefficients
     assert s["pipeline_config"]["estimation"]["filter"]["compensate_compliance"] is False
     assert s["pipeline_config"]["estimation"]["process"]["sigma_m"] == pytest.approx(2e-4)
     # Only the estimator changed: the fit's settings are still the log's.

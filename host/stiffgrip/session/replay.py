@@ -25,11 +25,29 @@ from typing import Any
 import numpy as np
 
 from ..estimation.config import EstimationConfig
-from ..estimation.pipeline import PipelineConfig
-from ..estimation.recording import Recording, ReplayResult, replay
+from ..estimation.pipeline import PipelineConfig, StiffnessPipeline
+from ..estimation.recording import (
+    CAMERA,
+    COMMAND,
+    ENCODER,
+    FORCE,
+    Recording,
+    ReplayResult,
+    merged_events,
+    replay,
+)
 from ..estimation.rls import EstimateNotReadyError
 from .config import session_pipeline_config
-from .log import ESTIMATE_TOPIC, FORCE_TOPIC, INPUT_TOPIC, PHASE_TOPIC, STOP_TOPIC, json_ready
+from .log import (
+    ESTIMATE_TOPIC,
+    FORCE_TOPIC,
+    INPUT_TOPIC,
+    LOG_NAME,
+    PHASE_TOPIC,
+    STOP_TOPIC,
+    json_ready,
+    open_session_log,
+)
 from .log_reader import SessionLogContents, SessionLogError, read_session_log
 from .output import RECORDING_NAME, SUMMARY_NAME
 from .report import REPORT_NAME, report_data_from_replay, write_report
@@ -124,6 +142,25 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any], result: ReplayRe
         result, recording=recording, summary=summary, force_limit_n=force_limit_n))
 
 
+def write_replay_log(path: Path, recording: Recording, pipeline_config: PipelineConfig,
+                     metadata: dict[str, str]) -> Path:
+    """The replay's own session.mcap: its input events and the estimates they give, so the
+    replay's folder is a run folder like a session's (and replays again to the same)."""
+    pipeline = StiffnessPipeline(pipeline_config)
+    handlers = {COMMAND: pipeline.on_command, ENCODER: pipeline.on_encoder,
+                CAMERA: pipeline.on_camera, FORCE: pipeline.on_force}
+    with open_session_log(path, metadata, pipeline_config=pipeline_config) as log:
+        for event in merged_events(recording):
+            log.fed(event.stream, event.t_s, event.value)
+            update = handlers[event.stream](event.t_s, event.value)
+            if update is not None:
+                log.update(update, pipeline)
+        update = pipeline.flush()
+        if update is not None:
+            log.update(update, pipeline)
+    return path
+
+
 def _force_limit_n(log: SessionLogContents) -> float | None:
     """The session's force limit (N), from the settings stored in its log, if there."""
     try:
@@ -163,5 +200,7 @@ def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
         out.mkdir(parents=True, exist_ok=True)
         (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
         recording.save(out / RECORDING_NAME)
+        write_replay_log(out / LOG_NAME, recording, pipeline_config,
+                         {"replay_of": str(Path(path).resolve()), "settings": source})
         write_replay_report(out, summary, result, recording, _force_limit_n(log))
     return ReplayOutcome(summary, result, log, out)
