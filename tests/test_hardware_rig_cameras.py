@@ -82,7 +82,10 @@ def _config(folder, bus_path: str) -> str:
         [cameras.front]
         index = 2
         jaw_axis = [1.0, 0.0]
+        [estimation]
+        file = "estimation.toml"
     """)
+    (folder / "estimation.toml").write_text("[process]\nsigma_cm = 0.02\n")
     path = folder / "rig.toml"
     path.write_text(text)
     return path
@@ -102,6 +105,7 @@ def test_the_rig_configs_cameras_locate_the_block_and_see_the_marker(rig_files) 
             health = {item.name: item for item in rig.health()}
             assert all(item.ok for item in health.values()), health
             assert {"front camera", "stereo_left camera", "stereo_right camera"} <= set(health)
+            assert rig.config.process.sigma_m == pytest.approx(2e-4)  # the rig's own config
             located = rig.locator.locate()
             assert np.linalg.norm(located.position_m - BLOCK_CENTRE_M) < 2e-3
             frame = rig.camera.capture()

@@ -4,6 +4,7 @@ HardwareRig opened from one (on a Dynamixel bus emulator's pty and `sim:firmware
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from stiffgrip.cli.main import main
 from stiffgrip.devices.dynamixel import BusConfig
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
 from stiffgrip.protocol import load_spec
+from stiffgrip.session.config import session_pipeline_config
 from stiffgrip.session.hardware_rig import HardwareRig
 from stiffgrip.session.machine import SessionError
 from stiffgrip.session.rig_config import RigConfigError, load_rig_config
@@ -197,3 +199,33 @@ def test_a_hardware_rig_with_no_board_says_which_port(tmp_path) -> None:
     """)
     with pytest.raises(SessionError, match="/dev/ttyNOPE8"):
         HardwareRig(load_rig_config(path))
+
+
+def test_the_rigs_estimation_config_reaches_the_rig_and_the_session(tmp_path) -> None:
+    (tmp_path / "estimation.toml").write_text("[process]\nsigma_cm = 0.02\n")
+    path = _write(tmp_path, """
+        [force]
+        port = "/dev/ttyACM0"
+        [dynamixel]
+        port = "/dev/ttyUSB0"
+        [estimation]
+        file = "estimation.toml"
+    """)
+    config = load_rig_config(path)
+    assert config.estimation is not None
+    assert config.estimation.process.sigma_m == pytest.approx(2e-4)
+    pipeline = session_pipeline_config(config.estimation)
+    assert pipeline.estimation.process.sigma_m == pytest.approx(2e-4)
+    assert pipeline.estimation.filter.compensate_compliance  # the session's own choice kept
+
+
+@pytest.mark.parametrize("estimation, message", [
+    ("[estimation]\n", "missing estimation.file"),
+    ("[estimation]\nfile = 'nope.toml'\n", "estimation.file = 'nope.toml': no such file"),
+    ("[estimation]\nfile = 'bad.toml'\n", "estimation.file: "),
+])
+def test_a_bad_estimation_entry_is_named(tmp_path, estimation, message) -> None:
+    (tmp_path / "bad.toml").write_text("[process]\nsigma_furlongs = 1\n")
+    path = _write(tmp_path, "[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n" + estimation)
+    with pytest.raises(RigConfigError, match=re.escape(message)):
+        load_rig_config(path)

@@ -26,6 +26,7 @@ from typing import Any
 
 from ..devices.dynamixel import DynamixelError
 from ..emulators.simavr import SimavrError
+from ..session.config import SessionConfig, session_pipeline_config
 from ..session.fast import run_fast_session
 from ..session.machine import GraspSession, SessionError
 from ..session.observer import SessionObserver
@@ -189,11 +190,14 @@ def _run_fast(args: argparse.Namespace, stop: SignalStop,
 def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
                 observers: list[SessionObserver]) -> dict[str, Any]:
     scoring: dict[str, Any] = {}
+    session_config = SessionConfig()
     if args.rig:
         from ..session.hardware_rig import HardwareRig
         from ..session.rig_config import load_rig_config
 
-        rig = HardwareRig(load_rig_config(args.rig))
+        rig_config = load_rig_config(args.rig)
+        rig = HardwareRig(rig_config)
+        session_config = SessionConfig(pipeline=session_pipeline_config(rig_config.estimation))
         extra: dict[str, Any] = {"rig": str(args.rig)}
     else:
         from ..session.pty_rig import PtyRig
@@ -209,7 +213,8 @@ def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
     with rig:
         try:
             printer = ProgressPrinter(link_stats=rig.force.stats, servo_stats=rig.servo_stats)
-            run = run_session(rig, observers=[printer, *observers], out_dir=args.out,
+            run = run_session(rig, session_config, observers=[printer, *observers],
+                              out_dir=args.out,
                               on_start=stop.attach, extra=extra, images=args.images,
                               **scoring)
         except KeyboardInterrupt:

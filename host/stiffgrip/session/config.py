@@ -14,14 +14,15 @@ from ..servoing import PbvsConfig
 SESSION_DETECTOR_REFERENCE_S = 2.0
 
 
-def session_pipeline_config() -> PipelineConfig:
+def session_pipeline_config(estimation: EstimationConfig | None = None) -> PipelineConfig:
     """The estimation the session runs: the default, compensating the gripper's compliance
     (the encoder sees the motor side, F/k_g beyond the jaw, and the grasp force is known).
 
     The change detector learns its reference over the first 2 s of contact, not the default
     4 s: a session's squeeze lasts about 4.5 s, and with 4 s of learning it would have
-    watched for damage only in the last half second."""
-    base = EstimationConfig.default()
+    watched for damage only in the last half second. estimation: the rig's own (a rig
+    config's `[estimation] file`); the defaults otherwise."""
+    base = estimation or EstimationConfig.default()
     estimation = dataclasses.replace(
         base, filter=dataclasses.replace(base.filter, compensate_compliance=True))
     return PipelineConfig(estimation=estimation,

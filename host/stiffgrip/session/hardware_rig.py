@@ -211,13 +211,15 @@ class HardwareRig(SerialRig):
 
     Its cameras are the config's: the front camera (`LiveSessionCamera` with the jaw axis) for
     the EKF and the stereo pair behind a `StereoLocator`, each read by its own thread.
-    capture_factory: OpenCV's `VideoCapture` by default (a test hands in another).
+    config: the estimation config (default: the rig config's `[estimation] file`, else the
+    defaults); capture_factory: OpenCV's `VideoCapture` by default (a test hands in another).
     """
 
     def __init__(self, rig_config: RigConfig, config: EstimationConfig | None = None, *,
                  capture_factory: Callable[..., Any] = cv2.VideoCapture) -> None:
         self.rig_config = rig_config
-        super().__init__(rig_config.bus, rig_config.force_port, rig_config.force_baud, config)
+        super().__init__(rig_config.bus, rig_config.force_port, rig_config.force_baud,
+                         config or rig_config.estimation)
         try:
             self._open_cameras(capture_factory)
         except BaseException:

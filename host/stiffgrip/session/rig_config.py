@@ -28,6 +28,9 @@
     [target]                     # optional: the object's place, instead of the stereo cameras
     position_mm = [200.0, 0.0, 40.0]
 
+    [estimation]                 # optional: this rig's estimation config (host/docs/estimation.md)
+    file = "estimation.toml"     # its gripper (L, a, alpha, k_g) and front camera (f/d, p0)
+
 Everything is checked on loading; an error (`RigConfigError`) names the file, the key and what
 to write there. Units: the file is in millimetres where it has lengths; `RigConfig` is SI.
 """
@@ -41,11 +44,13 @@ from pathlib import Path
 from typing import Any
 
 from ..devices.dynamixel import BusConfig, DynamixelConfigError, load_bus_config
+from ..estimation.config import ConfigError, EstimationConfig, load_config
 from ..protocol import load_spec
 from ..toml_files import read_toml
 
 CAMERA_ROLES = ("stereo_left", "stereo_right", "front")
-_TOP_KEYS = ("force", "dynamixel", "cameras", "target")
+_TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation")
+_ESTIMATION_KEYS = ("file",)
 _FORCE_KEYS = ("port", "baud")
 _BUS_KEYS = ("port", "baud", "latency_timer_ms", "return_delay_us", "retries",
              "power_loss_policy")
@@ -89,8 +94,10 @@ class RigConfig:
     """The real rig's devices.
 
     force_port / force_baud: the force board; bus: the Dynamixel bus (its port and servos);
-    cameras: by role (`CAMERA_ROLES`), only those configured; target_position_m: the object's
-    place in the base frame (m) when given instead of the stereo cameras; path: the file read.
+    cameras: by role (`CAMERA_ROLES`), only those configured; stereo: what locating with the
+    pair needs; estimation: the rig's estimation config (None: the defaults);
+    target_position_m: the object's place in the base frame (m) when given instead of the
+    stereo cameras; path: the file read.
     """
 
     force_port: str
@@ -98,6 +105,7 @@ class RigConfig:
     bus: BusConfig
     cameras: dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
     stereo: StereoSetup | None = None
+    estimation: EstimationConfig | None = None
     target_position_m: tuple[float, float, float] | None = None
     path: Path | None = None
 
@@ -269,6 +277,18 @@ def _stereo(top: _Reader, cameras: dict[str, CameraConfig]) -> StereoSetup | Non
     return StereoSetup(calibration, base_from_left, (size_m[0], size_m[1], size_m[2]))
 
 
+def _estimation(path: Path, data: Any) -> EstimationConfig:
+    table = _Reader(path, "estimation", data, _ESTIMATION_KEYS)
+    file = table.path_value("file")
+    if file is None:
+        raise table.error('missing estimation.file: write file = "estimation.toml" (this '
+                          "rig's gripper and camera parameters) in [estimation]")
+    try:
+        return load_config(file)
+    except ConfigError as error:
+        raise table.error(f"estimation.file: {error}") from None
+
+
 def _target(path: Path, data: Any) -> tuple[float, float, float]:
     table = _Reader(path, "target", data, _TARGET_KEYS)
     example = "position_mm = [200.0, 0.0, 40.0]"
@@ -290,12 +310,14 @@ def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
                             f"{_EXAMPLES[table + '.port']}")
     force_port, force_baud = _force(path, data["force"])
     cameras, stereo = _cameras(path, data["cameras"]) if "cameras" in data else ({}, None)
+    estimation = _estimation(path, data["estimation"]) if "estimation" in data else None
     return RigConfig(
         force_port=force_port,
         force_baud=force_baud,
         bus=_bus(path, data["dynamixel"]),
         cameras=cameras,
         stereo=stereo,
+        estimation=estimation,
         target_position_m=_target(path, data["target"]) if "target" in data else None,
         path=path,
     )
