@@ -14,6 +14,8 @@ quantiles (filterpy has none).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import chi2
@@ -34,6 +36,33 @@ def nis(y: ArrayLike, S: ArrayLike) -> float:
 def gate_threshold(probability: float, dof: int = 1) -> float:
     """The NIS above which a measurement is rejected: the chi-squared quantile of `probability`."""
     return float(chi2.ppf(probability, dof))
+
+
+class InnovationGate:
+    """The NIS gate the jaw estimators share, one run counter per sensor.
+
+    A reading whose NIS exceeds the chi-squared quantile of `probability` (1 dof) is rejected
+    and counted (`rejected`); after `max_consecutive` rejections of one sensor in a row (0: no
+    limit) its next reading passes anyway, so that one large true jump cannot lock a good
+    sensor out for good. enabled False: nothing is rejected.
+    """
+
+    def __init__(self, probability: float, enabled: bool, max_consecutive: int,
+                 sensors: tuple[str, ...]) -> None:
+        self.threshold = gate_threshold(probability) if enabled else math.inf
+        self.max_consecutive = max_consecutive
+        self.rejected = dict.fromkeys(sensors, 0)
+        self.rejected_in_a_row = dict.fromkeys(sensors, 0)
+
+    def reject(self, sensor: str, nis: float) -> bool:
+        """True (and counted) when the sensor's reading with this NIS is to be left out."""
+        limit = self.max_consecutive
+        if nis <= self.threshold or (limit and self.rejected_in_a_row[sensor] >= limit):
+            self.rejected_in_a_row[sensor] = 0
+            return False
+        self.rejected[sensor] += 1
+        self.rejected_in_a_row[sensor] += 1
+        return True
 
 
 def mean_chi2_band(dof: int, runs: int, probability: float = 0.95) -> tuple[float, float]:

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import EstimationConfig
-from .consistency import gate_threshold
+from .consistency import InnovationGate
 from .scalar_ekf import ScalarStateEKF
 
 ENCODER, CAMERA = "encoder", "camera"
@@ -103,10 +103,10 @@ class CompressionEKF:
         if self.estimates_offset:
             self.kf.P[1, 1] = options.camera_offset_sigma0_px**2
             self.kf.Q[1, 1] = options.camera_offset_drift_px**2
-        self.gate = gate_threshold(options.gate_probability) if options.gating else math.inf
+        self.gate = InnovationGate(options.gate_probability, options.gating,
+                                   options.gate_max_consecutive, (ENCODER, CAMERA))
+        self.rejected = self.gate.rejected  # counts per sensor, read by callers
         self.deflection_m = 0.0  # F / k_g at the last force reading (0 without compensation)
-        self.rejected = {ENCODER: 0, CAMERA: 0}
-        self.rejected_in_a_row = {ENCODER: 0, CAMERA: 0}
         self.singular_skips = 0
         self.missing = {ENCODER: 0, CAMERA: 0}
         # The config is frozen: its scalars are read once, here, not per step.
@@ -121,7 +121,6 @@ class CompressionEKF:
         self._encoder_variance = config.encoder.sigma_rad**2
         self._camera_variance = camera.sigma_px**2
         self._max_slope = options.max_encoder_slope_rad_per_m
-        self._gate_limit = options.gate_max_consecutive
         # Arrays handed to filterpy, allocated once and refilled each step: the control, and
         # per sensor set (encoder, camera, both) z, h(x), H and R. filterpy keeps none of them
         # (it stores a deep copy of z), so reusing them is safe.
@@ -157,16 +156,6 @@ class CompressionEKF:
         slope = -1.0 / (self._a_m * math.sqrt(room))
         curvature = -ratio / (self._a2_m2 * room**1.5)
         return math.acos(ratio) - self._alpha_rad, slope, curvature
-
-    def _reject(self, sensor: str, nis: float) -> bool:
-        """The NIS gate, counting rejections; a long run of them lets the next reading through."""
-        limit = self._gate_limit
-        if nis <= self.gate or (limit and self.rejected_in_a_row[sensor] >= limit):
-            self.rejected_in_a_row[sensor] = 0
-            return False
-        self.rejected[sensor] += 1
-        self.rejected_in_a_row[sensor] += 1
-        return True
 
     # ------------------------------------------------------------------------- the step
     def step(self, u_m: float, theta_rad: float | None = None, p_px: float | None = None,
@@ -206,7 +195,7 @@ class CompressionEKF:
                 # Second-order EKF term: the spread of 0.5 h'' (x - x_hat)^2 over the prior.
                 R_enc = self._encoder_variance + 0.5 * (curvature * variance00) ** 2
                 S = slope * variance00 * slope + R_enc
-                if self._reject(ENCODER, (theta - h_enc) ** 2 / S):
+                if self.gate.reject(ENCODER, (theta - h_enc) ** 2 / S):
                     gated = True
                 else:
                     encoder_used = True
@@ -221,7 +210,7 @@ class CompressionEKF:
             else:
                 S = f * P.item(0) * f
             S += self._camera_variance
-            if self._reject(CAMERA, (p - h_cam) ** 2 / S):
+            if self.gate.reject(CAMERA, (p - h_cam) ** 2 / S):
                 gated = True
             else:
                 camera_used = True

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from .config import EstimationConfig
-from .consistency import gate_threshold
+from .consistency import InnovationGate
 from .ekf import CAMERA, ENCODER, JawEstimate, finite_or_none
 from .models import jaw_to_angle, jaw_to_pixel
 
@@ -61,10 +61,10 @@ class CompressionParticleFilter:
             self.process_sigma_m = math.hypot(
                 self.process_sigma_m,
                 math.sqrt(2.0) * config.force.sigma_n / config.gripper.k_g_n_per_m)
-        self.gate = gate_threshold(options.gate_probability) if options.gating else math.inf
+        self.gate = InnovationGate(options.gate_probability, options.gating,
+                                   options.gate_max_consecutive, (ENCODER, CAMERA))
+        self.rejected = self.gate.rejected  # counts per sensor, read by callers
         self.deflection_m = 0.0
-        self.rejected = {ENCODER: 0, CAMERA: 0}
-        self.rejected_in_a_row = {ENCODER: 0, CAMERA: 0}
         self.missing = {ENCODER: 0, CAMERA: 0}
         self.resamples = 0
 
@@ -104,16 +104,6 @@ class CompressionParticleFilter:
         self.weights = np.full(count, 1.0 / count)
         self.resamples += 1
 
-    def _reject(self, sensor: str, nis: float) -> bool:
-        """The EKF's gate: NIS above the threshold, unless this sensor failed too often in a row."""
-        limit = self.config.filter.gate_max_consecutive
-        if nis <= self.gate or (limit and self.rejected_in_a_row[sensor] >= limit):
-            self.rejected_in_a_row[sensor] = 0
-            return False
-        self.rejected[sensor] += 1
-        self.rejected_in_a_row[sensor] += 1
-        return True
-
     def step(self, u_m: float, theta_rad: float | None = None, p_px: float | None = None,
              force_n: float | None = None) -> JawEstimate:
         """Predict with the motor displacement u (m), weight by what arrived (as the EKF)."""
@@ -142,7 +132,7 @@ class CompressionParticleFilter:
             mean = float(self.weights @ predicted)
             S = float(self.weights @ (predicted - mean) ** 2) + self._measurement_variance(sensor)
             score = (value - mean) ** 2 / S
-            if self._reject(sensor, score):
+            if self.gate.reject(sensor, score):
                 gated = True
                 continue
             weights = self.weights * self._likelihood(sensor, value, predicted)
