@@ -10,14 +10,11 @@ resets when a program opens it, as a real one does). Runs until Ctrl-C or SIGTER
 from __future__ import annotations
 
 import argparse
-import signal
-import sys
-import threading
 from pathlib import Path
-from types import FrameType
 
 from ..emulators.simavr import SimavrBoard, SimavrError, SimavrNotBuiltError
 from .errors import CliError
+from .serving import serve_until_stopped
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -80,25 +77,15 @@ def run(args: argparse.Namespace) -> int:
             f"{error}\nCheck that --elf names an ATmega328P ELF built by `make -C firmware`."
         ) from error
 
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        print(board.path, flush=True)
-        print(f"simavr: {board.elf} on {board.path}; Ctrl-C stops", file=sys.stderr, flush=True)
-        while not stop.is_set() and board.running:
-            stop.wait(0.2)
-        if not board.running and not stop.is_set():
-            board.close()
+        signalled = serve_until_stopped(board.path,
+                                        f"simavr: {board.elf} on {board.path}; Ctrl-C stops",
+                                        lambda: board.running)
+        if not signalled:
             raise CliError(
                 f"the simulation stopped by itself ({(board.final_stats or {}).get('exit')}); "
                 "the firmware ended its run (cli; sleep) or crashed, see the messages above"
             )
     finally:
         board.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return 0

@@ -10,15 +10,12 @@ Open the path with dynamixel-sdk's PortHandler (Protocol 1.0) at the same baud.
 from __future__ import annotations
 
 import argparse
-import signal
-import sys
-import threading
-from types import FrameType
 
 from stiffgrip.devices.dynamixel.tables import AX_18A, MX_28
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
 
 from .errors import CliError
+from .serving import serve_until_stopped
 
 
 def _ids(text: str) -> list[int]:
@@ -51,24 +48,12 @@ def run(args: argparse.Namespace) -> int:
         bus = open_pty_bus(DynamixelBusCore(servos, baud=args.baud))
     except (ValueError, OSError) as error:
         raise CliError(f"cannot start the Dynamixel emulator: {error}") from None
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     failure: BaseException | None = None
+    summary = ", ".join(f"{i}:{m}" for i, m in servos.items())
     try:
-        print(bus.path, flush=True)
-        summary = ", ".join(f"{i}:{m}" for i, m in servos.items())
-        print(f"dynamixel bus ({summary}) at {args.baud} baud on {bus.path}; Ctrl-C to stop",
-              file=sys.stderr, flush=True)
-        while not stop.wait(0.2):
-            if not bus.bridge.running:
-                break
+        serve_until_stopped(bus.path, f"dynamixel bus ({summary}) at {args.baud} baud on "
+                            f"{bus.path}; Ctrl-C to stop", lambda: bus.bridge.running)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
         try:
             bus.close()
         except RuntimeError as error:

@@ -10,17 +10,14 @@ calibration survives restarts like on a real board.
 from __future__ import annotations
 
 import argparse
-import signal
-import sys
-import threading
 from pathlib import Path
-from types import FrameType
 
 from stiffgrip.emulators.firmware_twin import EEPROM_SIZE
 from stiffgrip.emulators.firmware_twin_pty import TwinPort, open_twin_port
 from stiffgrip.protocol.spec import SpecError
 
 from .errors import CliError
+from .serving import serve_until_stopped
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -69,21 +66,10 @@ def run(args: argparse.Namespace) -> int:
         )
     except (SpecError, ValueError) as error:
         raise CliError(f"cannot start the firmware twin: {error}") from None
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        print(port.path, flush=True)
-        print(f"firmware twin on {port.path}; Ctrl-C to stop", file=sys.stderr, flush=True)
-        while not stop.wait(0.2):
-            if not port.bridge.running:
-                break
+        serve_until_stopped(port.path, f"firmware twin on {port.path}; Ctrl-C to stop",
+                            lambda: port.bridge.running)
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
         failure = _close(port)
         if args.eeprom is not None:
             save_eeprom(args.eeprom, port.twin.eeprom)
