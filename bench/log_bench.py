@@ -24,8 +24,7 @@ from stiffgrip.session.log import open_session_log
 from stiffgrip.session.log_reader import read_session_log
 from stiffgrip.session.observer import SessionObserver
 
-HOOKS = ("phase", "force", "gripper", "arm", "detection", "command", "fed", "update",
-         "target", "stop")
+HOOKS = frozenset(name for name in vars(SessionObserver) if not name.startswith("_"))
 
 
 class Tape(SessionObserver):

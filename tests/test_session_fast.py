@@ -1,4 +1,4 @@
-"""The grasp session, phase 1: the fast deterministic simulated rig, end to end."""
+"""The grasp session on the fast deterministic simulated rig, end to end."""
 
 from __future__ import annotations
 

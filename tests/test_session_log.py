@@ -35,7 +35,8 @@ from stiffgrip.session.log import (
     image_topic,
     open_session_log,
 )
-from stiffgrip.session.log_reader import SessionLogError, export_csv, read_session_log
+from stiffgrip.session.log_export import export_csv
+from stiffgrip.session.log_reader import SessionLogError, read_session_log
 from stiffgrip.session.machine import PHASES
 from stiffgrip.session.observer import SessionObserver
 

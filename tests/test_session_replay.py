@@ -16,7 +16,8 @@ from stiffgrip.session.config import SessionConfig
 from stiffgrip.session.devices import ForceReading
 from stiffgrip.session.fast import FastSession, run_fast_session
 from stiffgrip.session.log import open_session_log
-from stiffgrip.session.log_reader import csv_name, read_session_log
+from stiffgrip.session.log_export import csv_name
+from stiffgrip.session.log_reader import read_session_log
 from stiffgrip.session.replay import ReplayError, replay_session_log
 
 OTHER_SETTINGS = "[filter]\ncompensate_compliance = false\n[process]\nsigma_cm = 0.02\n"

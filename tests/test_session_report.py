@@ -6,7 +6,6 @@ from __future__ import annotations
 import base64
 import html
 import re
-import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -14,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from browser import console_lines, run_chromium
 from conftest import require_tools
 from stiffgrip.estimation.recording import replay
 from stiffgrip.estimation.stiffness import PAPER_EQ7
@@ -35,9 +35,7 @@ from stiffgrip.session.report import (
 
 DATA_URI = re.compile(r"data:image/png;base64,([A-Za-z0-9+/=]+)")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-CHROMIUM = ["chromium", "--headless", "--no-sandbox", "--disable-gpu",
-            "--disable-background-networking", "--disable-dev-shm-usage",
-            "--enable-logging=stderr", "--v=0", "--virtual-time-budget=5000", "--dump-dom"]
+VIRTUAL_TIME_MS = 5000
 
 
 class Page(HTMLParser):
@@ -190,15 +188,12 @@ def test_report_data_refuses_mismatched_arrays() -> None:
 
 def test_report_opens_in_chromium(report: Path, tmp_path: Path) -> None:
     require_tools("chromium")
-    completed = subprocess.run(
-        [*CHROMIUM, f"--user-data-dir={tmp_path / 'profile'}", report.as_uri()],
-        capture_output=True, text=True, timeout=120, check=False)
-    assert completed.returncode == 0, completed.stderr[-2000:]
-    body = Page(completed.stdout).body
+    dom, log = run_chromium(report.as_uri(), tmp_path / "profile", VIRTUAL_TIME_MS)
+    body = Page(dom).body
     # The page's own check, run on load: every figure decoded.
     assert body.get("data-figures") == str(len(FIGURES))
     assert body.get("data-figures-decoded") == str(len(FIGURES))
-    assert [line for line in completed.stderr.splitlines() if ":CONSOLE" in line] == []
+    assert console_lines(log) == []
 
 
 def test_report_from_a_replayed_session_log(logged: tuple[FastSession, Path]) -> None:

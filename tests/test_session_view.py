@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 import pytest
 
+from browser import console_lines, run_chromium
 from conftest import require_tools
 from stiffgrip.estimation.pipeline import StiffnessPipeline
 from stiffgrip.estimation.recording import feed, merged_events
@@ -29,26 +30,7 @@ from stiffgrip.session.machine import PHASES
 from stiffgrip.session.observer import SessionObserver
 from stiffgrip.session.view import SessionView, ViewServerError, check_loopback_host
 
-CHROMIUM = ["chromium", "--headless", "--no-sandbox", "--disable-gpu",
-            "--disable-background-networking", "--disable-dev-shm-usage",
-            "--enable-logging=stderr", "--v=0"]
 VIRTUAL_TIME_MS = 30_000  # 150 polls of the page's 200 ms; virtual, so a second or two of wall
-CHROMIUM_TIMEOUT_S = 120  # a safety bound only
-
-
-def run_chromium(url: str, profile: Path) -> tuple[str, str]:
-    """(DOM after the virtual time budget, the browser's log) for url."""
-    completed = subprocess.run(
-        [*CHROMIUM, f"--user-data-dir={profile}", f"--virtual-time-budget={VIRTUAL_TIME_MS}",
-         "--dump-dom", url],
-        capture_output=True, text=True, timeout=CHROMIUM_TIMEOUT_S, check=False)
-    assert completed.returncode == 0, completed.stderr[-2000:]
-    return completed.stdout, completed.stderr
-
-
-def console_lines(log: str) -> list[str]:
-    """What the page's scripts logged or threw (Chromium logs them as CONSOLE)."""
-    return [line for line in log.splitlines() if ":CONSOLE" in line]
 
 
 class Elements(HTMLParser):
@@ -281,7 +263,7 @@ def test_camera_frame_is_encoded_only_when_asked_and_shows_the_marker() -> None:
 def test_chromium_shows_the_fast_sessions_result(fast_view, tmp_path: Path) -> None:
     require_tools("chromium")
     session, view, _ = fast_view
-    dom, log = run_chromium(view.url, tmp_path / "profile")
+    dom, log = run_chromium(view.url, tmp_path / "profile", VIRTUAL_TIME_MS)
     elements = Elements(dom)
     state = view.state()
     assert elements.text["phase"] == PHASES[-1]
@@ -342,7 +324,7 @@ def test_chromium_follows_a_running_estimation(fast_view, tmp_path: Path) -> Non
 
         worker = threading.Thread(target=session_thread, daemon=True)
         worker.start()
-        dom, log = run_chromium(view.url, tmp_path / "profile")
+        dom, log = run_chromium(view.url, tmp_path / "profile", VIRTUAL_TIME_MS)
         done.set()
         worker.join(timeout=30)
         final = view.state()

@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..session.log_reader import SessionLogError, export_csv, read_session_log
+from ..session.log_export import export_csv
+from ..session.log_reader import SessionLogError, read_session_log
 from .errors import CliError
 
 

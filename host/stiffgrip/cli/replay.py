@@ -6,8 +6,8 @@
 
 With the log's settings the coefficients are the session's, bit for bit. --config takes an
 estimation TOML (host/docs/estimation.md) that replaces the estimator's settings; the fit,
-change-detector and contact settings stay the log's. The run folder gets summary.json and
-session.npz (host/docs/recording.md).
+change-detector and contact settings stay the log's. The run folder gets summary.json,
+session.npz, the replay's own session.mcap and report.html (host/docs/recording.md).
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("file", metavar="FILE", help="the session's MCAP log")
     parser.add_argument("--out", metavar="DIR",
-                        help="write summary.json and session.npz here (default: a new "
-                             "timestamped folder under runs/)")
+                        help="write the run folder here (default: a new timestamped folder "
+                             "under runs/)")
     parser.add_argument("--config", metavar="FILE",
                         help="an estimation TOML to replay with instead of the log's settings")
     parser.set_defaults(handler=run)

@@ -189,8 +189,6 @@ def _run_fast(args: argparse.Namespace, stop: SignalStop,
 
 def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
                 observers: list[SessionObserver]) -> dict[str, Any]:
-    scoring: dict[str, Any] = {}
-    session_config = SessionConfig()
     if args.rig:
         from ..session.hardware_rig import HardwareRig
         from ..session.rig_config import load_rig_config
@@ -198,6 +196,7 @@ def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
         rig_config = load_rig_config(args.rig)
         rig = HardwareRig(rig_config)
         session_config = SessionConfig(pipeline=session_pipeline_config(rig_config.estimation))
+        scoring: dict[str, Any] = {}  # the real object's law is unknown
         extra: dict[str, Any] = {"rig": str(args.rig)}
     else:
         from ..session.pty_rig import PtyRig
@@ -208,6 +207,7 @@ def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
             rig = PtyRig(_sim_params(args), firmware=firmware)
         except DynamixelError as error:
             raise SessionError(f"the simulated rig did not start: {error}") from None
+        session_config = SessionConfig()
         scoring = {"truth": rig.truth, "true_law": rig.params.sponge.law}
         extra = {"seed": args.seed, "firmware": firmware}
     with rig:

@@ -92,11 +92,12 @@ class SessionCamera(Protocol):
     def close(self) -> None: ...
 
 
-def _p_along(uv_px: tuple[float, float] | None, axis: NDArray[np.float64] | None) -> float | None:
+def _p_along(detection: Detection, axis: NDArray[np.float64] | None) -> float | None:
     """Eq. 2's p (px): the marker's coordinate along the jaw axis (None: no marker or axis)."""
-    if uv_px is None or axis is None:
+    if not detection.found or axis is None:
         return None
-    return float(uv_px[0] * axis[0] + uv_px[1] * axis[1])
+    u, v = detection.uv_px
+    return float(u * axis[0] + v * axis[1])
 
 
 @dataclass
@@ -214,8 +215,7 @@ class SimCamera:
             detection, image = self._to_full_frame(detection, image)
         if not detection.found:
             self.frames_lost += 1
-        uv = detection.uv_px if detection.found else None
-        return CameraFrame(self.name, t_s, detection, image, _p_along(uv, self._axis))
+        return CameraFrame(self.name, t_s, detection, image, _p_along(detection, self._axis))
 
     def _to_full_frame(self, detection: Detection,
                        band: NDArray[np.uint8]) -> tuple[Detection, NDArray[np.uint8]]:
@@ -370,10 +370,9 @@ class LiveSessionCamera:
                 return
             detection = (self._tracker.update(raw.image) if self._tracker is not None
                          else self._detector.detect(raw.image))
-            uv = detection.uv_px if detection.found else None
             frame = CameraFrame(self.name, raw.timestamp_s, detection,
                                 raw.image if self._keep_images else None,
-                                _p_along(uv, self._axis))
+                                _p_along(detection, self._axis))
             with self._condition:
                 if len(self._frames) == self._frames.maxlen:
                     self.frames_dropped += 1

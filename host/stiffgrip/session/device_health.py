@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..devices.dynamixel import BusConfig, ServoChain
+from ..devices.dynamixel import ServoChain
 from .cameras import SessionCamera
 from .devices import DeviceHealth, ForceSensor
 from .locate import StereoLocator
 
 
-def chain_health(chain: ServoChain, bus_config: BusConfig) -> list[DeviceHealth]:
+def chain_health(chain: ServoChain) -> list[DeviceHealth]:
     """One PING per configured servo."""
     report = []
-    for servo in bus_config.servos:
+    for servo in chain.config.servos:
         try:
             chain.bus.ping(servo.id)
         except Exception as error:  # any failure means the same here: it does not answer
@@ -51,12 +51,11 @@ class ChainRigReports:
 
     force: ForceSensor
     chain: ServoChain
-    bus_config: BusConfig
     camera: SessionCamera | None
     locator: StereoLocator | None
 
     def health(self) -> list[DeviceHealth]:
-        return [self.force.health(), *chain_health(self.chain, self.bus_config),
+        return [self.force.health(), *chain_health(self.chain),
                 *vision_health(self.camera, self.locator)]
 
     def servo_stats(self) -> dict[str, Any]:

@@ -1,4 +1,5 @@
-"""What the grasp session talks to: small Protocols that `SimRig` and `HardwareRig` fill.
+"""What the grasp session talks to: small Protocols that the rigs (`SimRig`, `PtyRig`,
+`HardwareRig`) fill.
 
 Units are SI: seconds on the rig's clock, newtons, metres of jaw travel, radians.
 """
@@ -15,8 +16,8 @@ from ..estimation.config import GripperConfig
 from ..kinematics import ArmGeometry
 
 if TYPE_CHECKING:  # cameras.py and locate.py import this module
-    from .cameras import CameraFrame
-    from .locate import LocatedTarget
+    from .cameras import SessionCamera
+    from .locate import StereoLocator
 
 
 @dataclass(frozen=True)
@@ -65,33 +66,6 @@ class ArmDevice(Protocol):
     def command_joint_angles(self, theta: np.ndarray) -> None: ...
 
 
-class FrontCamera(Protocol):
-    """The camera on the jaw marker (`cameras.SessionCamera`: `SimCamera`,
-    `LiveSessionCamera`); its frames' p_px go to the EKF."""
-
-    name: str
-    rate_hz: float
-
-    def read(self) -> list[CameraFrame]:
-        """The frames captured since the last call, oldest first; raises
-        `vision.CameraUnavailable` when the camera has failed."""
-        ...
-
-    def health(self) -> DeviceHealth: ...
-
-    def stats(self) -> dict[str, Any]: ...
-
-
-class TargetLocator(Protocol):
-    """Where the target is (`locate.StereoLocator`)."""
-
-    def locate(self) -> LocatedTarget:
-        """The target's centre in the base frame; `locate.LocateError` if it is not seen."""
-        ...
-
-    def health(self) -> list[DeviceHealth]: ...
-
-
 class Clock(Protocol):
     def now(self) -> float: ...
 
@@ -99,14 +73,16 @@ class Clock(Protocol):
 class Rig(Protocol):
     """Everything a session needs; `sleep(s)` lets s seconds pass while the devices stream.
 
-    camera: the front camera (None: the EKF runs on the encoder alone). A rig with a stereo
-    pair also has `locator: TargetLocator`; without one the session asks `locate_target()`.
+    camera: the front camera, its frames' p_px go to the EKF (None: the EKF runs on the
+    encoder alone); locator: the stereo pair that finds the target (None: the session asks
+    `locate_target()`).
     """
 
     force: ForceSensor
     gripper: GripperDevice
     arm: ArmDevice
-    camera: FrontCamera | None
+    camera: SessionCamera | None
+    locator: StereoLocator | None
     clock: Clock
     arm_geometry: ArmGeometry
 
@@ -114,7 +90,7 @@ class Rig(Protocol):
 
     def locate_target(self) -> np.ndarray:
         """The object's position (m, base frame), where the grasp point must go (used only
-        when the rig has no `locator`)."""
+        when the rig's `locator` is None)."""
         ...
 
     def health(self) -> list[DeviceHealth]: ...

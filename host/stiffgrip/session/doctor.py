@@ -22,9 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..devices.dynamixel.port import LOW_LATENCY_TIMER_MS
 from ..protocol import ProtocolSpec, load_spec
 
-ADVISED_LATENCY_MS = 1
+# The timer the driver's reply timeout assumes by default; sysfs holds whole milliseconds.
+ADVISED_LATENCY_MS = round(LOW_LATENCY_TIMER_MS)
 SERIAL_GROUP = "dialout"
 VIDEO_GROUP = "video"
 SERIAL_PATTERNS = ("ttyACM*", "ttyUSB*")
@@ -213,8 +215,7 @@ def check_platformio(machine: Machine) -> list[Check]:
     return [Check("PlatformIO", True, f"{done.stdout.strip()} ({pio})")]
 
 
-def check_firmware(port: str, spec: ProtocolSpec | None = None, baud: int | None = None,
-                   ) -> list[Check]:
+def check_firmware(port: str, spec: ProtocolSpec | None = None) -> list[Check]:
     """Handshake with the board on port and compare its firmware with the spec's."""
     from ..link import LinkError, open_link
 
@@ -222,7 +223,7 @@ def check_firmware(port: str, spec: ProtocolSpec | None = None, baud: int | None
     want = ".".join(str(v) for v in spec.firmware_version)
     reflash = f"reflash the board: stiffgrip flash --port {port}"
     try:
-        link = open_link(port, baud or spec.default_baud)
+        link = open_link(port, spec.default_baud)
     except (LinkError, OSError) as error:
         return [Check("firmware", False, f"{port}: {error}",
                       f"check the port (stiffgrip monitor --port {port}); if it is the board, "

@@ -14,7 +14,6 @@ its samples on the same clock, so a sample's time and the session's clock agree.
 
 from __future__ import annotations
 
-import select
 import time
 from collections.abc import Callable
 from typing import Any
@@ -22,9 +21,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..devices.dynamixel import BusConfig, DynamixelBus, DynamixelError, Gripper, ServoChain
+from ..devices.dynamixel import BusConfig, DynamixelError, Gripper, ServoChain
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
-from ..devices.dynamixel.port import LowLatencyPortHandler
+from ..devices.dynamixel.errors import PortOpenError
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
 from ..link import ForceLink, LinkError, open_link
@@ -52,53 +51,12 @@ class RigClock:
         return time.monotonic() - self._start
 
 
-class WaitingPortHandler(LowLatencyPortHandler):
-    """The driver's PortHandler, but a read that finds nothing waits for the port (select,
-    up to `wait_s`) instead of returning at once.
-
-    dynamixel-sdk waits for a reply by calling readPort in a tight loop. Each call holds the
-    GIL, so the threads the session depends on meanwhile (the force link's reader; in
-    simulation the emulators' pty threads, which must answer the very packet being waited
-    for) get it only at Python's 5 ms forced switches: measured on the pty rig, the bus
-    emulator's thread then ran in slices up to 88 ms apart and whole transactions timed out
-    6 times in a row. Waiting in select releases the GIL until a byte arrives.
-
-    And `clearPort`, which the SDK calls before each packet it sends, also drops what is
-    left in the input: the SDK's own only drains the output, so the reply to an attempt that
-    had timed out stayed queued and was taken as the answer to a later packet to that servo
-    (a ping then failed inside the SDK with an IndexError on the stale, empty reply).
-    """
-
-    wait_s = 0.5e-3
-
-    def clearPort(self) -> None:
-        super().clearPort()
-        self.ser.reset_input_buffer()
-
-    def readPort(self, length: int) -> bytes:
-        if not self.ser.in_waiting:
-            select.select([self.ser.fileno()], [], [], self.wait_s)
-        return super().readPort(length)
-
-
-def _open_bus(config: BusConfig) -> DynamixelBus:
-    """`DynamixelBus.open`, on a `WaitingPortHandler`."""
-    port = WaitingPortHandler(config.port, config.latency_timer_ms)
-    port.baudrate = config.baud
-    try:
-        opened = port.openPort()
-    except (OSError, ValueError) as error:  # serial.SerialException is an OSError
-        raise SessionError(f"the Dynamixel bus: cannot open {config.port}: {error}; check the "
-                           "adapter is plugged in and you may use it (`stiffgrip doctor`)"
-                           ) from None
-    if not opened:
-        raise SessionError(f"the Dynamixel bus: {config.port} refused baud {config.baud}")
-    return DynamixelBus(port, config.retries)
-
-
 def open_chain(bus_config: BusConfig) -> ServoChain:
     """Open, configure and torque up the servo chain; SessionError says what to check."""
-    chain = ServoChain(_open_bus(bus_config), bus_config)
+    try:
+        chain = ServoChain.open(bus_config)
+    except PortOpenError as error:
+        raise SessionError(f"the Dynamixel bus: {error} (`stiffgrip doctor`)") from None
     try:
         chain.configure()
         chain.enable_torque()
@@ -124,7 +82,6 @@ class SerialRig(ChainRigReports):
                  closers: list[Callable[[], object]] | None = None) -> None:
         self.config = config or EstimationConfig.default()
         self.clock = clock or RigClock()
-        self.bus_config = bus_config
         self._closers = list(closers or [])
         self._closed = False
         try:

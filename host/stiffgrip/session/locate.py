@@ -40,14 +40,13 @@ class LocateError(RuntimeError):
 class LocatedTarget:
     """The block's centre position_m (m, base frame) with its one-sigma sigma_m (m, per base
     axis) from the pixel noise; the two blob centroids (px), the reprojection errors after
-    refinement (px), the capture time t_s (s) and the frames themselves."""
+    refinement (px) and the frames themselves (with their capture times)."""
 
     position_m: NDArray[np.float64]
     sigma_m: NDArray[np.float64]
     left_uv_px: tuple[float, float]
     right_uv_px: tuple[float, float]
     reprojection_error_px: tuple[float, float]
-    t_s: float
     frames: tuple[CameraFrame, CameraFrame]
 
     def to_json(self) -> dict[str, Any]:
@@ -114,7 +113,7 @@ class StereoLocator:
                 continue
             return LocatedTarget(point.position_m, point.sigma_m, left.detection.uv_px,
                                  right.detection.uv_px, point.reprojection_error_px,
-                                 max(left.t_s, right.t_s), (left, right))
+                                 (left, right))
         raise LocateError(f"no target after {self.attempts} frame pairs: {problem}")
 
 
@@ -135,7 +134,6 @@ def stereo_calibration_of(left: SyntheticCamera, right: SyntheticCamera) -> Ster
 def base_from_camera(camera: SyntheticCamera) -> RigidTransform:
     """A synthetic camera's pose in the base frame (its world is the base frame)."""
     return camera.camera_from_world.inverse()
-
 
 
 def sim_stereo_locator(world: SimWorld, target_m: NDArray[np.float64], clock: Any,

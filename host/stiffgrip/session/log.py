@@ -56,7 +56,7 @@ from mcap.writer import CompressionType, Writer
 from .. import __version__
 from ..devices.dynamixel.gripper import GripperState
 from ..estimation.pipeline import PipelineConfig, PipelineUpdate, StiffnessPipeline
-from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
+from ..estimation.recording import STREAM_TIE_ORDER
 from ..estimation.rls import EstimateNotReadyError
 from ..kinematics import JOINT_NAMES
 from .devices import ForceReading
@@ -78,7 +78,7 @@ TARGET_TOPIC = "/target"
 ESTIMATE_TOPIC = "/estimate"
 STOP_TOPIC = "/stop"
 INPUT_TOPIC = "/estimation/input"
-ESTIMATION_STREAMS = (COMMAND, ENCODER, CAMERA, FORCE)
+ESTIMATION_STREAMS = STREAM_TIE_ORDER  # command, encoder, camera, force
 
 # Small chunks: a crash loses at most the chunk in progress, and a viewer can seek finely.
 DEFAULT_CHUNK_BYTES = 64 * 1024

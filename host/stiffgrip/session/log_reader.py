@@ -14,8 +14,6 @@ that does not begin with MCAP's magic is refused with `SessionLogError`.
 
 from __future__ import annotations
 
-import base64
-import csv
 import dataclasses
 import json
 import math
@@ -31,11 +29,13 @@ import zstandard
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import MCAP0_MAGIC
 
 from ..estimation.pipeline import PipelineConfig
 from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE, Recording, RecordingError
 from .log import (
     ESTIMATION_METADATA,
+    ESTIMATION_STREAMS,
     FORMAT,
     INPUT_TOPIC,
     PIPELINE_CONFIG_KEY,
@@ -43,7 +43,7 @@ from .log import (
     STOP_TOPIC,
 )
 
-MAGIC = bytes((137, 77, 67, 65, 80, 48, 13, 10))
+MAGIC = MCAP0_MAGIC  # the 8 bytes every MCAP file begins with
 # What a cut or damaged record raises inside mcap's reader (a short read, a bad length, a chunk
 # that does not decompress or fails its CRC, text that is not UTF-8).
 _UNREADABLE = (McapError, EOFError, struct.error, ValueError, zstandard.ZstdError)
@@ -89,12 +89,6 @@ class SessionLogContents:
         """Written by `session.log` (its metadata says so)."""
         return self.metadata.get(SESSION_METADATA, {}).get("format") == FORMAT
 
-    @property
-    def end_time_s(self) -> float | None:
-        """The latest log_time of any message read, s (None: no messages)."""
-        latest = [m.log_time_ns for messages in self.messages.values() for m in messages]
-        return max(latest) * 1e-9 if latest else None
-
     def session_config(self) -> dict[str, Any]:
         """The session's settings as logged (JSON, SI units), {} when not in the file."""
         text = self.metadata.get(SESSION_METADATA, {}).get("session_config")
@@ -127,7 +121,7 @@ class SessionLogContents:
         """Every event the session fed to the estimation (/estimation/input) as a Recording;
         a camera frame without the marker comes back as not found."""
         streams: dict[str, tuple[list[float], list[float]]] = {
-            stream: ([], []) for stream in (COMMAND, ENCODER, CAMERA, FORCE)}
+            stream: ([], []) for stream in ESTIMATION_STREAMS}
         for index, message in enumerate(self.topic(INPUT_TOPIC)):
             data = message.data
             try:
@@ -280,69 +274,3 @@ def _dataclass_from_dict(kind: type, data: Any, where: str) -> Any:
         return kind(**values)
     except (TypeError, ValueError) as error:
         raise SessionLogError(f"{where}: {error}") from None
-
-
-# ------------------------------------------------------------------------------ CSV export
-IMAGE_SCHEMA_NAME = "foxglove.CompressedImage"
-
-
-def flatten(data: Any, prefix: str = "") -> dict[str, Any]:
-    """A JSON value as flat columns: nested keys joined with ".", list items by index
-    ("joint_rad.0"); an empty object or list is one empty cell."""
-    if isinstance(data, dict) and data:
-        columns: dict[str, Any] = {}
-        for key, value in data.items():
-            columns.update(flatten(value, f"{prefix}.{key}" if prefix else str(key)))
-        return columns
-    if isinstance(data, list) and data:
-        columns = {}
-        for index, value in enumerate(data):
-            columns.update(flatten(value, f"{prefix}.{index}" if prefix else str(index)))
-        return columns
-    if isinstance(data, dict | list):
-        return {prefix: ""}
-    return {prefix: data}
-
-
-def csv_name(topic: str) -> str:
-    """The file stem for a topic: "/camera/front/detection" -> "camera_front_detection"."""
-    stem = "_".join(part for part in topic.split("/") if part)
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in stem) or "root"
-
-
-def export_csv(contents: SessionLogContents, out_dir: str | Path) -> dict[str, Path]:
-    """One CSV per topic in out_dir (created): log_time_ns, then the payload's flattened
-    fields (the union over the topic's messages, in first-seen order). Image topics
-    (foxglove.CompressedImage) are written as one file per frame in a folder named like the
-    topic, and their CSV lists the files instead of the base64 data. Returns topic -> CSV.
-    Raises OSError when out_dir cannot be written."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written: dict[str, Path] = {}
-    for topic, messages in contents.messages.items():
-        stem = csv_name(topic)
-        image = contents.schema_names.get(topic) == IMAGE_SCHEMA_NAME
-        rows = []
-        for index, message in enumerate(messages):
-            data = dict(message.data)
-            if image and isinstance(data.get("data"), str):
-                folder = out / stem
-                folder.mkdir(exist_ok=True)
-                name = f"{index:06d}.{data.get('format') or 'bin'}"
-                (folder / name).write_bytes(base64.b64decode(data.pop("data")))
-                data["file"] = f"{stem}/{name}"
-            rows.append({"log_time_ns": message.log_time_ns, **flatten(data)})
-        columns = list(dict.fromkeys(key for row in rows for key in row))
-        # A field that is null in some messages and a list or object in others (the fit's
-        # coefficients before it is ready): its items' columns say it all, blank when null.
-        parents = {column for column in columns
-                   if any(other.startswith(column + ".") for other in columns)
-                   and all(row.get(column) in (None, "") for row in rows)}
-        columns = [column for column in columns if column not in parents]
-        path = out / f"{stem}.csv"
-        with path.open("w", newline="") as file:
-            writer = csv.DictWriter(file, fieldnames=columns, restval="", extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(rows)
-        written[topic] = path
-    return written

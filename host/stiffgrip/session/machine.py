@@ -52,6 +52,10 @@ PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "h
 # Failures after which the arm stays where it is: a bus that cannot be trusted (and after
 # any requested stop: whoever asked wants the rig still).
 NO_RETREAT = ("dynamixel_failure", "device_error")
+# The grasp: the watchdog, the force limit and the front camera's watch are armed.
+GRASP_PHASES = ("close", "squeeze", "hold")
+# A requested stop ends the session (from the release on it is ignored).
+STOPPABLE_PHASES = ("home", "locate", "approach", "open", *GRASP_PHASES)
 
 
 class SessionError(RuntimeError):
@@ -59,7 +63,8 @@ class SessionError(RuntimeError):
 
 
 class _SafeStop(Exception):
-    """Raised inside a phase to end the squeeze now; the reason goes to the summary."""
+    """Raised inside a phase to end the session's motion now; the reason goes to the
+    summary."""
 
     def __init__(self, reason: str, detail: str) -> None:
         super().__init__(detail)
@@ -114,10 +119,7 @@ class GraspSession:
         self._last_force_t_s = -math.inf
         self._latest_force_n = 0.0
         self._max_force_n = 0.0
-        self._guarded = False  # watchdog and force limit armed
         self._estimating = False  # streams go to the pipeline (and the recording)
-        self._stoppable = False  # a requested stop ends the session at the next check
-        self._camera_active = False  # the front camera is read (and watched) every tick
         self._last_frame_t_s = -math.inf
         self.approach_error_m: float | None = None
         self.target_m: np.ndarray | None = None
@@ -136,8 +138,6 @@ class GraspSession:
     def run(self) -> SessionResult:
         health = self._health()
         reason, detail = "released", ""
-        grasping = False
-        self._stoppable = True
         try:
             self._enter("home")
             self._home()
@@ -148,7 +148,6 @@ class GraspSession:
             self._enter("open")
             self.rig.gripper.set_torque_limit(self.config.torque_limit)
             self._open()
-            grasping = self._guarded = True
             self._enter("close")
             self._start_camera()
             self._close_to_contact()
@@ -156,7 +155,7 @@ class GraspSession:
             self._back_off()
             reason, detail = self._squeeze()
             self._enter("hold")
-            self._wait(self.config.hold_s)
+            self._tick_until(lambda: False, self.config.hold_s)
         except _SafeStop as stop:
             reason, detail = stop.reason, str(stop)
         except DynamixelError as error:
@@ -164,11 +163,11 @@ class GraspSession:
         except SessionError:
             raise
         except Exception as error:  # any device failure mid-grasp ends in a safe stop
-            if not grasping:
+            if not self._grasping:
                 raise
             reason, detail = "device_error", f"{type(error).__name__}: {error}"
-        self._guarded = self._estimating = self._stoppable = self._camera_active = False
-        if not grasping:
+        self._estimating = False
+        if not self._grasping:
             self._hold_arm()
         # The estimation ends with the grasp: the release (the jaw leaving the sponge, force 0
         # at negative compression) is not the object's law and would bend the fit.
@@ -191,13 +190,19 @@ class GraspSession:
         cameras: dict[str, Any] = {}
         if self.rig.camera is not None:
             cameras["front"] = self.rig.camera.stats()
-        locator = getattr(self.rig, "locator", None)
-        for camera in getattr(locator, "cameras", ()):
-            cameras[camera.name] = camera.stats()
+        if self.rig.locator is not None:
+            for camera in self.rig.locator.cameras:
+                cameras[camera.name] = camera.stats()
         return cameras
 
+    @property
+    def _grasping(self) -> bool:
+        """From the close to the end of the hold: the safety checks and the camera's watch
+        are armed, and a device failure ends the grasp instead of the session."""
+        return self._phase in GRASP_PHASES
+
     def _check_stop(self) -> None:
-        if self._stop_request is not None and self._stoppable:
+        if self._stop_request is not None and self._phase in STOPPABLE_PHASES:
             raise _SafeStop(*self._stop_request)
 
     def _sleep(self, seconds: float) -> None:
@@ -275,7 +280,7 @@ class GraspSession:
     def _locate(self) -> np.ndarray:
         """The target in the base frame: the rig's stereo locator, or the rig's own answer
         when it has no stereo pair."""
-        locator = getattr(self.rig, "locator", None)
+        locator = self.rig.locator
         if locator is None:
             goal = np.asarray(self.rig.locate_target(), dtype=float)
             self.observers.target(self.rig.clock.now(), goal, {"source": "rig"})
@@ -337,13 +342,14 @@ class GraspSession:
         g = self.rig.gripper.geometry
         self.rig.gripper.move_to(g.travel_min_m)
         self._target_m = g.travel_min_m
-        deadline = self.rig.clock.now() + self.config.open_timeout_s
-        while self.rig.clock.now() < deadline:
-            self._tick()
+
+        def opened() -> bool:
             state = self.rig.gripper.read()
-            if not state.servo.moving and state.x_m <= g.travel_min_m + self.config.approach_step_m:
-                return
-        raise SessionError(f"the gripper did not open in {self.config.open_timeout_s:g} s")
+            return (not state.servo.moving
+                    and state.x_m <= g.travel_min_m + self.config.approach_step_m)
+
+        if not self._tick_until(opened, self.config.open_timeout_s):
+            raise SessionError(f"the gripper did not open in {self.config.open_timeout_s:g} s")
 
     def _close_to_contact(self) -> None:
         g = self.rig.gripper.geometry
@@ -358,12 +364,13 @@ class GraspSession:
         anew; the estimation starts here (the fast close's contact is too coarse for it)."""
         g = self.rig.gripper.geometry
         self._step(max(self._target_m - self.config.backoff_m, g.travel_min_m))
-        deadline = self.rig.clock.now() + self.config.open_timeout_s
-        while self._latest_force_n >= self.config.pipeline.contact_threshold_n:
-            if self.rig.clock.now() >= deadline:
-                raise _SafeStop("no_backoff", f"the force stayed at {self._latest_force_n:.2f} "
-                                f"N after opening by {self.config.backoff_m * 1000:g} mm")
-            self._tick()
+
+        def off() -> bool:
+            return self._latest_force_n < self.config.pipeline.contact_threshold_n
+
+        if not (off() or self._tick_until(off, self.config.open_timeout_s)):
+            raise _SafeStop("no_backoff", f"the force stayed at {self._latest_force_n:.2f} "
+                            f"N after opening by {self.config.backoff_m * 1000:g} mm")
         self._estimating = True
 
     def _squeeze(self) -> tuple[str, str]:
@@ -408,16 +415,19 @@ class GraspSession:
         if self._estimating:
             self.feed.push(COMMAND, now, u_m)
 
-    def _wait(self, seconds: float) -> None:
-        end = self.rig.clock.now() + seconds
-        while self.rig.clock.now() < end:
+    def _tick_until(self, done: Callable[[], bool], seconds: float) -> bool:
+        """Tick until done() (asked after each tick) or for `seconds` (s); whether done."""
+        deadline = self.rig.clock.now() + seconds
+        while self.rig.clock.now() < deadline:
             self._tick()
+            if done():
+                return True
+        return False
 
     def _start_camera(self) -> None:
         """Watch the front camera from now on (its backlog from before is dropped)."""
         if self.rig.camera is None:
             return
-        self._camera_active = True
         self._last_frame_t_s = now = self.rig.clock.now()
         self._read_camera(now)
 
@@ -465,13 +475,14 @@ class GraspSession:
         self._check_stop()
         self._sleep_to_next_tick()
         readings = self.rig.force.read()
+        peak = 0.0
         if readings:
             self.observers.force(readings)
-        for reading in readings:
             if self._estimating:
-                self.feed.push(FORCE, reading.t_s, reading.force_n)
-            self._max_force_n = max(self._max_force_n, reading.force_n)
-        if readings:
+                for reading in readings:
+                    self.feed.push(FORCE, reading.t_s, reading.force_n)
+            peak = max(reading.force_n for reading in readings)
+            self._max_force_n = max(self._max_force_n, peak)
             self._last_force_t_s = readings[-1].t_s
             self._latest_force_n = readings[-1].force_n
         state = self.rig.gripper.read()
@@ -479,17 +490,17 @@ class GraspSession:
         self.observers.gripper(now, state)
         if self._estimating:
             self.feed.push(ENCODER, now, state.theta_rad)
-        if self._camera_active:
+        grasping = self._grasping
+        if grasping and self.rig.camera is not None:
             self._read_camera(now)
         if self._estimating:
             self.feed.release(self._last_force_t_s)
-        if not self._guarded:
+        if not grasping:
             return
         silent_s = now - self._last_force_t_s
         if silent_s > self.config.watchdog_s:
             raise _SafeStop("watchdog", f"no force sample for {silent_s * 1000:.1f} ms "
                             f"(limit {self.config.watchdog_s * 1000:.0f} ms)")
-        peak = max((r.force_n for r in readings), default=0.0)
         if peak >= self.config.force_limit_n:
             # Back off one squeeze step at once, then end the squeeze.
             self._step(max(self._target_m - self.config.squeeze_step_m,

@@ -40,6 +40,7 @@ class ProgressPrinter(SessionObserver):
         self.phase_name = ""
         self._force_n: float | None = None
         self._compression_m: float | None = None
+        self._pipeline: StiffnessPipeline | None = None
         self._fit = "no fit yet"
         self._last_line_t_s = -float("inf")
 
@@ -51,16 +52,7 @@ class ProgressPrinter(SessionObserver):
         self._force_n = readings[-1].force_n
 
     def update(self, update: PipelineUpdate, pipeline: StiffnessPipeline) -> None:
-        self._compression_m = update.compression_m
-        if update.fitted and pipeline.fit_ready:
-            try:
-                coefficients = pipeline.curve().coefficients_cm_n
-                r2 = pipeline.r_squared
-            except EstimateNotReadyError:
-                pass
-            else:
-                terms = " ".join(f"{c:+.4g}" for c in coefficients)
-                self._fit = f"F(cm) = {terms} N, R2 {r2:.4f}"
+        self._compression_m, self._pipeline = update.compression_m, pipeline
         if update.t_s - self._last_line_t_s >= self.interval_s:
             self._last_line_t_s = update.t_s
             self._print(f"[t = {update.t_s:7.3f} s] {self.phase_name:8s} {self.status()}")
@@ -70,6 +62,7 @@ class ProgressPrinter(SessionObserver):
 
     def status(self) -> str:
         """One line: force, compression, the fit, link and servo health."""
+        self._read_fit()
         force = "F   -   " if self._force_n is None else f"F {self._force_n:6.2f} N"
         compression = ("c   -   " if self._compression_m is None
                        else f"c {self._compression_m * 1000:5.2f} mm")
@@ -80,6 +73,21 @@ class ProgressPrinter(SessionObserver):
                   f"servos {servos.get('timeouts', 0)} timeouts, {servos.get('retries', 0)} "
                   "retries")
         return f"{force}  {compression}  {self._fit}  | {health}"
+
+    def _read_fit(self) -> None:
+        # Read only when a line is printed, not at every update: the curve and its R^2 cost
+        # ~60 us, and only the fitted rows change them. While the R^2 is undefined the last
+        # fit stays shown.
+        pipeline = self._pipeline
+        if pipeline is None or not pipeline.fit_ready:
+            return
+        try:
+            coefficients = pipeline.curve().coefficients_cm_n
+            r2 = pipeline.r_squared
+        except EstimateNotReadyError:
+            return
+        terms = " ".join(f"{c:+.4g}" for c in coefficients)
+        self._fit = f"F(cm) = {terms} N, R2 {r2:.4f}"
 
     def _print(self, line: str) -> None:
         print(line, file=self.stream, flush=True)

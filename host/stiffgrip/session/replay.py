@@ -9,14 +9,13 @@ through `estimation.recording.replay` it re-runs the same estimation. With the l
 estimator's settings (an estimation TOML, `estimation.config.load_config`), keeping the log's
 fit, change-detector and contact settings. A truncated log replays what it holds.
 
-The run folder: `summary.json` (below), `session.npz` (the replayed events, as a session
-writes it) and, once `session/report.py` exists, `report.html` (`write_replay_report`).
+The run folder is like a session's: `summary.json` (`replay_summary`), `session.npz` (the
+replayed events), `session.mcap` (the replay's own log, `write_replay_log`) and `report.html`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,16 +25,7 @@ import numpy as np
 
 from ..estimation.config import EstimationConfig
 from ..estimation.pipeline import PipelineConfig, StiffnessPipeline
-from ..estimation.recording import (
-    CAMERA,
-    COMMAND,
-    ENCODER,
-    FORCE,
-    Recording,
-    ReplayResult,
-    merged_events,
-    replay,
-)
+from ..estimation.recording import Recording, ReplayResult, feed, merged_events, replay
 from ..estimation.rls import EstimateNotReadyError
 from .config import session_pipeline_config
 from .log import (
@@ -48,8 +38,8 @@ from .log import (
     json_ready,
     open_session_log,
 )
-from .log_reader import SessionLogContents, SessionLogError, read_session_log
-from .output import RECORDING_NAME, SUMMARY_NAME
+from .log_reader import SessionLogContents, read_session_log
+from .output import write_session
 from .report import REPORT_NAME, report_data_from_replay, write_report
 
 REPLAY_TOPICS = (INPUT_TOPIC, STOP_TOPIC, ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC)
@@ -147,27 +137,16 @@ def write_replay_log(path: Path, recording: Recording, pipeline_config: Pipeline
     """The replay's own session.mcap: its input events and the estimates they give, so the
     replay's folder is a run folder like a session's (and replays again to the same)."""
     pipeline = StiffnessPipeline(pipeline_config)
-    handlers = {COMMAND: pipeline.on_command, ENCODER: pipeline.on_encoder,
-                CAMERA: pipeline.on_camera, FORCE: pipeline.on_force}
     with open_session_log(path, metadata, pipeline_config=pipeline_config) as log:
         for event in merged_events(recording):
             log.fed(event.stream, event.t_s, event.value)
-            update = handlers[event.stream](event.t_s, event.value)
+            update = feed(pipeline, event)
             if update is not None:
                 log.update(update, pipeline)
         update = pipeline.flush()
         if update is not None:
             log.update(update, pipeline)
     return path
-
-
-def _force_limit_n(log: SessionLogContents) -> float | None:
-    """The session's force limit (N), from the settings stored in its log, if there."""
-    try:
-        limit = log.session_config().get("force_limit_n")
-    except SessionLogError:
-        return None
-    return float(limit) if isinstance(limit, int | float) else None
 
 
 def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
@@ -178,8 +157,8 @@ def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
     estimation: other estimator settings; estimation_file: the TOML they came from (noted in
     the summary).
 
-    Raises `log_reader.SessionLogError` (missing, not MCAP, bad settings in it) or
-    `ReplayError` (no estimation input).
+    Raises `log_reader.SessionLogError` (missing, not MCAP, bad settings in it), `ReplayError`
+    (no estimation input) or OSError (out_dir cannot be written).
     """
     started = time.perf_counter()
     log = read_session_log(path, topics=REPLAY_TOPICS)
@@ -197,10 +176,11 @@ def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
     out = None
     if out_dir is not None:
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
-        recording.save(out / RECORDING_NAME)
+        write_session(out, summary, recording)  # creates the folder
         write_replay_log(out / LOG_NAME, recording, pipeline_config,
                          {"replay_of": str(Path(path).resolve()), "settings": source})
-        write_replay_report(out, summary, result, recording, _force_limit_n(log))
+        # The limit as replay_summary read it from the logged settings, if it is a number.
+        limit = summary["force_limit_n"]
+        write_replay_report(out, summary, result, recording,
+                            float(limit) if isinstance(limit, int | float) else None)
     return ReplayOutcome(summary, result, log, out)

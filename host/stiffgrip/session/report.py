@@ -155,22 +155,32 @@ def _truth_fields(truth: TruthLog | None, t_s: np.ndarray) -> dict[str, Any]:
             "true_force_t_s": np.asarray(truth.t_s), "true_force_n": np.asarray(truth.force_n)}
 
 
+def _report_data(columns: dict[str, np.ndarray], pipeline: StiffnessPipeline,
+                 truth: TruthLog | None, true_law: StiffnessCurve | None,
+                 **fields: Any) -> ReportData:
+    """The update columns with the final pipeline's fit and band and, in simulation, the truth;
+    fields: the rest of ReportData."""
+    return ReportData(
+        **columns,
+        **_fit_and_band(pipeline, _max_fitted_compression_m(columns)),
+        **_truth_fields(truth, columns["t_s"]),
+        true_law_si=None if true_law is None else true_law.coefficients_si,
+        **fields,
+    )
+
+
 def report_data_from_result(result: SessionResult, summary: dict[str, Any], *,
                             truth: TruthLog | None = None,
                             true_law: StiffnessCurve | None = None) -> ReportData:
     """A finished session's report data, on any rig: its result and summary; truth and
     true_law: a simulation's truth (None on hardware)."""
-    columns = _updates_columns(result.feed.updates)
     recording = result.feed.recording()
-    return ReportData(
-        **columns,
-        **_fit_and_band(result.pipeline, _max_fitted_compression_m(columns)),
-        **_truth_fields(truth, columns["t_s"]),
+    return _report_data(
+        _updates_columns(result.feed.updates), result.pipeline, truth, true_law,
         phase_durations_s=dict(result.phase_durations_s),
         summary=dict(summary),
         force_limit_n=result.force_limit_n,
         readings_t_s=recording.force_t_s, readings_n=recording.force_n,
-        true_law_si=None if true_law is None else true_law.coefficients_si,
     )
 
 
@@ -209,16 +219,13 @@ def report_data_from_replay(result: ReplayResult, *, recording: Recording | None
     limit = force_limit_n if force_limit_n is not None else summary.get("force_limit_n")
     durations = summary.get("phase_durations_s") or phase_durations_from_starts(
         list(summary.get("phases") or []), summary.get("stop_t_s"))
-    return ReportData(
-        **columns,
-        **_fit_and_band(result.pipeline, _max_fitted_compression_m(columns)),
-        **_truth_fields(truth, result.t_s),
+    return _report_data(
+        columns, result.pipeline, truth, true_law,
         phase_durations_s=dict(durations),
         summary=summary,
         force_limit_n=None if limit is None else float(limit),
         readings_t_s=None if recording is None else recording.force_t_s,
         readings_n=None if recording is None else recording.force_n,
-        true_law_si=None if true_law is None else true_law.coefficients_si,
         title="stiffgrip grasp session (replayed)",
     )
 
@@ -237,6 +244,14 @@ def _new_figure() -> tuple[Figure, Any]:
 
     figure = Figure(figsize=FIGURE_SIZE_IN, layout="constrained")
     return figure, figure.add_subplot()
+
+
+def _finish_axes(axes: Any, title: str, xlabel: str, ylabel: str, legend_loc: str) -> None:
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    axes.set_title(title)
+    axes.grid(alpha=0.3)
+    axes.legend(loc=legend_loc)
 
 
 def figure_force_compression(data: ReportData) -> Figure:
@@ -260,11 +275,8 @@ def figure_force_compression(data: ReportData) -> Figure:
     if data.true_law is not None:
         axes.plot(x_m * CM_PER_M, data.true_law.force_n(x_m), "--", color="black",
                   linewidth=1.2, label="true law (simulation)")
-    axes.set_xlabel("compression x (cm)")
-    axes.set_ylabel("force F (N)")
-    axes.set_title("Force against compression")
-    axes.grid(alpha=0.3)
-    axes.legend(loc="upper left")
+    _finish_axes(axes, "Force against compression", "compression x (cm)", "force F (N)",
+                 "upper left")
     return figure
 
 
@@ -277,11 +289,8 @@ def figure_compression_time(data: ReportData) -> Figure:
     if data.true_compression_m is not None:
         axes.plot(t_s, data.true_compression_m[contact] * CM_PER_M, "--", color="black",
                   label="truth (simulation)")
-    axes.set_xlabel("time t (s)")
-    axes.set_ylabel("compression x (cm)")
-    axes.set_title("Compression estimate over time (from contact)")
-    axes.grid(alpha=0.3)
-    axes.legend(loc="upper left")
+    _finish_axes(axes, "Compression estimate over time (from contact)", "time t (s)",
+                 "compression x (cm)", "upper left")
     return figure
 
 
@@ -300,11 +309,7 @@ def figure_force_time(data: ReportData) -> Figure:
         axes.axhline(data.force_limit_n, color="tab:red", linestyle=":",
                      label=f"limit {data.force_limit_n:g} N")
         axes.set_ylim(top=1.12 * data.force_limit_n)
-    axes.set_xlabel("time t (s)")
-    axes.set_ylabel("force F (N)")
-    axes.set_title("Force over time")
-    axes.grid(alpha=0.3)
-    axes.legend(loc="center left")
+    _finish_axes(axes, "Force over time", "time t (s)", "force F (N)", "center left")
     return figure
 
 

@@ -212,14 +212,17 @@ def _bus(path: Path, data: Any) -> BusConfig:
         raise table.error(f"[dynamixel]: {error}") from None
 
 
-def _numbers(table: _Reader, key: str, count: int, example: str) -> list[float] | None:
-    values = table.get(key, list, example=example)
+def _numbers(table: _Reader, key: str, count: int, example: str, *, required: bool = False,
+             what: str = "") -> list[float] | None:
+    """An array of `count` finite numbers (None when absent and not required); `what` says
+    what they are in the error (default: "{count} numbers")."""
+    values = table.get(key, list, required=required, example=example)
     if values is None:
         return None
     if len(values) != count or not all(isinstance(v, int | float) and not isinstance(v, bool)
                                        and math.isfinite(v) for v in values):
-        raise table.error(f"{table.table}.{key} = {values!r}: expected {count} numbers, e.g. "
-                          f"{example}")
+        raise table.error(f"{table.table}.{key} = {values!r}: expected "
+                          f"{what or f'{count} numbers'}, e.g. {example}")
     return [float(v) for v in values]
 
 
@@ -291,13 +294,10 @@ def _estimation(path: Path, data: Any) -> EstimationConfig:
 
 def _target(path: Path, data: Any) -> tuple[float, float, float]:
     table = _Reader(path, "target", data, _TARGET_KEYS)
-    example = "position_mm = [200.0, 0.0, 40.0]"
-    position = table.get("position_mm", list, required=True, example=example)
-    if len(position) != 3 or not all(isinstance(v, int | float) and not isinstance(v, bool)
-                                     and math.isfinite(v) for v in position):
-        raise table.error(f"target.position_mm = {position!r}: expected three numbers "
-                          f"(x, y, z in mm, base frame), e.g. {example}")
-    x, y, z = (float(v) / 1000.0 for v in position)
+    position = _numbers(table, "position_mm", 3, "position_mm = [200.0, 0.0, 40.0]",
+                        required=True, what="three numbers (x, y, z in mm, base frame)")
+    assert position is not None  # required
+    x, y, z = (v / 1000.0 for v in position)
     return x, y, z
 
 

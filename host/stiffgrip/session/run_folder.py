@@ -21,13 +21,12 @@ from .sim_world import TruthLog
 
 
 class RunFolder:
-    """The run folder at out_dir (created). metadata: what the log's header says of the run
-    (seed, rig, ...); images: record the cameras' JPEG frames too."""
+    """The run folder at out_dir (created when the log opens). metadata: what the log's header
+    says of the run (seed, rig, ...); images: record the cameras' JPEG frames too."""
 
     def __init__(self, out_dir: str | Path, config: SessionConfig,
                  metadata: dict[str, Any] | None = None, images: bool = False) -> None:
         self.path = Path(out_dir)
-        self.path.mkdir(parents=True, exist_ok=True)
         self.log: SessionLog = open_session_log(
             self.path / LOG_NAME, {key: str(value) for key, value in (metadata or {}).items()},
             session_config=config, images=images)
@@ -41,7 +40,7 @@ class RunFolder:
         report_path = write_report(self.path / REPORT_NAME, report_data_from_result(
             result, summary, truth=truth, true_law=true_law))
         return {"log": self.path / LOG_NAME, "summary": summary_path,
-                "recording": recording_path, "report": Path(report_path)}
+                "recording": recording_path, "report": report_path}
 
     def abandon(self) -> None:
         """The session did not run to a result (it raised): close the log as it stands."""

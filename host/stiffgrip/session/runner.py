@@ -65,10 +65,8 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
         if folder is not None:
             folder.abandon()
         raise
-    summary = build_summary(result, link_stats=rig.force.stats(),
+    summary = build_summary(result, config, link_stats=rig.force.stats(),
                             servo_stats=rig.servo_stats(), truth=truth, true_law=true_law)
-    summary["torque_limit"] = config.torque_limit
-    summary["target_compression_m"] = config.target_compression_m
     summary["session_time_s"] = rig.clock.now() - started_s
     summary["wall_time_s"] = time.perf_counter() - wall_started
     summary.update(extra or {})

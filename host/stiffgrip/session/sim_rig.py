@@ -161,7 +161,6 @@ class SimRig(ChainRigReports):
         without vision (`locator` is None); with it the stereo pair finds the block."""
         return self.world.target_position_m(self.arm_geometry)
 
-    # ------------------------------------------------------------------ health and stats
     # ------------------------------------------------------------------ the world
     def _servo(self):
         return self.bus_core.servos[self.servo_config.id]

@@ -9,6 +9,7 @@ it is asked, at a time and a servo angle, what the object does.
 
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 from dataclasses import dataclass, field
@@ -72,14 +73,9 @@ class TruthLog:
         return np.interp(t_s, np.asarray(self.t_s), np.asarray(self.compression_m))
 
     def x_jaw_at(self, t_s: float) -> float | None:
-        """The jaw's travel (m) at the last sample at or before t_s (s); None before any.
-
-        Scans back from the newest sample: a camera asks for a time within a tick of now.
-        """
-        times = self.t_s
-        k = len(times) - 1
-        while k >= 0 and times[k] > t_s:
-            k -= 1
+        """The jaw's travel (m) at the last sample at or before t_s (s); None before any
+        (the samples are logged in time order)."""
+        k = bisect.bisect_right(self.t_s, t_s) - 1
         return self.x_jaw_m[k] if k >= 0 else None
 
 

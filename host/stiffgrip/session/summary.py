@@ -4,7 +4,8 @@ Units: SI, except `coefficients_cm_n` (the paper's units, c_k in N/cm^k, highest
 The figures scored against the simulation's truth (`r2` against the true law,
 `compression_rmse_m`, `true_max_force_n`, `target_error_m`: the located target's distance
 from the object's true place, `grasp_error_m`: the grasp point's after the approach) are
-present only when a truth is given.
+present only when a truth is given. `runner.run_session` adds the run's own entries (its
+times, the caller's extra entries, observer errors).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from ..estimation.change import SOFTER
 from ..estimation.rls import EstimateNotReadyError
 from ..estimation.stiffness import StiffnessCurve
+from .config import SessionConfig
 from .machine import SessionResult
 from .sim_world import TruthLog
 
@@ -40,10 +42,12 @@ def _target(result: SessionResult) -> dict[str, Any] | None:
     return None
 
 
-def build_summary(result: SessionResult, *, link_stats: dict[str, Any],
-                  servo_stats: dict[str, Any], truth: TruthLog | None = None,
+def build_summary(result: SessionResult, config: SessionConfig, *,
+                  link_stats: dict[str, Any], servo_stats: dict[str, Any],
+                  truth: TruthLog | None = None,
                   true_law: StiffnessCurve | None = None) -> dict[str, Any]:
-    """The JSON-ready summary of one session; truth and true_law score it (simulation)."""
+    """The JSON-ready summary of one session run with config; truth and true_law score it
+    (simulation)."""
     pipeline = result.pipeline
     fitted = [u for u in result.feed.updates if u.fitted]
     summary: dict[str, Any] = {
@@ -52,6 +56,8 @@ def build_summary(result: SessionResult, *, link_stats: dict[str, Any],
         "coefficients_cm_n": None,
         "fit_r2": None,
         "force_limit_n": result.force_limit_n,
+        "torque_limit": config.torque_limit,
+        "target_compression_m": config.target_compression_m,
         "max_force_n": result.max_force_n,
         "contact_t_s": pipeline.contact_t_s,
         "max_compression_m": max((u.compression_m for u in fitted), default=None),

@@ -14,8 +14,9 @@ Threads: the hooks run on the session's thread and the server never touches the 
 objects. A snapshot (the curve, its band, R^2, every value the page shows) is built on the
 session's thread and handed to the server as JSON bytes under a lock. Building one costs about
 a millisecond, so the hooks build one only on a phase change, at the stop, and otherwise at most
-every `refresh_s` of wall time: a fast session calls `update` ~1000 times in ~3 s. The camera
-frame is kept by reference and JPEG-encoded only when the page asks for it (once per frame).
+every `refresh_s` of wall time: a fast session calls `update` ~500 times in a few seconds. The
+camera frame is kept by reference and JPEG-encoded only when the page asks for it (once per
+frame).
 
 The snapshot is the edge, so it is in the paper's units: compression in cm, force in N,
 coefficients in N/cm^k (highest power first). Keys:
@@ -153,9 +154,8 @@ class SessionView(SessionObserver):
         self._force_n: float | None = None
         self._compression_m: float | None = None
         self._jaw_travel_m: float | None = None
-        self._points: list[tuple[float, float]] = []  # fitted (compression m, force N)
-        self._points_json: list[str] = []  # the points encoded so far, in chunks
-        self._points_encoded_count = 0
+        self._fresh_points: list[tuple[float, float]] = []  # fitted (m, N), not yet encoded
+        self._points_json: list[str] = []  # the fitted samples encoded so far, in chunks
         self._max_compression_m = 0.0
         self._pipeline: StiffnessPipeline | None = None
         self._next_publish_s = -math.inf
@@ -233,11 +233,11 @@ class SessionView(SessionObserver):
                              else list(self._marker_px))
         state["version"], state["image"] = version, image
         # The samples are encoded once each (a long squeeze holds thousands) and spliced in.
-        fresh = self._points[self._points_encoded_count:]
+        fresh = self._fresh_points
         if fresh:
             self._points_json.append(json.dumps([[x * CM_PER_M, f] for x, f in fresh],
                                                 allow_nan=False)[1:-1])
-            self._points_encoded_count = len(self._points)
+            fresh.clear()
         body = (json.dumps(state, allow_nan=False)[:-1] + ', "points_cm_n": ['
                 + ", ".join(self._points_json) + "]}").encode()
         with self._lock:
@@ -322,7 +322,7 @@ class SessionView(SessionObserver):
         if update.compression_m is not None:
             self._compression_m = update.compression_m
         if update.fitted and update.force_n is not None and update.compression_m is not None:
-            self._points.append((update.compression_m, update.force_n))
+            self._fresh_points.append((update.compression_m, update.force_n))
             self._max_compression_m = max(self._max_compression_m, update.compression_m)
         self._maybe_publish()
 
