@@ -32,7 +32,7 @@ import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -323,17 +323,40 @@ class _StreamCollector:
         )
 
 
-def replay(recording: Recording, pipeline_config: PipelineConfig | None = None) -> ReplayResult:
-    """Run a fresh `StiffnessPipeline` over the recording's events in time order."""
+class ReplayObserver(Protocol):
+    """What a replay can tell as it goes (a session log records both): each event fed, with
+    None for a frame without the marker, and each completed update."""
+
+    def fed(self, stream: str, t_s: float, value: float | None) -> None: ...
+
+    def update(self, update: PipelineUpdate, pipeline: StiffnessPipeline) -> None: ...
+
+
+def replay(recording: Recording, pipeline_config: PipelineConfig | None = None,
+           observer: ReplayObserver | None = None) -> ReplayResult:
+    """Run a fresh `StiffnessPipeline` over the recording's events in time order; observer,
+    if given, is told every event and every update."""
     pipeline = StiffnessPipeline(pipeline_config)
     collector = _StreamCollector(pipeline)
-    # `feed` without the Event tuples: the handler by stream rank (STREAM_TIE_ORDER); a frame
-    # without the marker comes as NaN, which `on_camera` counts as missing, as it does None.
-    handlers = (pipeline.on_command, pipeline.on_encoder, pipeline.on_camera, pipeline.on_force)
     add = collector.add
-    for t_s, stream_rank, value in zip(*_merged_columns(recording), strict=True):
-        update = handlers[stream_rank](t_s, value)
-        if update is not None:
-            add(update)
-    add(pipeline.flush())
+    if observer is None:
+        # `feed` without the Event tuples: the handler by stream rank (STREAM_TIE_ORDER); a
+        # frame without the marker comes as NaN, which `on_camera` counts as missing, as None.
+        handlers = (pipeline.on_command, pipeline.on_encoder, pipeline.on_camera,
+                    pipeline.on_force)
+        for t_s, stream_rank, value in zip(*_merged_columns(recording), strict=True):
+            update = handlers[stream_rank](t_s, value)
+            if update is not None:
+                add(update)
+    else:
+        for event in merged_events(recording):
+            observer.fed(event.stream, event.t_s, event.value)
+            update = feed(pipeline, event)
+            if update is not None:
+                add(update)
+                observer.update(update, pipeline)
+    last = pipeline.flush()
+    add(last)
+    if observer is not None and last is not None:
+        observer.update(last, pipeline)
     return collector.result()

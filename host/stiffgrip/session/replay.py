@@ -10,7 +10,7 @@ estimator's settings (an estimation TOML, `estimation.config.load_config`), keep
 fit, change-detector and contact settings. A truncated log replays what it holds.
 
 The run folder is like a session's: `summary.json` (`replay_summary`), `session.npz` (the
-replayed events), `session.mcap` (the replay's own log, `write_replay_log`) and `report.html`.
+replayed events), `session.mcap` (the replay's own log, written as it runs) and `report.html`.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from ..estimation.config import EstimationConfig
-from ..estimation.pipeline import PipelineConfig, StiffnessPipeline
-from ..estimation.recording import Recording, ReplayResult, feed, merged_events, replay
+from ..estimation.pipeline import PipelineConfig
+from ..estimation.recording import Recording, ReplayResult, replay
 from ..estimation.rls import EstimateNotReadyError
 from .config import session_pipeline_config
 from .log import (
@@ -132,23 +132,6 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any], result: ReplayRe
         result, recording=recording, summary=summary, force_limit_n=force_limit_n))
 
 
-def write_replay_log(path: Path, recording: Recording, pipeline_config: PipelineConfig,
-                     metadata: dict[str, str]) -> Path:
-    """The replay's own session.mcap: its input events and the estimates they give, so the
-    replay's folder is a run folder like a session's (and replays again to the same)."""
-    pipeline = StiffnessPipeline(pipeline_config)
-    with open_session_log(path, metadata, pipeline_config=pipeline_config) as log:
-        for event in merged_events(recording):
-            log.fed(event.stream, event.t_s, event.value)
-            update = feed(pipeline, event)
-            if update is not None:
-                log.update(update, pipeline)
-        update = pipeline.flush()
-        if update is not None:
-            log.update(update, pipeline)
-    return path
-
-
 def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
                        estimation: EstimationConfig | None = None,
                        estimation_file: str | Path | None = None) -> ReplayOutcome:
@@ -169,16 +152,22 @@ def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
                           "empty or missing): nothing to replay"
                           + (f" (the file is cut short: {log.detail})" if log.truncated else ""))
     pipeline_config, source = replay_settings(log, estimation)
-    result = replay(recording, pipeline_config)
+    out = None if out_dir is None else Path(out_dir)
+    if out is None:
+        result = replay(recording, pipeline_config)
+    else:
+        # The replay's own session.mcap, written as it runs: the events it fed and the
+        # estimates they gave, so its folder is a run folder like a session's (and replays
+        # again to the same curve).
+        with open_session_log(out / LOG_NAME, {"replay_of": str(Path(path).resolve()),
+                                               "settings": source},
+                              pipeline_config=pipeline_config) as replay_log:
+            result = replay(recording, pipeline_config, observer=replay_log)
     summary = replay_summary(log, result, pipeline_config, source)
     summary["estimation_file"] = None if estimation_file is None else str(estimation_file)
     summary["replay_wall_time_s"] = time.perf_counter() - started
-    out = None
-    if out_dir is not None:
-        out = Path(out_dir)
-        write_session(out, summary, recording)  # creates the folder
-        write_replay_log(out / LOG_NAME, recording, pipeline_config,
-                         {"replay_of": str(Path(path).resolve()), "settings": source})
+    if out is not None:
+        write_session(out, summary, recording)
         # The limit as replay_summary read it from the logged settings, if it is a number.
         limit = summary["force_limit_n"]
         write_replay_report(out, summary, result, recording,
