@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..link import Calibration
+from ..protocol import version_text
 from .force import CalibrationResult, VerifyPoint
 from .units import newtons_to_grams
 
@@ -75,7 +76,7 @@ def calibration_document(
         "sensor_id": record.sensor_id,
         "stored": stored is not None,
         "board": None if board is None else {
-            "board": board.board, "firmware": ".".join(map(str, board.firmware_version)),
+            "board": board.board, "firmware": version_text(board.firmware_version),
         },
         "record": {
             "model": record.model, "tare_counts": record.tare_counts,

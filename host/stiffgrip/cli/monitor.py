@@ -28,6 +28,7 @@ from ..link import (
     TransportClosed,
     open_link,
 )
+from ..protocol import version_text
 from .errors import CliError
 
 STATUS_PERIOD_S = 0.25
@@ -191,7 +192,7 @@ def _final_report(link: ForceLink, out: TextIO, as_json: bool) -> None:
     summary: dict[str, Any] = link.stats.as_dict()
     if link.board is not None:
         summary["board"] = link.board.board
-        summary["firmware"] = ".".join(str(part) for part in link.board.firmware_version)
+        summary["firmware"] = version_text(link.board.firmware_version)
     try:
         if as_json:
             out.write(json.dumps({"stats": summary}) + "\n")

@@ -10,7 +10,7 @@ from .codec import (
     StreamDecoder,
     crc16,
 )
-from .spec import ProtocolSpec, SpecError, load_spec
+from .spec import ProtocolSpec, SpecError, load_spec, version_text
 
 __all__ = [
     "INT32_MIN",
@@ -24,4 +24,5 @@ __all__ = [
     "StreamDecoder",
     "crc16",
     "load_spec",
+    "version_text",
 ]

@@ -245,6 +245,11 @@ def parse_spec(data: dict, origin: str = "<spec>") -> ProtocolSpec:
     )
 
 
+def version_text(version: tuple[int, ...]) -> str:
+    """MAJOR.MINOR.PATCH, as the spec writes a firmware version and HELLO carries it."""
+    return ".".join(str(part) for part in version)
+
+
 def _parse_version(text: str, origin: str) -> tuple[int, int, int]:
     parts = str(text).split(".")
     if len(parts) != 3 or not all(p.isdigit() and int(p) < 256 for p in parts):

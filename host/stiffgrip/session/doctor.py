@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ..devices.dynamixel.port import LOW_LATENCY_TIMER_MS
-from ..protocol import ProtocolSpec, load_spec
+from ..protocol import ProtocolSpec, load_spec, version_text
 
 # The timer the driver's reply timeout assumes by default; sysfs holds whole milliseconds.
 ADVISED_LATENCY_MS = round(LOW_LATENCY_TIMER_MS)
@@ -220,7 +220,7 @@ def check_firmware(port: str, spec: ProtocolSpec | None = None) -> list[Check]:
     from ..link import LinkError, open_link
 
     spec = spec or load_spec()
-    want = ".".join(str(v) for v in spec.firmware_version)
+    want = version_text(spec.firmware_version)
     reflash = f"reflash the board: stiffgrip flash --port {port}"
     try:
         link = open_link(port, spec.default_baud)
@@ -233,7 +233,7 @@ def check_firmware(port: str, spec: ProtocolSpec | None = None) -> list[Check]:
     finally:
         link.close()
     assert board is not None  # open_link returns handshaken
-    have = ".".join(str(v) for v in board.firmware_version)
+    have = version_text(board.firmware_version)
     checks = []
     if board.firmware_version == spec.firmware_version:
         checks.append(Check("firmware", True, f"{board.board} on {port}: firmware {have}, "

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..link import ForceLink
+from ..protocol import version_text
 from .devices import DeviceHealth, ForceReading
 
 
@@ -33,7 +34,7 @@ class LinkForceSensor:
                                 "force` first")
         if not board.streaming:
             return DeviceHealth("force board", False, "not streaming force samples")
-        version = ".".join(str(v) for v in board.firmware_version)
+        version = version_text(board.firmware_version)
         return DeviceHealth("force board", True, f"{board.board}, firmware {version}, "
                             f"{board.sample_rate_hz} Hz, calibrated")
 
