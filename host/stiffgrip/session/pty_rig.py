@@ -35,7 +35,7 @@ from ..emulators.simavr import SimavrBoard
 from ..estimation.config import EstimationConfig
 from ..protocol import load_spec
 from ..sim.demo_board import factory_calibrated_eeprom
-from ..sim.force_sensor import FlexiForceParams, SensorChain, SensorChainParams
+from ..sim.force_sensor import SensorChain, SensorChainParams
 from .cameras import sim_front_camera
 from .hardware_rig import RigClock, SerialRig
 from .locate import sim_stereo_locator
@@ -48,12 +48,6 @@ VOLTAGE_PUMP_PERIOD_S = 2e-3  # simavr's ADC0 input is refreshed this often
 # latency setting: 2916 reads under a load of 3, 1 retry). The reply timeout (2 x this + 2 ms)
 # gets that margin, so a late reply is not counted lost; a real adapter keeps its own 1 ms.
 PTY_BUS_LATENCY_MS = 5.0
-
-
-def sensor_chain_params(params: SimRigParams) -> SensorChainParams:
-    """The board's analogue chain with the FlexiForce's seeded noise (params.force_noise_n, N)."""
-    return SensorChainParams(flexiforce=FlexiForceParams(
-        noise_s=params.force_noise_n * FlexiForceParams.k_s_per_n, seed=params.seed))
 
 
 class _VoltagePump:
@@ -146,7 +140,7 @@ class PtyRig(SerialRig):
 
     def _start_board(self, clock: RigClock, closers: list[Callable[[], object]],
                      elf: str | Path | None) -> str:
-        sensor = sensor_chain_params(self.params)
+        sensor = SensorChainParams.with_force_noise(self.params.force_noise_n, self.params.seed)
         eeprom = factory_calibrated_eeprom(sensor)
         if self.firmware == "twin":
             self.twin_port = open_twin_port(force_n=self._force_at, eeprom=eeprom,

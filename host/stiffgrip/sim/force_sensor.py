@@ -19,6 +19,7 @@ voltage. `adc_counts` implements exactly this, after rounding the voltage to who
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -180,6 +181,15 @@ class SensorChainParams:
     rref_ohm: float = 10e3
     vcc_v: float = 5.0
     rc_tau_s: float = 10e3 * 100e-9
+
+    @classmethod
+    def with_force_noise(cls, sigma_n: float, seed: int) -> SensorChainParams:
+        """The default chain with FlexiForce conductance noise worth sigma_n newtons, seeded."""
+        if not (math.isfinite(sigma_n) and sigma_n >= 0):
+            raise ValueError(f"force noise sigma must be zero or positive, got {sigma_n} N")
+        base = FlexiForceParams()
+        return cls(flexiforce=dataclasses.replace(base, noise_s=sigma_n * base.k_s_per_n,
+                                                  seed=seed))
 
     @property
     def avcc_mv(self) -> int:

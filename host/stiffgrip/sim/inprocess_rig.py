@@ -17,7 +17,7 @@ from ..emulators.inprocess import InProcessTransport
 from ..link import ForceLink
 from .clock import SimulatedClock
 from .demo_board import factory_calibrated_eeprom
-from .force_sensor import FlexiForceParams, SensorChain, SensorChainParams
+from .force_sensor import SensorChain, SensorChainParams
 
 TWIN_STEP_S = 1e-3  # the in-process force board's time step: one sample period at 1 kHz
 
@@ -61,8 +61,7 @@ def open_force_board(
 ) -> InProcessForceBoard:
     """A factory-calibrated twin whose FlexiForce feels `force_at(t)` (N) with seeded noise,
     behind a handshaken poll-mode ForceLink."""
-    sensor = SensorChainParams(flexiforce=FlexiForceParams(
-        noise_s=force_noise_n * FlexiForceParams.k_s_per_n, seed=seed))
+    sensor = SensorChainParams.with_force_noise(force_noise_n, seed)
     twin = FirmwareTwin(force_source=force_at, sensor=SensorChain(sensor),
                         eeprom=factory_calibrated_eeprom(sensor))
     transport = transport_type(twin, clock, step_s=TWIN_STEP_S)

@@ -12,7 +12,6 @@ the sensor again.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -20,7 +19,7 @@ from stiffgrip.emulators.twin_calibration import force_table_mn
 from stiffgrip.estimation.stiffness import PAPER_EQ7, StiffnessCurve
 from stiffgrip.protocol import load_spec
 
-from .force_sensor import FlexiForceParams, SensorChain, SensorChainParams, conductance_calibration
+from .force_sensor import SensorChain, SensorChainParams, conductance_calibration
 
 
 @dataclass(frozen=True)
@@ -150,13 +149,7 @@ class ForceMeasurement:
     @classmethod
     def with_noise(cls, sigma_n: float, seed: int) -> ForceMeasurement:
         """The default chain with FlexiForce conductance noise worth sigma_n newtons."""
-        if not (math.isfinite(sigma_n) and sigma_n >= 0):
-            raise ValueError(f"force noise sigma must be zero or positive, got {sigma_n} N")
-        base = SensorChainParams()
-        flexiforce: FlexiForceParams = dataclasses.replace(
-            base.flexiforce, noise_s=sigma_n * base.flexiforce.k_s_per_n, seed=seed
-        )
-        return cls(dataclasses.replace(base, flexiforce=flexiforce))
+        return cls(SensorChainParams.with_force_noise(sigma_n, seed))
 
     def read_n(self, t_s: float, force_n: float) -> float:
         """The reported force in newtons at time t_s (s, non-decreasing) under force_n (N)."""
