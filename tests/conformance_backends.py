@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import time
 from collections.abc import Callable
@@ -35,6 +36,7 @@ class DeviceUnderTest:
     can_inject_voltage: bool = True
     stream_seconds: float = 2.0
     closers: list[Callable[[], None]] = field(default_factory=list)
+    reopen: Callable[[], DeviceUnderTest] = lambda: pytest.fail("this device cannot be rebuilt")
 
     def expected_counts(self, millivolts: float) -> int:
         # simavr 1.6 scales by 1023 (not the datasheet's 1024); the twin models the same.
@@ -52,6 +54,13 @@ class DeviceUnderTest:
     def close(self) -> None:
         for closer in reversed(self.closers):
             closer()
+
+    def rebuild(self) -> None:
+        """Replace a device that was lost (its emulator died, its port closed) with a new one
+        of the same backend, in place: one test's loss must not fail every later test."""
+        with contextlib.suppress(Exception):  # what is lost may not close cleanly
+            self.close()
+        vars(self).update(vars(self.reopen()))
 
 
 def _twin_in_process() -> DeviceUnderTest:
@@ -110,10 +119,16 @@ def _real_board(port: str) -> DeviceUnderTest:
 
 
 def open_backend(name: str, config: pytest.Config) -> DeviceUnderTest:
+    """The backend's device, able to rebuild itself (`DeviceUnderTest.rebuild`)."""
     if name == "twin":
-        return _twin_in_process()
-    if name == "twin-pty":
-        return _twin_pty()
-    if name == "simavr":
-        return _simavr()
-    return _real_board(config.getoption("--board-port"))
+        opener = _twin_in_process
+    elif name == "twin-pty":
+        opener = _twin_pty
+    elif name == "simavr":
+        opener = _simavr
+    else:
+        def opener() -> DeviceUnderTest:
+            return _real_board(config.getoption("--board-port"))
+    device = opener()
+    device.reopen = opener
+    return device

@@ -39,6 +39,25 @@ def require_paths(*paths: Path) -> None:
     pytest.skip(message)
 
 
+# The modules that run on the wall clock against emulators behind ptys, simavr, camera
+# streams or the simulated rig's process: `bench/soak.py` runs these (`-m realtime`) again and
+# again, quiet and beside busy processes.
+REALTIME_MODULES = frozenset({
+    "test_calibration_force_cli", "test_calibration_force_simavr", "test_cli",
+    "test_conformance", "test_demo_board", "test_doctor", "test_dynamixel_emulator",
+    "test_dynamixel_sdk_pty", "test_e2e_simavr", "test_firmware_twin",
+    "test_hardware_rig_cameras", "test_link", "test_session_log", "test_session_pty",
+    "test_session_signals", "test_session_simavr", "test_session_view", "test_simavr_runner",
+    "test_simrig",
+})
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        if item.module is not None and item.module.__name__ in REALTIME_MODULES:
+            item.add_marker(pytest.mark.realtime)
+
+
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return REPO_ROOT

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from stiffgrip.clock import SimulatedClock
 from stiffgrip.link import Transport
 from stiffgrip.protocol import Codec, ProtocolSpec
-from stiffgrip.sim.clock import SimulatedClock
 
 
 def hello_frame(codec: Codec, seq: int = 0, **overrides: int) -> bytes:

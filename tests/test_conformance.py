@@ -17,10 +17,12 @@ import struct
 from itertools import pairwise
 
 import pytest
+import serial
 from cobs import cobs
 
 from conformance_backends import BACKENDS, DeviceUnderTest, open_backend
 from device_client import calibration_fields, expected_force_mn, gaps_us, samples
+from stiffgrip.link import TransportClosed
 from stiffgrip.protocol import INT32_MIN, Codec, crc16, load_spec
 
 SPEC = load_spec()
@@ -48,7 +50,17 @@ def device(request) -> DeviceUnderTest:
 
 @pytest.fixture
 def fresh(device: DeviceUnderTest) -> DeviceUnderTest:
-    """The device with factory settings, no calibration, just rebooted, HELLO consumed."""
+    """The device with factory settings, no calibration, just rebooted, HELLO consumed. A
+    device that an earlier test lost (it no longer answers) is rebuilt first."""
+    try:
+        _factory_settings(device)
+    except (TimeoutError, OSError, TransportClosed, serial.SerialException):
+        device.rebuild()
+        _factory_settings(device)
+    return device
+
+
+def _factory_settings(device: DeviceUnderTest) -> None:
     client = device.client
     client.skip_pending()
     assert client.command("SET_RATE", rate_hz=SPEC.default_rate_hz, persist=1).name == "ACK"
@@ -56,7 +68,6 @@ def fresh(device: DeviceUnderTest) -> DeviceUnderTest:
     assert client.command("CLEAR_CALIBRATION").name == "ACK"
     device.set_voltage_mv(2500)
     device.reboot()
-    return device
 
 
 def _period_cycles(rate_hz: int) -> int:
@@ -335,3 +346,18 @@ def test_clearcalibration_fields(fresh: DeviceUnderTest) -> None:
     assert fresh.client.command("CLEAR_CALIBRATION").name == "ACK"
     hello = fresh.reboot()
     assert hello.fields["calibration_valid"] == 0 and hello.fields["calibration_crc"] == 0
+
+
+def test_a_lost_device_is_rebuilt_for_the_next_test(request) -> None:
+    # Its own twin-pty device (not the module's): the emulator dies under the client, as a
+    # crashed emulator would; the suite's `fresh` then rebuilds instead of failing every test.
+    device = open_backend("twin-pty", request.config)
+    try:
+        device.closers[0]()  # the emulator's side of the pty goes away
+        with pytest.raises((TimeoutError, OSError, TransportClosed, serial.SerialException)):
+            _factory_settings(device)
+        device.rebuild()
+        _factory_settings(device)
+        assert device.client.command("PING", data=b"ok").name == "ACK"
+    finally:
+        device.close()

@@ -10,11 +10,10 @@ import pytest
 
 from stiffgrip.devices.dynamixel import BusConfig
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
-from stiffgrip.session.cameras import MARKER, TARGET
 from stiffgrip.session.hardware_rig import HardwareRig
-from stiffgrip.session.locate import base_from_camera, stereo_calibration_of
 from stiffgrip.session.machine import SessionError
 from stiffgrip.session.rig_config import load_rig_config
+from stiffgrip.sim.rig_cameras import MARKER, TARGET, base_from_camera, stereo_calibration_of
 from stiffgrip.vision.extrinsics import RigidFit, save_extrinsics
 from stiffgrip.vision.geometry import look_at
 from stiffgrip.vision.synthetic import Box, Disc, Scene, SyntheticCamera

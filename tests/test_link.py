@@ -12,12 +12,15 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from link_helpers import ScriptedDevice, hello_frame, sample_frame
+from stiffgrip.clock import SimulatedClock
 from stiffgrip.emulators.firmware_twin import FirmwareTwin
+from stiffgrip.emulators.firmware_twin_pty import open_twin_port
 from stiffgrip.emulators.inprocess import InProcessTransport
 from stiffgrip.link import (
     Calibration,
@@ -29,7 +32,6 @@ from stiffgrip.link import (
     sample_period_us,
 )
 from stiffgrip.protocol import INT32_MIN, Codec, load_spec
-from stiffgrip.sim.clock import SimulatedClock
 from stiffgrip.sim.faults import FlakyPort
 
 SPEC = load_spec()
@@ -176,6 +178,37 @@ def test_commands_work_with_the_reader_thread_over_a_pty() -> None:
         assert samples
         assert link.get_calibration().model == "none"
     assert link.closed
+
+
+def test_sync_makes_what_reached_the_port_readable_and_says_when_the_link_is_down() -> None:
+    board = open_twin_port(force_n=1.0)
+    with open_link(board.path) as link:
+        link.start()
+        link.read_samples(timeout_s=1.0)
+        asked_s = time.monotonic()
+        assert link.sync()
+        # What the board sent before sync was asked is queued now (it samples at 1 kHz; the
+        # bound is loose: the twin itself runs in a thread of this process).
+        samples = link.read_samples()
+        assert samples and samples[-1].t_host_s >= asked_s - 0.05
+        # The board goes away: sync says so instead of waiting.
+        board.close()
+        deadline = time.monotonic() + 5.0
+        while link.sync() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not link.sync()
+
+
+def test_sync_in_poll_mode_reads_the_port_now() -> None:
+    twin = FirmwareTwin(2500.0)
+    transport = InProcessTransport(twin)
+    link = ForceLink(lambda: transport, clock=transport.clock, sleep=transport.advance)
+    link.open()
+    link.read_samples()
+    transport.advance(0.01)  # ten samples sit in the port
+    assert link.read_samples() == []
+    assert link.sync() and len(link.read_samples()) >= 9
+    link.close()
 
 
 # ---------------------------------------------------------------------------- accounting

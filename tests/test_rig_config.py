@@ -50,6 +50,34 @@ position_mm = [200, 0.0, 40.5]
 """
 
 
+_BASE = "[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n"
+
+
+def test_cameras_by_device_path_or_url_with_their_latency(tmp_path) -> None:
+    (tmp_path / "stereo.json").write_text("{}")
+    (tmp_path / "base_from_left.json").write_text("{}")
+    config = load_rig_config(_write(tmp_path, _BASE + textwrap.dedent("""
+        [cameras]
+        base_from_left = "base_from_left.json"
+        [cameras.front]
+        device = "/dev/v4l/by-id/usb-046d_0825-video-index0"
+        latency_ms = 80
+        [cameras.stereo_left]
+        url = "http://192.168.1.20:8080/left.mjpg"
+        calibration = "stereo.json"
+        [cameras.stereo_right]
+        url = "rtsp://192.168.1.21/right"
+        [simulation]
+        url = "http://127.0.0.1:40000"
+        """)))
+    front, left, right = (config.cameras[r] for r in ("front", "stereo_left", "stereo_right"))
+    assert front.source == "/dev/v4l/by-id/usb-046d_0825-video-index0"
+    assert front.latency_s == pytest.approx(0.08) and front.label == front.source
+    assert left.source == "http://192.168.1.20:8080/left.mjpg" and left.latency_s == 0.0
+    assert right.source == "rtsp://192.168.1.21/right"
+    assert config.simulation_url == "http://127.0.0.1:40000"
+
+
 def _write(folder: Path, text: str, name: str = "rig.toml") -> Path:
     path = folder / name
     path.write_text(textwrap.dedent(text))
@@ -66,7 +94,7 @@ def test_a_full_config_loads_in_si_units(tmp_path) -> None:
     ids = {servo.name: servo.id for servo in config.bus.servos}
     assert ids == {"base_yaw": 1, "shoulder": 2, "elbow": 3, "wrist_pitch": 4, "gripper": 7}
     assert config.cameras["stereo_left"].calibration == tmp_path / "stereo.json"
-    assert config.cameras["front"].index == 2 and config.cameras["front"].calibration is None
+    assert config.cameras["front"].source == 2 and config.cameras["front"].calibration is None
     assert config.cameras["front"].jaw_axis == pytest.approx((0.6, 0.8))
     assert config.stereo is not None
     assert config.stereo.calibration == tmp_path / "stereo.json"
@@ -130,6 +158,21 @@ def test_a_bus_file_gives_the_servos(tmp_path) -> None:
      "jaw_axis = [1, 'x']\n", "expected 2 numbers"),
     ("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[target]\nposition_mm = [1, 2]\n",
      "expected three numbers"),
+    (f"{_BASE}[cameras.front]\n", "cameras.front: missing; give one of index = 0"),
+    (f"{_BASE}[cameras.front]\nindex = 0\nurl = 'http://h/s'\n",
+     "cameras.front: both index and url given"),
+    (f"{_BASE}[cameras.front]\ndevice = 'video0'\n", "give a device path under /dev"),
+    (f"{_BASE}[cameras.front]\nurl = 'camera-1'\n", "give a stream URL"),
+    (f"{_BASE}[cameras.front]\nurl = 3\n", "cameras.front.url = 3 has the wrong type"),
+    (f"{_BASE}[cameras.front]\nindex = 0\nlatency_ms = -5\n",
+     "cameras.front.latency_ms = -5.0: give the frames' delay in ms, 0 to 1000"),
+    (f"{_BASE}[cameras.front]\nindex = 0\nlatency_ms = nan\n", "latency_ms = nan"),
+    (f"{_BASE}[cameras.front]\nurl = 'http://h/a'\n[cameras.stereo_left]\nurl = 'http://h/a'"
+     "\n", "camera http://h/a is used by two cameras"),
+    (f"{_BASE}[simulation]\n", "missing simulation.url"),
+    (f"{_BASE}[simulation]\nurl = 'http://example.com:80'\n", "on the loopback"),
+    (f"{_BASE}[simulation]\nurl = 'http://127.0.0.1:1'\nport = 2\n",
+     "unknown key simulation.port"),
 ])
 def test_bad_configs_name_the_key_and_what_to_write(tmp_path, text: str,
                                                     expected: str) -> None:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stiffgrip.clock import SimulatedClock
 from stiffgrip.experiments.reach import run_trials
 from stiffgrip.kinematics import ArmGeometry, UnreachableTargetError
 from stiffgrip.servoing import DivergenceError, KinematicArm, PbvsConfig, PositionBasedServo
-from stiffgrip.sim.clock import SimulatedClock
 
 
 def test_100_random_reaches_converge_under_2_mm_without_limit_violations():

@@ -18,7 +18,7 @@ from stiffgrip.session.log import PHASE_TOPIC
 from stiffgrip.session.log_reader import read_session_log
 from stiffgrip.session.machine import PHASES, GraspSession, SessionError
 from stiffgrip.session.sim_rig import SimRig
-from stiffgrip.session.sim_world import SimRigParams
+from stiffgrip.sim.grasp_world import SimRigParams
 
 LIMIT_SLACK = 1.05  # the force limit may be exceeded by at most 5 %
 
@@ -172,11 +172,42 @@ def test_an_undamaged_object_raises_no_change_alarm(fast: FastSession) -> None:
 @pytest.mark.parametrize("arguments, message", [
     (["--soften-at", "-1"], "--soften-at -1.0: give a time in seconds"),
     (["--soften-at", "5", "--soften-by", "1.5"], "--soften-by 1.5: give a fraction"),
-    (["--rig", "rig.toml", "--soften-at", "5"], "with --rig the object is real"),
+    (["--rig", "HARDWARE", "--soften-at", "5"], "need a simulated rig"),
+    (["--rig", "HARDWARE", "--fault", "force_unplug@7"], "need a simulated rig"),
 ])
-def test_bad_damage_options_are_clear_errors(arguments, message, capsys) -> None:
+def test_bad_damage_options_are_clear_errors(arguments, message, capsys, tmp_path) -> None:
+    hardware = tmp_path / "rig.toml"  # a hardware rig's config: it has no [simulation]
+    hardware.write_text('[force]\nport = "/dev/ttyACM0"\n[dynamixel]\nport = "/dev/ttyUSB0"\n')
+    arguments = [str(hardware) if a == "HARDWARE" else a for a in arguments]
     assert main(["session", *arguments]) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fault, message", [
+    ("meltdown@7", "unknown fault 'meltdown'"),
+    ("bus_silence@7", "needs a duration"),
+    ("force_unplug", "NAME@SECONDS"),
+])
+def test_bad_faults_are_usage_errors(fault, message, capsys) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["session", "--fast", "--fault", fault])
+    assert exited.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fault, stop, code", [
+    ("force_unplug@7", "watchdog", 3),
+    ("camera_freeze@7", "camera_failure", 3),
+    ("camera_freeze@7:0.2", "target_compression", 0),  # shorter than the camera's watchdog
+    ("bus_silence@7:0.5", "dynamixel_failure", 3),
+    ("servo_power_loss@7", "dynamixel_failure", 3),  # unpowered servos do not answer
+])
+def test_faults_on_the_fast_rig_end_as_they_would_on_hardware(fault, stop, code,
+                                                               tmp_path) -> None:
+    assert main(["session", "--fast", "--fault", fault, "--out", str(tmp_path)]) == code
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["stop_reason"] == stop, summary["stop_detail"]
+    assert (tmp_path / "report.html").is_file() and (tmp_path / "session.mcap").is_file()
 
 
 def test_the_cli_serves_the_live_view_on_loopback(tmp_path, capsys) -> None:

@@ -186,3 +186,41 @@ def test_a_requested_stop_ends_every_phase_cleanly(phase: str) -> None:
         held = arm.read_joint_angles()
         session.rig.clock.advance(0.5)  # the arm was held where it was: it does not move on
         assert np.max(np.abs(arm.read_joint_angles() - held)) < 0.02
+
+
+# ------------------------------------------------------------------ the force watchdog
+def _stall_reading(rig: SimRig, start_s: float, duration_s: float) -> None:
+    """From start_s, for duration_s, this process stops reading the force board (a stalled
+    host): the board's bytes pile up in the port, as they would in a real one."""
+    sleep = rig.sleep
+
+    def stalled_sleep(seconds: float) -> None:
+        now = rig.clock.now()
+        if start_s <= now < start_s + duration_s:
+            rig._transport.advance(seconds)  # time passes, nobody reads the port
+        else:
+            sleep(seconds)
+
+    rig.sleep = stalled_sleep  # type: ignore[method-assign]
+
+
+def test_a_stall_of_this_process_is_not_taken_for_a_silent_board() -> None:
+    def stall(phase: str, rig: SimRig) -> None:
+        if phase == "squeeze":
+            _stall_reading(rig, rig.clock.now() + 1.0, 0.15)
+
+    s = run_fast_session(seed=2, on_phase=stall).summary
+    assert s["stop_reason"] == "target_compression", s["stop_detail"]
+    assert s["link"]["lost_samples"] == 0
+
+
+def test_a_silent_board_still_trips_the_watchdog_at_once() -> None:
+    def mute(phase: str, rig: SimRig) -> None:
+        if phase == "squeeze":
+            rig.mute_force_at(rig.clock.now() + 1.0)
+
+    s = run_fast_session(seed=2, on_phase=mute).summary
+    assert s["stop_reason"] == "watchdog"
+    # The open was commanded within a tick of the watchdog's 50 ms (simulated clock).
+    watchdog_s = SessionConfig().watchdog_s
+    assert watchdog_s < s["release_command_t_s"] - s["last_force_t_s"] <= watchdog_s + 2 * TICK_S

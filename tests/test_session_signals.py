@@ -18,16 +18,19 @@ from pathlib import Path
 
 import numpy as np
 
+from rig_processes import alive, rig_children, wait_gone
 from stiffgrip.session.log import ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC
 from stiffgrip.session.log_reader import read_session_log
 
 CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
 SETTLE_S = 0.3  # into the squeeze before the signal
+RIG_GONE_WITHIN_S = 10.0  # a hang guard; bench/session_faults_bench.py measures the figure
 
 
 def _signal_in_squeeze(arguments: list[str], out: Path, signals: list[signal.Signals],
-                       gap_s: float = 0.0) -> tuple[int, str, str]:
-    """Run the CLI, send `signals` (gap_s apart) once it prints the squeeze phase."""
+                       gap_s: float = 0.0) -> tuple[int, str, str, list[int]]:
+    """Run the CLI, send `signals` (gap_s apart) once it prints the squeeze phase; the exit
+    status, stdout, stderr and the simulated rig processes it had started."""
     with subprocess.Popen([*CLI, "session", *arguments, "--out", str(out)],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                           stdin=subprocess.DEVNULL) as process:
@@ -37,6 +40,7 @@ def _signal_in_squeeze(arguments: list[str], out: Path, signals: list[signal.Sig
         for line in process.stdout:
             lines.append(line)
             if line.rstrip().endswith("] squeeze") and not sent:
+                rigs = rig_children(process.pid)
                 time.sleep(SETTLE_S)
                 for number in signals:
                     process.send_signal(number)
@@ -45,7 +49,7 @@ def _signal_in_squeeze(arguments: list[str], out: Path, signals: list[signal.Sig
         stdout = "".join(lines)
         _, stderr = process.communicate(timeout=60)
     assert sent, f"the session never reached the squeeze:\n{stdout}\n{stderr}"
-    return process.returncode, stdout, stderr
+    return process.returncode, stdout, stderr, rigs
 
 
 def _assert_stopped_safely(out: Path, stdout: str, stderr: str) -> dict:
@@ -67,7 +71,8 @@ def _assert_stopped_safely(out: Path, stdout: str, stderr: str) -> dict:
 
 
 def test_ctrl_c_in_fast_mode_stops_safely_and_writes_the_log(tmp_path) -> None:
-    code, stdout, stderr = _signal_in_squeeze(["--fast"], tmp_path, [signal.SIGINT])
+    code, stdout, stderr, rigs = _signal_in_squeeze(["--fast"], tmp_path, [signal.SIGINT])
+    assert rigs == []  # the fast rig is in-process
     assert code == 128 + signal.SIGINT
     summary = _assert_stopped_safely(tmp_path, stdout, stderr)
     assert "SIGINT" in summary["stop_detail"]
@@ -75,8 +80,10 @@ def test_ctrl_c_in_fast_mode_stops_safely_and_writes_the_log(tmp_path) -> None:
 
 
 def test_sigterm_on_the_real_time_rig_stops_safely_and_writes_the_log(tmp_path) -> None:
-    code, stdout, stderr = _signal_in_squeeze([], tmp_path, [signal.SIGTERM])
+    code, stdout, stderr, rigs = _signal_in_squeeze([], tmp_path, [signal.SIGTERM])
     assert code == 128 + signal.SIGTERM
+    # The simulated rig's process served the safe stop, then went with the session.
+    assert len(rigs) == 1 and not alive(rigs[0])
     summary = _assert_stopped_safely(tmp_path, stdout, stderr)
     assert "SIGTERM" in summary["stop_detail"]
     assert summary["max_force_n"] < summary["force_limit_n"]
@@ -94,11 +101,14 @@ def test_kill_9_mid_squeeze_leaves_the_log_readable_to_its_last_second(tmp_path)
         for line in process.stdout:
             if line.rstrip().endswith("] squeeze"):
                 squeeze_t_s = float(line.split("=")[1].split("s]")[0])
+                rigs = rig_children(process.pid)
                 time.sleep(killed_after_s)
                 process.kill()
                 break
         process.wait(timeout=30)
     assert process.returncode == -signal.SIGKILL
+    # Nothing of the session ran at exit, yet its rig stopped: its stdin pipe closed.
+    assert len(rigs) == 1 and wait_gone(rigs[0], RIG_GONE_WITHIN_S) is not None
     log = read_session_log(tmp_path / "session.mcap")
     assert log.truncated
     phases = [message.data["phase"] for message in log.topic(PHASE_TOPIC)]
@@ -111,7 +121,7 @@ def test_kill_9_mid_squeeze_leaves_the_log_readable_to_its_last_second(tmp_path)
 
 
 def test_a_second_ctrl_c_aborts_without_a_traceback(tmp_path) -> None:
-    code, _stdout, stderr = _signal_in_squeeze(["--fast"], tmp_path,
+    code, _stdout, stderr, _rigs = _signal_in_squeeze(["--fast"], tmp_path,
                                                [signal.SIGINT, signal.SIGINT], gap_s=0.01)
     assert code == 130
     assert "Traceback" not in stderr

@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from stiffgrip.estimation.recording import load_recording, replay
-from stiffgrip.session.cameras import FRONT, LiveSessionCamera, front_intrinsics
+from stiffgrip.session.cameras import LiveSessionCamera
 from stiffgrip.session.config import SessionConfig, session_pipeline_config
 from stiffgrip.session.fast import FastSession, run_fast_session
 from stiffgrip.session.locate import LocateError
 from stiffgrip.session.machine import PHASES, GraspSession, SessionError
 from stiffgrip.session.observer import SessionObserver
 from stiffgrip.session.sim_rig import SimRig
+from stiffgrip.sim.rig_cameras import FRONT, front_intrinsics
 from stiffgrip.vision.errors import CameraUnavailable
 from stiffgrip.vision.geometry import look_at
 from stiffgrip.vision.sources import SyntheticSource

@@ -30,6 +30,7 @@ from typing import Protocol
 
 import numpy as np
 
+from stiffgrip.clock import Clock, MonotonicClock
 from stiffgrip.kinematics import (
     ArmGeometry,
     RedundancyConfig,
@@ -37,7 +38,6 @@ from stiffgrip.kinematics import (
     forward,
     resolved_rates,
 )
-from stiffgrip.sim.clock import Clock, MonotonicClock
 
 
 class ServoingError(RuntimeError):

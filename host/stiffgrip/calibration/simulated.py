@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from ..clock import SimulatedClock
 from ..emulators.firmware_twin import FirmwareTwin
 from ..emulators.inprocess import InProcessTransport
 from ..link import ForceLink, PortUnavailable, Transport
-from ..sim.clock import SimulatedClock
 from ..sim.force_sensor import FlexiForceParams, SensorChain, SensorChainParams
 from .force import CalibrationOptions, CalibrationResult, calibrate, verify
 from .loads import KnownLoad, LoadPlan, plan_from_values

@@ -1,10 +1,11 @@
-"""`stiffgrip emulate {firmware,board}`: start an emulator behind a pty and print its path first."""
+"""`stiffgrip emulate {firmware,board,dynamixel,rig}`: start an emulator and print where it is
+(a pty path, or the simulated rig's rig config) as the first line."""
 
 from __future__ import annotations
 
 import argparse
 
-from . import emulate_board, emulate_dynamixel, emulate_firmware
+from . import emulate_board, emulate_dynamixel, emulate_firmware, emulate_rig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -13,3 +14,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     emulate_firmware.register(devices)
     emulate_board.register(devices)
     emulate_dynamixel.register(devices)
+    emulate_rig.register(devices)

@@ -1,19 +1,27 @@
 """`stiffgrip session`: one grasp with on-line stiffness estimation.
 
-    stiffgrip session                      the simulated rig in real time: ptys, firmware twin
+    stiffgrip session                      the simulated rig in real time: `stiffgrip emulate
+                                           rig` as a process of its own, reached through its
+                                           rig config (ptys, camera streams), as hardware is
     stiffgrip session --firmware simavr    ... with the real firmware ELF under simavr
-    stiffgrip session --fast               the simulated rig on a simulated clock (deterministic)
-    stiffgrip session --rig rig.toml       the real rig (see host/docs/rigs.md)
+    stiffgrip session --fast               the simulated rig in-process on a simulated clock
+    stiffgrip session --rig rig.toml       a rig config: the hardware (see host/docs/rigs.md),
+                                           or the file `stiffgrip emulate rig` printed
+    stiffgrip session --fault force_unplug@7   rehearse a failure (simulated rigs)
 
-Ctrl-C or SIGTERM asks the session to stop safely: the squeeze ends, the gripper opens and the
-summary and recording are written; the exit status is then 128 + the signal's number (130,
-143). A second signal aborts at once (torque off). A signal while the rig is still starting
-ends the run with nothing written.
+Exit status: 0 when the grasp ended as planned (target_compression, force_limit, travel_end);
+3 when it ended on a fault (watchdog, dynamixel_failure, camera_failure, device_error,
+no_contact, no_backoff), with every file written; 1 when the session could not start or go
+on (a device missing, the health check, locate or approach failed); 2 for bad usage; 130 or
+143 after SIGINT or SIGTERM. Ctrl-C or SIGTERM asks the session to stop safely: the squeeze
+ends, the gripper opens and the summary and recording are written. A second signal aborts at
+once (torque off). A signal while the rig is still starting ends the run with nothing written.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import os
@@ -24,21 +32,28 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..devices.dynamixel import DynamixelError
 from ..emulators.simavr import SimavrError
 from ..session.config import SessionConfig, session_pipeline_config
 from ..session.fast import run_fast_session
+from ..session.hardware_rig import HardwareRig
 from ..session.machine import GraspSession, SessionError
 from ..session.observer import SessionObserver
 from ..session.progress import ProgressPrinter
-from ..session.rig_config import RigConfigError
+from ..session.rig_config import RigConfigError, load_rig_config
+from ..session.rig_process import RigProcess
 from ..session.runner import run_session
 from ..session.sim_rig import SimRig
-from ..session.sim_world import SimRigParams
+from ..session.simulation_channel import SimulationChannel
 from ..session.view import SessionView, ViewServerError
+from ..sim.grasp_world import SimRigParams
+from . import arguments
 from .errors import CliError
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+EXIT_FAILED = 1  # the session could not start or go on
+EXIT_FAULT = 3  # the grasp ended on a fault, safely
+FAULT_STOPS = ("watchdog", "dynamixel_failure", "camera_failure", "device_error", "no_contact",
+               "no_backoff")
 
 
 class _InterruptedBeforeStart(Exception):
@@ -112,7 +127,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="record the cameras' frames (JPEG) in session.mcap too")
     parser.add_argument("--seed", type=int, default=0,
                         help="the simulation's seed (default 0; simulated rigs only)")
+    parser.add_argument("--fault", type=arguments.fault, action="append", default=[],
+                        metavar="NAME@SECONDS[:DURATION]",
+                        help="simulated rigs: rehearse a failure at SECONDS on the rig's "
+                             "clock (repeatable): force_unplug, bus_silence (with :DURATION), "
+                             "camera_freeze, servo_power_loss (the squeeze begins about 6 s "
+                             "in)")
     parser.set_defaults(handler=run)
+
 
 
 def run(args: argparse.Namespace) -> int:
@@ -120,15 +142,14 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--firmware chooses the real-time simulated rig's force board; with "
                        + ("--fast the board is always the in-process twin" if args.fast else
                           "--rig the rig config names the force port (sim:simavr for simavr)"))
-    if args.soften_at is not None and args.rig:
-        raise CliError("--soften-at damages the simulated object; with --rig the object is "
-                       "real")
     if args.soften_at is not None and not (math.isfinite(args.soften_at)
                                            and args.soften_at >= 0):
         raise CliError(f"--soften-at {args.soften_at}: give a time in seconds, 0 or more")
     if not (math.isfinite(args.soften_by) and 0 < args.soften_by < 1):
         raise CliError(f"--soften-by {args.soften_by}: give a fraction between 0 and 1 "
                        "(0.3: 30% softer)")
+    if args.seed < 0:
+        raise CliError(f"--seed {args.seed}: give 0 or more")
     if args.out is None:
         args.out = str(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
     stop = SignalStop()
@@ -141,13 +162,17 @@ def run(args: argparse.Namespace) -> int:
     except _InterruptedBeforeStart as interrupted:
         raise CliError(f"{interrupted.signal_name} before the grasp began: nothing was run",
                        interrupted.exit_code) from None
-    except (SessionError, RigConfigError, SimavrError) as error:
+    except RigConfigError as error:
         raise CliError(str(error)) from None
+    except (SessionError, SimavrError) as error:
+        raise CliError(str(error), EXIT_FAILED) from None
     finally:
         if view is not None:
             view.close()
     _print_result(summary, args.out, simulated_clock=args.fast)
-    return stop.exit_code
+    if stop.exit_code:
+        return stop.exit_code
+    return EXIT_FAULT if summary["stop_reason"] in FAULT_STOPS else 0
 
 
 def _sim_params(args: argparse.Namespace) -> SimRigParams:
@@ -183,40 +208,43 @@ def _run_fast(args: argparse.Namespace, stop: SignalStop,
     session = run_fast_session(args.seed, out_dir=args.out, on_phase=on_phase,
                                params=_sim_params(args),
                                observers=[printer, *observers], on_start=stop.attach,
-                               images=args.images)
+                               images=args.images, faults=args.fault)
     return session.summary
 
 
 def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
                 observers: list[SessionObserver]) -> dict[str, Any]:
-    if args.rig:
-        from ..session.hardware_rig import HardwareRig
-        from ..session.rig_config import load_rig_config
-
-        rig_config = load_rig_config(args.rig)
-        rig = HardwareRig(rig_config)
+    """A rig config's rig: the hardware, or the simulated rig's process (started here for
+    the default session); both through `HardwareRig`, the hardware code path."""
+    with contextlib.ExitStack() as closing:
+        if args.rig:
+            rig_path = Path(args.rig)
+            extra: dict[str, Any] = {"rig": str(args.rig)}
+        else:
+            firmware = args.firmware or "twin"
+            print(f"stiffgrip session: the simulated rig in real time, its own process; force "
+                  f"board: {firmware} (--fast for the deterministic mode)", flush=True)
+            process = closing.enter_context(RigProcess(args.seed, firmware))
+            rig_path = process.config_path
+            extra = {"seed": args.seed, "firmware": firmware}
+        rig_config = load_rig_config(rig_path)
+        if rig_config.simulation_url is None and (args.fault or args.soften_at is not None):
+            raise CliError("--fault and --soften-at need a simulated rig; this rig config "
+                           f"({rig_path}) is hardware (it has no [simulation] table)")
+        rig = closing.enter_context(HardwareRig(rig_config))
+        channel = (None if rig_config.simulation_url is None
+                   else SimulationChannel(rig_config.simulation_url, rig.clock))
+        if channel is not None:
+            soften = None if args.soften_at is None else (args.soften_at,
+                                                           1.0 - args.soften_by)
+            channel.schedule(args.fault, soften)
         session_config = SessionConfig(pipeline=session_pipeline_config(rig_config.estimation))
-        scoring: dict[str, Any] = {}  # the real object's law is unknown
-        extra: dict[str, Any] = {"rig": str(args.rig)}
-    else:
-        from ..session.pty_rig import PtyRig
-        firmware = args.firmware or "twin"
-        print(f"stiffgrip session: the simulated rig in real time, force board: {firmware} "
-              "(--fast for the deterministic mode)", flush=True)
-        try:
-            rig = PtyRig(_sim_params(args), firmware=firmware)
-        except DynamixelError as error:
-            raise SessionError(f"the simulated rig did not start: {error}") from None
-        session_config = SessionConfig()
-        scoring = {"truth": rig.truth, "true_law": rig.params.sponge.law}
-        extra = {"seed": args.seed, "firmware": firmware}
-    with rig:
         try:
             printer = ProgressPrinter(link_stats=rig.force.stats, servo_stats=rig.servo_stats)
             run = run_session(rig, session_config, observers=[printer, *observers],
-                              out_dir=args.out,
-                              on_start=stop.attach, extra=extra, images=args.images,
-                              **scoring)
+                              out_dir=args.out, on_start=stop.attach, extra=extra,
+                              images=args.images,
+                              scoring=None if channel is None else channel.scoring)
         except KeyboardInterrupt:
             rig.safe_stop()  # aborted by a second signal: let the servos go limp
             raise

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from contextlib import AbstractContextManager
 from typing import Any
 
-from stiffgrip.sim.clock import Clock
+from stiffgrip.clock import Clock
 
 from .firmware_twin import FirmwareTwin
 from .pty_bridge import PtyBridge

@@ -7,8 +7,8 @@ same inputs always give the same bytes.
 
 from __future__ import annotations
 
+from stiffgrip.clock import SimulatedClock
 from stiffgrip.link.transport import Transport
-from stiffgrip.sim.clock import SimulatedClock
 
 from .core import DeviceCore
 

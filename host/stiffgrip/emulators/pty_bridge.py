@@ -6,11 +6,15 @@ here knows what the core emulates (the firmware twin, a Dynamixel bus, ...).
 
 A client may close and reopen the slave at will. While no client has it open, the master reads
 EIO; the bridge then keeps the core running but discards its output, as a USB-serial adapter
-does with a closed port (and so that a new client does not read kilobytes of stale frames).
-`on_client_open` is called each time a client appears; the firmware twin uses it to reboot, as
-an Arduino does when the port opening toggles DTR. A pty reports no open or close events, only
-EIO while nobody has it open, so a close followed by a reopen within one poll interval goes
-unnoticed.
+does with a closed port. What the old client left unread in the slave's input is flushed when
+it goes (the bridge opens the slave for a moment to do it), so a new client reads no kilobytes
+of stale frames; nothing is flushed when a client comes, so its first packet, sent the moment
+it opened the port, is answered. `on_client_open` is called each time a client appears; the
+firmware twin uses it to reboot, as an Arduino does when the port opening toggles DTR. A pty
+reports no open or close events, only EIO while nobody has it open, so a close followed by a
+reopen within one poll interval goes unnoticed.
+
+The bridge's thread runs from the constructor on: once `path` exists, the device answers.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import threading
 import tty
 from collections.abc import Callable
 
-from stiffgrip.sim.clock import Clock, MonotonicClock
+from stiffgrip.clock import Clock, MonotonicClock
 
 from .core import DeviceCore
 
@@ -174,9 +178,21 @@ class PtyBridge:
         self._connected = connected
         self._pending_out.clear()
         if not connected:
+            self._flush_stale_input()
             return
         self.client_opens += 1
-        termios.tcflush(self._master, termios.TCIOFLUSH)  # nothing stale for the new client
         if self.on_client_open is not None:
             with self.lock:
                 self.on_client_open()
+
+    def _flush_stale_input(self) -> None:
+        """Drop what the client that just went left unread: it stays in the slave's input
+        queue and would greet the next client. Flushing the master does not reach it."""
+        try:
+            slave = os.open(self.path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return  # the pty is going away
+        try:
+            termios.tcflush(slave, termios.TCIFLUSH)
+        finally:
+            os.close(slave)

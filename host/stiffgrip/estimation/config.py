@@ -383,6 +383,36 @@ def config_from_dict(data: dict[str, Any]) -> EstimationConfig:
     return config
 
 
+def config_to_dict(config: EstimationConfig) -> dict[str, Any]:
+    """The config as TOML tables in the file's units: `config_from_dict` reads it back."""
+    g, e, c, f, p, k = (config.gripper, config.encoder, config.camera, config.force,
+                        config.process, config.filter)
+    return {
+        "gripper": {"L_cm": g.L_m / CM, "a_cm": g.a_m / CM,
+                    "alpha_deg": math.degrees(g.alpha_rad), "travel_min_cm": g.travel_min_m / CM,
+                    "travel_max_cm": g.travel_max_m / CM, "k_g_n_per_cm": g.k_g_n_per_m * CM},
+        "encoder": {"counts_per_rev": e.counts_per_rev,
+                    "sigma_counts": e.sigma_rad / e.count_rad, "rate_hz": e.rate_hz},
+        "camera": {"width_px": c.width_px, "height_px": c.height_px,
+                   "horizontal_fov_deg": math.degrees(c.horizontal_fov_rad),
+                   "distance_cm": c.distance_m / CM,
+                   "f_over_d_px_per_cm": c.f_over_d_px_per_m * CM, "p0_px": c.p0_px,
+                   "sigma_px": c.sigma_px, "rate_hz": c.rate_hz},
+        "force": {"sigma_n": f.sigma_n, "rate_hz": f.rate_hz},
+        "process": {"sigma_cm": p.sigma_m / CM},
+        "filter": {"kind": k.kind, "estimate_camera_offset": k.estimate_camera_offset,
+                   "compensate_compliance": k.compensate_compliance, "gating": k.gating,
+                   "gate_probability": k.gate_probability,
+                   "gate_max_consecutive": k.gate_max_consecutive,
+                   "camera_offset_sigma0_px": k.camera_offset_sigma0_px,
+                   "camera_offset_drift_px": k.camera_offset_drift_px,
+                   "singularity_epsilon": k.singularity_epsilon,
+                   "max_encoder_slope_rad_per_cm": k.max_encoder_slope_rad_per_m * CM,
+                   "particles": k.particles, "encoder_likelihood": k.encoder_likelihood,
+                   "seed": k.seed},
+    }
+
+
 def load_config(path: str | Path) -> EstimationConfig:
     """Read an estimation TOML file; `ConfigError` names any bad or unknown key."""
     path = Path(path)

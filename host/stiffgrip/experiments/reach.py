@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from stiffgrip.cli.errors import CliError
+from stiffgrip.clock import SimulatedClock
 from stiffgrip.devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from stiffgrip.devices.dynamixel.bus import DynamixelBus
 from stiffgrip.devices.dynamixel.chain import ServoChain
@@ -33,7 +34,6 @@ from stiffgrip.emulators.dynamixel import DynamixelBusCore, InProcessPortHandler
 from stiffgrip.experiments.output import save_figure, write_result
 from stiffgrip.kinematics import JOINT_NAMES, ArmGeometry, forward
 from stiffgrip.servoing import KinematicArm, PbvsConfig, PositionBasedServo
-from stiffgrip.sim.clock import SimulatedClock
 
 NAME = "reach"
 BACKENDS = ("emulator", "kinematic")

@@ -17,8 +17,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from ..clock import Clock, MonotonicClock
 from ..protocol import Codec, Frame, ProtocolSpec, StreamDecoder, load_spec
-from ..sim.clock import Clock, MonotonicClock
 from .clock_map import ClockMapper, U32Unwrapper
 from .errors import (
     CommandInterrupted,
@@ -38,6 +38,7 @@ from .transport import Transport, TransportClosed
 HELLO_TIMEOUT_S = 2.5  # an Arduino's bootloader runs about 1.5 s after the DTR reset
 RATE_GRACE_SAMPLES = 256  # samples after a rate change whose gaps may follow the old period
 RATE_WINDOW_S = 0.5  # the measured sample rate is averaged over this much host time
+SYNC_TIMEOUT_S = 0.03  # sync() waits at most this for the reader: two passes, and a margin
 
 TransportFactory = Callable[[], Transport]
 
@@ -153,6 +154,10 @@ class ForceLink:
         self._samples_arrived = threading.Event()
 
         self._thread: threading.Thread | None = None
+        # Reader passes completed, and whoever waits in sync() for one (`_pass_done`).
+        self._passes = 0
+        self._sync_waiters = 0
+        self._pass_done = threading.Condition()
         self._stop = threading.Event()
         self._connected = threading.Event()  # set while a handshaken transport is attached
         self._reader_error: BaseException | None = None
@@ -219,6 +224,29 @@ class ForceLink:
             raise RuntimeError("poll() while the reader thread runs; use read_samples()")
         self._check_usable()
         return self._pump(timeout_s, reconnect=True)
+
+    def sync(self, timeout_s: float = SYNC_TIMEOUT_S) -> bool:
+        """Process everything that had reached the port when called, so that its samples are
+        queued: what a watchdog must do before it calls the board silent, or it would blame
+        the board for a stall of this process. With the reader thread, wait (at most
+        timeout_s, s) for a whole reader pass begun after the call; in poll mode, poll now.
+        Whether that was done (False: the link is down, or the reader was late)."""
+        self._check_usable()
+        if self._thread is None:
+            self._pump(0.0, reconnect=True)
+            return True
+        if not self._connected.is_set():
+            return False
+        with self._pass_done:
+            # The pass under way may have read already: the one after it is whole.
+            target = self._passes + 2
+            self._sync_waiters += 1
+            try:
+                return self._pass_done.wait_for(
+                    lambda: self._passes >= target or not self._connected.is_set(),
+                    timeout_s) and self._connected.is_set()
+            finally:
+                self._sync_waiters -= 1
 
     def read_samples(
         self, max_count: int | None = None, timeout_s: float = 0.0
@@ -420,6 +448,7 @@ class ForceLink:
 
     def _close_transport(self) -> None:
         self._connected.clear()
+        self._notify_pass()
         with self._lock:
             transport, self._transport = self._transport, None
         if transport is not None:
@@ -503,10 +532,17 @@ class ForceLink:
         if self._closed:
             raise TransportClosed("the force link is closed")
 
+    def _notify_pass(self) -> None:
+        with self._pass_done:
+            self._pass_done.notify_all()
+
     def _run_reader(self) -> None:
         try:
             while not self._stop.is_set():
                 self._pump(self._read_timeout_s, reconnect=True)
+                self._passes += 1
+                if self._sync_waiters:
+                    self._notify_pass()
         except BaseException as error:  # the owner sees it at its next call
             if not self._stop.is_set():
                 self._reader_error = error

@@ -38,37 +38,43 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ..estimation.config import CameraConfig
-from ..vision.camera_model import CameraIntrinsics
+from ..sim.grasp_world import SimWorld
+from ..sim.rig_cameras import (
+    FRONT,
+    FRONT_BAND_ROWS,
+    FRONT_JAW_AXIS,
+    LEFT,
+    RIGHT,
+    BandCamera,
+    front_view,
+    stereo_views,
+)
 from ..vision.detection import Detection, DetectorConfig, RedBlobDetector, RedBlobTracker
 from ..vision.errors import CameraUnavailable, EndOfStream
-from ..vision.geometry import look_at
-from ..vision.sources import FrameSource
-from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene, SyntheticCamera
-from ..vision.synthetic_rig import stereo_cameras
+from ..vision.sources import Frame, FrameSource
+from ..vision.synthetic import Scene, SyntheticCamera
 from .devices import DeviceHealth
-from .sim_world import SimWorld
 
-FRONT, LEFT, RIGHT = "front", "left", "right"
-MARKER = "marker"  # the front camera's red disc on the moving jaw
-TARGET = "target"  # the red block the stereo pair looks for
-MARKER_RADIUS_M = 0.004  # a 8 mm sticker: ~15 px across at 0.30 m
-JAW_FACE_RADIUS_M = 0.012  # the jaw's face around it: ~44 px across
-FRONT_BAND_ROWS = 64  # the simulated front camera draws this band (the jaw's face fits)
 DEFAULT_BACKLOG = 4  # frames a camera keeps for a slow reader; older ones are dropped
+# A frame arriving within this many periods of the one before is in step with the camera.
+IN_STEP_PERIODS = (0.5, 1.5)
+CLOSE_TIMEOUT_S = 2.0  # a reader is back within a frame, or its source's read timeout
 
 
 @dataclass(frozen=True)
 class CameraFrame:
     """One frame: the camera's name, its capture time t_s (s, the rig's clock), the red blob
     detection, the image (BGR, or None) and, for the front camera, p_px: eq. 2's p, the
-    marker's pixel along the jaw axis (None when the marker was not found)."""
+    marker's pixel along the jaw axis (None when the marker was not found). timed: t_s can be
+    trusted; False for a frame that reached the host out of step with the camera's rate (in
+    a burst after a stall, or after a gap), whose capture time is then a guess."""
 
     camera: str
     t_s: float
     detection: Detection
     image: NDArray[np.uint8] | None
     p_px: float | None = None
+    timed: bool = True
 
     @property
     def uv_px(self) -> tuple[float, float] | None:
@@ -76,10 +82,12 @@ class CameraFrame:
 
 
 class SessionCamera(Protocol):
-    """What the session and the locator use of a camera (see the module docstring)."""
+    """What the session and the locator use of a camera (see the module docstring);
+    latency_s: how long after its capture a frame can arrive, at most (s)."""
 
     name: str
     rate_hz: float
+    latency_s: float
 
     def read(self) -> list[CameraFrame]: ...
 
@@ -128,11 +136,9 @@ class SimCamera:
             raise ValueError(f"rate_hz must be positive, got {rate_hz}")
         self.name = name
         self.camera = camera
-        self._band_camera, self._band_top_px = camera, 0
-        self._base_image: NDArray[np.uint8] | None = None
-        if band_rows is not None:
-            self._band_camera, self._band_top_px = _band_of(camera, band_rows)
+        self._band = None if band_rows is None else BandCamera(camera, band_rows)
         self.rate_hz = rate_hz
+        self.latency_s = 0.0  # a frame is read the moment it is taken
         self._scene_at = scene_at
         self._clock = clock
         self._sleep = sleep
@@ -145,6 +151,8 @@ class SimCamera:
         self._hidden: list[_Hidden] = []
         self._fail_at_s = math.inf
         self._fail_silent = True
+        self._frozen: list[tuple[float, float]] = []  # [start, end) of frames not delivered
+        self.frames_frozen = 0
         self.frames_rendered = 0
         self.frames_skipped = 0
         self.frames_lost = 0  # marker (or target) not found
@@ -153,6 +161,10 @@ class SimCamera:
     def hide(self, name: str, start_s: float, duration_s: float) -> None:
         """Leave the object `name` out of the frames taken in [start_s, start_s + duration_s)."""
         self._hidden.append(_Hidden(name, start_s, start_s + duration_s))
+
+    def freeze(self, start_s: float, duration_s: float) -> None:
+        """Deliver no frame taken in [start_s, start_s + duration_s) (a stalled driver)."""
+        self._frozen.append((start_s, start_s + duration_s))
 
     def fail_at(self, t_s: float, silent: bool = True) -> None:
         """From t_s (s) on the camera is gone: silent, it delivers no more frames; otherwise
@@ -176,7 +188,11 @@ class SimCamera:
         if last - first + 1 > self._backlog:
             self.frames_skipped += last - self._backlog + 1 - first
             first = last - self._backlog + 1
-        frames = [self._render(k) for k in range(first, last + 1)]
+        period_s = self._period_s()
+        taken = [k for k in range(first, last + 1)
+                 if not any(start <= k * period_s < end for start, end in self._frozen)]
+        self.frames_frozen += last + 1 - first - len(taken)
+        frames = [self._render(k) for k in taken]
         self._next_index = max(last + 1, first)
         return frames
 
@@ -207,11 +223,12 @@ class SimCamera:
             scene = Scene(tuple(item for item in scene.objects
                                 if getattr(item, "name", None) not in hidden),
                           scene.clutter, scene.light_direction)
-        image = self._band_camera.render(scene, self._rng).image
+        image = (self.camera.render(scene, self._rng).image if self._band is None
+                 else self._band.render_band(scene, self._rng))
         self.frames_rendered += 1
         detection = (self._tracker.update(image) if self._tracker is not None
                      else self._detector.detect(image))
-        if self._band_camera is not self.camera:
+        if self._band is not None:
             detection, image = self._to_full_frame(detection, image)
         if not detection.found:
             self.frames_lost += 1
@@ -220,11 +237,9 @@ class SimCamera:
     def _to_full_frame(self, detection: Detection,
                        band: NDArray[np.uint8]) -> tuple[Detection, NDArray[np.uint8]]:
         """The band's detection and image in the full frame's pixels."""
-        top = self._band_top_px
-        if self._base_image is None:
-            self._base_image = self.camera.render(Scene(()), self._rng).image
-        image = self._base_image.copy()
-        image[top:top + band.shape[0]] = band
+        assert self._band is not None
+        top = self._band.top_px
+        image = self._band.full_frame(band, self._rng)
         if detection.found:
             x, y, w, h = detection.bbox_px  # type: ignore[misc]
             detection = dataclasses.replace(detection, v_px=detection.v_px + top,
@@ -250,76 +265,27 @@ class SimCamera:
         """Nothing to release: a simulated camera holds no device."""
 
 
-def _band_of(camera: SyntheticCamera, rows: int) -> tuple[SyntheticCamera, int]:
-    """The camera that draws only `rows` rows around camera's principal point (the same
-    lens, its principal point moved up by the band's first row), and that first row."""
-    intrinsics = camera.intrinsics
-    width, height = intrinsics.image_size_px
-    rows = min(rows, height)
-    top = min(max(0, round(intrinsics.principal_point_px[1]) - rows // 2), height - rows)
-    matrix = intrinsics.camera_matrix.copy()
-    matrix[1, 2] -= top
-    band = SyntheticCamera(CameraIntrinsics(matrix, intrinsics.dist_coeffs, (width, rows)),
-                           camera.camera_from_world, camera.effects, camera.supersample,
-                           camera.background_bgr)
-    return band, top
-
-
 # ---------------------------------------------------------------------------- the sim rig's
-def front_intrinsics(camera: CameraConfig) -> CameraIntrinsics:
-    """A distortion-free pinhole whose marker pixel follows the estimation config's eq. 2
-    exactly: a disc at world x = jaw travel, distance_m in front of the camera, appears at
-    u = (f/d) x + p0 (fx = (f/d) d, cx = p0)."""
-    focal = camera.f_over_d_px_per_m * camera.distance_m
-    matrix = np.array([[focal, 0.0, camera.p0_px],
-                       [0.0, focal, (camera.height_px - 1) / 2],
-                       [0.0, 0.0, 1.0]])
-    return CameraIntrinsics(matrix, np.zeros(5), (camera.width_px, camera.height_px))
-
-
 def sim_front_camera(world: SimWorld, clock: Any, sleep: Callable[[float], object],
                      seed: int) -> SimCamera:
-    """The front camera of the simulated rig: it looks at the moving jaw's marker, the jaw
-    travelling along the image's u axis as eq. 2 says, with `front_jitter_px` of noise."""
-    config = world.config.camera
-    jitter_px = (config.sigma_px if world.params.front_jitter_px is None
-                 else world.params.front_jitter_px)
-    jitter_m = jitter_px / config.f_over_d_px_per_m
-    rng = np.random.default_rng([seed, 1])
-    # Drawn once per pixel, not supersampled, in a 64-row band: ~3 ms a frame, and the
-    # marker's sub-pixel centroid is still far finer than the jitter.
-    camera = SyntheticCamera(front_intrinsics(config),
-                             look_at((0.0, -config.distance_m, 0.0), (0.0, 0.0, 0.0)),
-                             ImagingEffects(), supersample=1)
-
-    def scene_at(t_s: float) -> Scene:
-        x_jaw = world.x_jaw_at(t_s)
-        x = (0.0 if x_jaw is None else x_jaw) + float(rng.normal(0.0, jitter_m))
-        # The jaw's grey face (a disc: a box costs as much to draw as the rest) and its marker.
-        return Scene((
-            Disc("jaw", (x, 0.0005, 0.0), (0.0, -1.0, 0.0), JAW_FACE_RADIUS_M, JAW_GREY_BGR),
-            Disc(MARKER, (x, -0.0005, 0.0), (0.0, -1.0, 0.0), MARKER_RADIUS_M),
-        ))
-
-    return SimCamera(FRONT, camera, scene_at, clock, sleep, config.rate_hz, seed=seed,
-                     track=True, axis=(1.0, 0.0), band_rows=FRONT_BAND_ROWS)
+    """The fast rig's front camera (`sim.rig_cameras.front_view`) on its simulated clock."""
+    view = front_view(world, seed)
+    # A 64-row band around the jaw's line: ~3 ms a frame.
+    return SimCamera(FRONT, view.camera, view.scene_at, clock, sleep,
+                     world.config.camera.rate_hz, seed=seed, track=True, axis=FRONT_JAW_AXIS,
+                     band_rows=FRONT_BAND_ROWS)
 
 
 def sim_stereo_pair(world: SimWorld, target_m: NDArray[np.float64], clock: Any,
                     sleep: Callable[[float], object],
                     seed: int) -> tuple[SimCamera, SimCamera]:
-    """The downward stereo pair over the table (`vision.synthetic_rig.stereo_cameras`),
-    pointed at `SimRigParams.stereo_look_at_m`, seeing the red block centred on target_m."""
-    left, right = stereo_cameras(look_at_m=world.params.stereo_look_at_m)
-    for camera in (left, right):
-        camera.supersample = 2  # sharp enough edges for a sub-millimetre triangulation
-    block = Box(TARGET, tuple(float(v) for v in target_m), world.params.block_size_m)
-
-    def scene_at(_t_s: float) -> Scene:
-        return Scene((block,))
-
-    return (SimCamera(LEFT, left, scene_at, clock, sleep, seed=seed + 2, track=False),
-            SimCamera(RIGHT, right, scene_at, clock, sleep, seed=seed + 3, track=False))
+    """The fast rig's downward stereo pair (`sim.rig_cameras.stereo_views`) seeing the red
+    block centred on target_m."""
+    left, right = stereo_views(world.params, target_m)
+    return (SimCamera(LEFT, left.camera, left.scene_at, clock, sleep, seed=seed + 2,
+                      track=False),
+            SimCamera(RIGHT, right.camera, right.scene_at, clock, sleep, seed=seed + 3,
+                      track=False))
 
 
 # ---------------------------------------------------------------------------- hardware
@@ -339,6 +305,8 @@ class LiveSessionCamera:
         self.name = name
         self.source = source
         self.rate_hz = source.nominal_fps
+        self.latency_s = float(getattr(source, "latency_s", 0.0))
+        self._last_arrival_s: float | None = None
         self._tracker = RedBlobTracker(detector) if track else None
         self._detector = RedBlobDetector(detector)
         self._axis = None if axis is None else np.asarray(axis, dtype=float)
@@ -351,6 +319,7 @@ class LiveSessionCamera:
         self.frames_read = 0
         self.frames_dropped = 0
         self.frames_lost = 0
+        self.frames_out_of_step = 0
 
     def start(self) -> LiveSessionCamera:
         if self._thread is None:
@@ -372,14 +341,25 @@ class LiveSessionCamera:
                          else self._detector.detect(raw.image))
             frame = CameraFrame(self.name, raw.timestamp_s, detection,
                                 raw.image if self._keep_images else None,
-                                _p_along(detection, self._axis))
+                                _p_along(detection, self._axis), self._in_step(raw))
             with self._condition:
                 if len(self._frames) == self._frames.maxlen:
                     self.frames_dropped += 1
                 self._frames.append(frame)
                 self.frames_read += 1
                 self.frames_lost += not detection.found
+                self.frames_out_of_step += not frame.timed
                 self._condition.notify_all()
+
+    def _in_step(self, raw: Frame) -> bool:
+        """Whether raw arrived one period after the frame before it, as a camera delivers: a
+        frame stamped on arrival then has a true capture time. Out of step (a burst after this
+        process stalled, or the first after a gap), its stamp is a guess: not to be fused."""
+        last, self._last_arrival_s = self._last_arrival_s, raw.timestamp_s
+        if last is None:
+            return False
+        periods = (raw.timestamp_s - last) * self.rate_hz
+        return IN_STEP_PERIODS[0] < periods < IN_STEP_PERIODS[1]
 
     def read(self) -> list[CameraFrame]:
         with self._condition:
@@ -415,11 +395,17 @@ class LiveSessionCamera:
 
     def stats(self) -> dict[str, Any]:
         return {"frames_read": self.frames_read, "frames_dropped": self.frames_dropped,
-                "frames_lost": self.frames_lost,
+                "frames_lost": self.frames_lost, "frames_out_of_step": self.frames_out_of_step,
                 "source_dropped": self.source.frames_dropped}
 
     def close(self) -> None:
+        """Stop the reader, then release the camera. Never the other way round: OpenCV's
+        VideoCapture crashes the process when released while another thread reads it. A
+        reader that does not come back (a device that hangs past its read timeout) keeps its
+        camera: a leak, not a crash."""
         self._stopping = True
-        self.source.close()
         if self._thread is not None:
-            self._thread.join(timeout=2.0)
+            self._thread.join(timeout=CLOSE_TIMEOUT_S)
+            if self._thread.is_alive():
+                return
+        self.source.close()

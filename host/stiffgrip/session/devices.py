@@ -1,5 +1,5 @@
-"""What the grasp session talks to: small Protocols that the rigs (`SimRig`, `PtyRig`,
-`HardwareRig`) fill.
+"""What the grasp session talks to: small Protocols that the rigs (`SimRig` in-process,
+`HardwareRig` for a rig config: the hardware or the simulated rig's process) fill.
 
 Units are SI: seconds on the rig's clock, newtons, metres of jaw travel, radians.
 """
@@ -43,6 +43,12 @@ class DeviceHealth:
 class ForceSensor(Protocol):
     def read(self) -> list[ForceReading]:
         """The samples that arrived since the last call, oldest first."""
+        ...
+
+    def sync(self) -> bool:
+        """Make what the sensor sent up to now readable (its port drained): asked before the
+        sensor is called silent, so that a stall of this process is not taken for its
+        silence. False when it cannot tell (the link is down)."""
         ...
 
     def health(self) -> DeviceHealth: ...

@@ -7,16 +7,18 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..sim.rig_faults import Fault
 from .config import SessionConfig
 from .machine import GraspSession, SessionResult
 from .observer import SessionObserver
 from .runner import run_session
 from .sim_rig import SimRig, SimRigParams
+from .summary import Scoring
 
 
 @dataclass
@@ -34,16 +36,19 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                      params: SimRigParams | None = None,
                      observers: list[SessionObserver] | None = None,
                      on_start: Callable[[GraspSession], object] | None = None,
-                     images: bool = False) -> FastSession:
+                     images: bool = False, faults: Sequence[Fault] = ()) -> FastSession:
     """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given.
 
     on_phase(name, rig) is called as each phase begins (a test can inject a fault there);
-    on_start(session) once before it runs (a signal handler's hook).
+    on_start(session) once before it runs (a signal handler's hook); faults: scheduled on
+    the rig's clock (`SimRig.inject`).
     `wall_time_s` counts the rig's set-up too; `simulated_time_s` is the rig's clock at the end.
     """
     params = dataclasses.replace(params or SimRigParams(), seed=seed)
     started = time.perf_counter()
     with SimRig(params) as rig:
+        for fault in faults:
+            rig.inject(fault)
         def phase(name: str) -> None:
             if on_phase is not None:
                 on_phase(name, rig)
@@ -53,6 +58,7 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
             summary["simulated_time_s"] = rig.clock.now()
 
         run = run_session(rig, config, observers, out_dir, on_phase=phase, on_start=on_start,
-                          truth=rig.truth, true_law=params.sponge.law, extra={"seed": seed},
+                          scoring=lambda: Scoring(rig.truth, params.sponge.law),
+                          extra={"seed": seed},
                           images=images, amend_summary=amend)
     return FastSession(run.summary, run.result, rig)

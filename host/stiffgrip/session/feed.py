@@ -34,6 +34,7 @@ class EventFeed:
         self._pending: list[tuple[float, int, int, str, float]] = []
         self._count = 0
         self._last_fed_t_s = -np.inf
+        self.released_up_to_s = -np.inf  # every event at or before this time has been fed
         self._streams: dict[str, tuple[list[float], list[float]]] = {
             COMMAND: ([], []), ENCODER: ([], []), CAMERA: ([], []), FORCE: ([], [])}
         self._handlers = {COMMAND: pipeline.on_command, ENCODER: pipeline.on_encoder,
@@ -48,6 +49,7 @@ class EventFeed:
 
     def release(self, up_to_t_s: float) -> None:
         """Feed every buffered event at or before up_to_t_s (s), in time order."""
+        self.released_up_to_s = max(self.released_up_to_s, up_to_t_s)
         self._pending.sort()
         ready = 0
         while ready < len(self._pending) and self._pending[ready][0] <= up_to_t_s:

@@ -4,9 +4,10 @@
 `SerialRig` is what the session talks to on hardware and in the real-time simulation alike:
 the Dynamixel chain through dynamixel-sdk on a serial port (an adapter, or the bus emulator's
 pty), and the force board through the `ForceLink`'s reader thread on another (the Arduino,
-or the firmware twin's / simavr's pty). Only what is behind the ports differs, so the
-real-time simulated rig (`pty_rig.PtyRig`) starts its emulators and then opens this same
-device layer on their paths.
+or the firmware twin's / simavr's pty). `HardwareRig` adds the cameras (devices, or stream
+URLs). Only what is behind the ports and URLs differs: the real-time simulated rig
+(`stiffgrip emulate rig`, its own process) writes a rig config naming its ptys and camera
+streams, and a session opens it with this same code.
 
 Time: `RigClock`, seconds since the rig opened on the monotonic clock; the force link stamps
 its samples on the same clock, so a sample's time and the session's clock agree.
@@ -21,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from ..clock import RigClock
 from ..devices.dynamixel import BusConfig, DynamixelError, Gripper, ServoChain
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from ..devices.dynamixel.errors import PortOpenError
@@ -39,16 +41,9 @@ from .machine import SessionError
 from .rig_config import RigConfig
 
 OPEN_TIMEOUT_S = 3.0  # opening the gripper fully at rig start-up
-
-
-class RigClock:
-    """Seconds (monotonic) since the rig was opened."""
-
-    def __init__(self) -> None:
-        self._start = time.monotonic()
-
-    def now(self) -> float:
-        return time.monotonic() - self._start
+# The force link's reader waits at most this for bytes: the watchdog's `sync` of a silent
+# board then takes about two of these.
+LINK_READ_TIMEOUT_S = 0.005
 
 
 def open_chain(bus_config: BusConfig) -> ServoChain:
@@ -110,7 +105,7 @@ class SerialRig(ChainRigReports):
 
     def _open_link(self, port: str, baud: int) -> ForceLink:
         try:
-            link = open_link(port, baud, clock=self.clock)
+            link = open_link(port, baud, clock=self.clock, read_timeout_s=LINK_READ_TIMEOUT_S)
         except (LinkError, OSError) as error:
             raise SessionError(f"the force board on {port}: {error}") from None
         link.start()
@@ -187,12 +182,14 @@ class HardwareRig(SerialRig):
         cameras = self.rig_config.cameras
 
         def open_camera(role: str, **options: Any) -> LiveSessionCamera:
-            index = cameras[role].index
+            camera_config = cameras[role]
             try:
-                source = LiveCamera(index, clock=self.clock.now,
-                                    capture_factory=capture_factory)
+                source = LiveCamera(camera_config.source, clock=self.clock.now,
+                                    capture_factory=capture_factory,
+                                    latency_s=camera_config.latency_s)
             except CameraUnavailable as error:
-                raise SessionError(f"the {role} camera (index {index}): {error}") from None
+                raise SessionError(f"the {role} camera ({camera_config.label}): "
+                                   f"{error}") from None
             camera = LiveSessionCamera(role, source, **options)
             self._closers.append(camera.close)  # closed even if a later camera fails
             return camera.start()

@@ -20,6 +20,11 @@ class LinkForceSensor:
     def __init__(self, link: ForceLink) -> None:
         self.link = link
 
+    def sync(self) -> bool:
+        """Everything the board sent up to now is read (see `ForceLink.sync`); False when the
+        link is down or its reader was late."""
+        return self.link.sync()
+
     def read(self) -> list[ForceReading]:
         return [ForceReading(s.t_host_s, s.force_n, s.t_mcu_us, s.raw_counts)
                 for s in self.link.read_samples()

@@ -20,14 +20,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..sim.grasp_world import SimWorld
+from ..sim.rig_cameras import base_from_camera, stereo_calibration_of
 from ..vision.calibration import StereoCalibration
 from ..vision.errors import CameraUnavailable, DegenerateGeometry
 from ..vision.geometry import RigidTransform
-from ..vision.synthetic import SyntheticCamera
 from ..vision.triangulation import StereoTriangulator
 from .cameras import CameraFrame, SessionCamera, sim_stereo_pair
 from .devices import DeviceHealth
-from .sim_world import SimWorld
 
 MAX_REPROJECTION_PX = 3.0  # worse than this, the two blobs are not the same block
 
@@ -115,25 +115,6 @@ class StereoLocator:
                                  right.detection.uv_px, point.reprojection_error_px,
                                  (left, right))
         raise LocateError(f"no target after {self.attempts} frame pairs: {problem}")
-
-
-def stereo_calibration_of(left: SyntheticCamera, right: SyntheticCamera) -> StereoCalibration:
-    """The exact calibration of a synthetic pair (what `calibrate_stereo` estimates on a rig):
-    right_from_left, and E = [t]x R, F = K_r^-T E K_l^-1 from it."""
-    right_from_left = right.camera_from_world @ left.camera_from_world.inverse()
-    t = right_from_left.translation_m
-    skew = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
-    essential = skew @ right_from_left.rotation
-    fundamental = (np.linalg.inv(right.intrinsics.camera_matrix).T @ essential
-                   @ np.linalg.inv(left.intrinsics.camera_matrix))
-    fundamental /= fundamental[2, 2] if abs(fundamental[2, 2]) > 1e-12 else 1.0
-    return StereoCalibration(left.intrinsics, right.intrinsics, right_from_left, essential,
-                             fundamental, 0.0, 0.0)
-
-
-def base_from_camera(camera: SyntheticCamera) -> RigidTransform:
-    """A synthetic camera's pose in the base frame (its world is the base frame)."""
-    return camera.camera_from_world.inverse()
 
 
 def sim_stereo_locator(world: SimWorld, target_m: NDArray[np.float64], clock: Any,

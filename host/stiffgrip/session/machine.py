@@ -10,10 +10,14 @@ Every tick (`SessionConfig.tick_s`) drains the force sensor, reads the gripper's
 from the close to the end of the hold, the front camera's frames (the marker's pixel along
 the jaw axis, eq. 2's p), and feeds them, with the commands, to the `StiffnessPipeline`
 (through `EventFeed`) while estimating. A frame without the marker is fed as "not found": the
-EKF carries on with the encoder alone. Safety, from the first closing step until the release:
+EKF carries on with the encoder alone. A frame reaches the host its camera's latency after
+it was taken, so the feed holds every stream back by that much, and the frame joins the
+encoder reading taken with it. Safety, from the first closing step until the release:
 - force limit: no squeeze step is taken that the last step's force rise says would pass the
   limit; a reading at or above it backs the jaw off one step and ends the squeeze;
 - watchdog: no force sample for more than `watchdog_s` -> stop closing and open the gripper;
+  the board's silence is judged after the port is drained (`ForceSensor.sync`), from the
+  samples' own times, so a stall of this process (a busy machine) is not taken for it;
 - the front camera fails (raises, or no frame for `camera_timeout_s`) -> "camera_failure";
 - the Dynamixel bus fails (a transaction out of retries) -> "dynamixel_failure";
 - any other device failure -> "device_error";
@@ -28,8 +32,10 @@ skipped after a requested stop or a bus failure (the arm stays put).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -42,7 +48,7 @@ from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
 from ..kinematics import UnreachableTargetError, forward
 from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
-from .devices import DeviceHealth, Rig
+from .devices import DeviceHealth, ForceReading, Rig
 from .feed import EventFeed
 from .locate import LocatedTarget, LocateError
 from .observer import SessionObserver, SessionObservers
@@ -56,6 +62,10 @@ NO_RETREAT = ("dynamixel_failure", "device_error")
 GRASP_PHASES = ("close", "squeeze", "hold")
 # A requested stop ends the session (from the release on it is ignored).
 STOPPABLE_PHASES = ("home", "locate", "approach", "open", *GRASP_PHASES)
+ENCODER_HISTORY = 64  # encoder readings kept for frames to join: far more than a latency
+# A frame may wait this much beyond its camera's latency to reach the session (transport and
+# decoding jitter); later ones are counted late and not fused.
+CAMERA_ARRIVAL_MARGIN_S = 0.02
 
 
 class SessionError(RuntimeError):
@@ -79,7 +89,9 @@ class SessionResult:
     target_m: the goal the approach went to (m, base frame), located: the stereo locator's
     result (None when the rig has no stereo pair), grasp_point_m: where the approach put
     the grasp point (m, base frame, from the arm's encoders), camera_stats: each camera's
-    counters."""
+    counters; last_force_t_s: the newest force sample's time, and release_command_t_s: when
+    the release told the gripper to open (s, the rig's clock; after a watchdog stop their
+    difference is how long the jaws went on squeezing a silent sensor)."""
 
     stop_reason: str
     detail: str
@@ -94,6 +106,8 @@ class SessionResult:
     located: LocatedTarget | None = None
     grasp_point_m: np.ndarray | None = None
     camera_stats: dict[str, Any] | None = None
+    last_force_t_s: float | None = None
+    release_command_t_s: float | None = None
 
 
 class GraspSession:
@@ -121,6 +135,12 @@ class GraspSession:
         self._max_force_n = 0.0
         self._estimating = False  # streams go to the pipeline (and the recording)
         self._last_frame_t_s = -math.inf
+        # The encoder readings fed lately (their times), which camera frames join.
+        self._encoder_times_s: deque[float] = deque(maxlen=ENCODER_HISTORY)
+        self._first_encoder_t_s = math.inf
+        self._frames_late = 0  # frames that came after the feed had passed their time
+        self._release_command_t_s: float | None = None  # when the release told it to open
+        self._hold_s = 0.0  # the feed releases events this long after the newest force
         self.approach_error_m: float | None = None
         self.target_m: np.ndarray | None = None
         self.located: LocatedTarget | None = None
@@ -184,12 +204,14 @@ class GraspSession:
         return SessionResult(reason, detail, dict(self._durations), health, self._max_force_n,
                              self.pipeline, self.feed, self.config.force_limit_n,
                              self.approach_error_m, self.target_m, self.located,
-                             self.grasp_point_m, self._camera_stats())
+                             self.grasp_point_m, self._camera_stats(),
+                             self._last_force_t_s if math.isfinite(self._last_force_t_s)
+                             else None, self._release_command_t_s)
 
     def _camera_stats(self) -> dict[str, Any]:
         cameras: dict[str, Any] = {}
         if self.rig.camera is not None:
-            cameras["front"] = self.rig.camera.stats()
+            cameras["front"] = {**self.rig.camera.stats(), "frames_late": self._frames_late}
         if self.rig.locator is not None:
             for camera in self.rig.locator.cameras:
                 cameras[camera.name] = camera.stats()
@@ -341,6 +363,11 @@ class GraspSession:
         """Open fully and wait for it; raise SessionError if it does not get there."""
         g = self.rig.gripper.geometry
         self.rig.gripper.move_to(g.travel_min_m)
+        now = self.rig.clock.now()
+        self.observers.command(now, "gripper", {"target_m": g.travel_min_m,
+                                                "u_m": g.travel_min_m - self._target_m})
+        if self._phase == "release" and self._release_command_t_s is None:
+            self._release_command_t_s = now
         self._target_m = g.travel_min_m
 
         def opened() -> bool:
@@ -426,20 +453,25 @@ class GraspSession:
 
     def _start_camera(self) -> None:
         """Watch the front camera from now on (its backlog from before is dropped)."""
-        if self.rig.camera is None:
+        camera = self.rig.camera
+        if camera is None:
             return
-        self._last_frame_t_s = now = self.rig.clock.now()
-        self._read_camera(now)
+        if self.config.fuse_camera:
+            # A frame arrives up to its latency after it was taken, then waits for the tick.
+            self._hold_s = camera.latency_s + self.config.tick_s + CAMERA_ARRIVAL_MARGIN_S
+        self._last_frame_t_s = self.rig.clock.now()
+        self._read_camera()
 
-    def _read_camera(self, encoder_t_s: float) -> None:
+    def _read_camera(self) -> None:
         """The front camera's new frames: reported, fed while estimating, and watched.
 
-        A frame is fed at encoder_t_s, the tick's encoder reading, so the two are fused in
-        one EKF update. Fed at its own time, a frame would open an update of its own: a
-        prediction (more process noise) with the camera's weak correction (its sigma is 40x
-        the encoder's), scored between encoder readings: on seeds 0-3 the compression RMSE
-        was 39-53 um that way against 32-42 um this way. A frame is at most a tick old when
-        read; the jaw moves at most ~20 um in a tick, 1/50 of the camera's noise.
+        A frame is fed at the time of the encoder reading taken nearest its capture (within
+        half a tick), so the two are fused in one EKF update. Fed at its own time, a frame
+        would open an update of its own: a prediction (more process noise) with the camera's
+        weak correction (its sigma is 40x the encoder's), scored between encoder readings:
+        on seeds 0-3 the compression RMSE was 39-53 um that way against 32-42 um this way.
+        The jaw moves at most ~10 um in half a tick, 1/100 of the camera's noise. A frame
+        whose capture time is a guess (`CameraFrame.timed` False) is shown, not fused.
         """
         try:
             frames = self.rig.camera.read()
@@ -448,9 +480,15 @@ class GraspSession:
                             f"({type(error).__name__}: {error})") from None
         for frame in frames:
             self.observers.detection(frame.t_s, frame.camera, frame.uv_px, frame.image)
-            if self._estimating and self.config.fuse_camera:
-                self.feed.push(CAMERA, encoder_t_s, frame.p_px)
-            self._last_frame_t_s = frame.t_s
+            if (self._estimating and self.config.fuse_camera and frame.timed
+                    and self._encoder_times_s
+                    and frame.t_s >= self._first_encoder_t_s - self.config.tick_s / 2):
+                t_s = self._encoder_time_near(frame.t_s)
+                if t_s > self.feed.released_up_to_s:
+                    self.feed.push(CAMERA, t_s, frame.p_px)
+                else:
+                    self._frames_late += 1
+            self._last_frame_t_s = max(self._last_frame_t_s, frame.t_s)
         silent_s = self.rig.clock.now() - self._last_frame_t_s
         if silent_s > self.config.camera_timeout_s:
             raise _SafeStop("camera_failure", f"no front camera frame for {silent_s:.2f} s "
@@ -469,35 +507,67 @@ class GraspSession:
         self.rig.sleep(max(0.0, due - now))
         self._next_tick_s = due + tick_s
 
+    def _encoder_time_near(self, t_s: float) -> float:
+        """The time of the encoder reading fed nearest t_s (s), if within half a tick; else
+        t_s itself."""
+        times = self._encoder_times_s
+        k = bisect.bisect_left(times, t_s)
+        nearby = [times[i] for i in (k - 1, k) if 0 <= i < len(times)]
+        nearest = min(nearby, key=lambda e: abs(e - t_s), default=None)
+        if nearest is not None and abs(nearest - t_s) <= self.config.tick_s / 2:
+            return nearest
+        return t_s
+
+    def _take_force(self, readings: list[ForceReading]) -> float:
+        """Report and feed force readings; their peak (N, 0 without readings)."""
+        if not readings:
+            return 0.0
+        self.observers.force(readings)
+        if self._estimating:
+            for reading in readings:
+                self.feed.push(FORCE, reading.t_s, reading.force_n)
+        peak = max(reading.force_n for reading in readings)
+        self._max_force_n = max(self._max_force_n, peak)
+        self._last_force_t_s = readings[-1].t_s
+        self._latest_force_n = readings[-1].force_n
+        return peak
+
+    def _force_silence(self) -> tuple[float, float]:
+        """How long the board has sent no sample (s), judged after draining its port: a
+        sample's time is when the board took it, so what a stall of this process left unread
+        in the port still counts as heard. And the peak (N) of what the drain brought."""
+        silent_s = self.rig.clock.now() - self._last_force_t_s
+        if silent_s <= self.config.watchdog_s:
+            return silent_s, 0.0
+        self.rig.force.sync()
+        peak = self._take_force(self.rig.force.read())
+        return self.rig.clock.now() - self._last_force_t_s, peak
+
     def _tick(self) -> None:
         """Let one tick pass; drain the force, read the encoder and the front camera, feed,
         check safety."""
         self._check_stop()
         self._sleep_to_next_tick()
-        readings = self.rig.force.read()
-        peak = 0.0
-        if readings:
-            self.observers.force(readings)
-            if self._estimating:
-                for reading in readings:
-                    self.feed.push(FORCE, reading.t_s, reading.force_n)
-            peak = max(reading.force_n for reading in readings)
-            self._max_force_n = max(self._max_force_n, peak)
-            self._last_force_t_s = readings[-1].t_s
-            self._latest_force_n = readings[-1].force_n
+        peak = self._take_force(self.rig.force.read())
         state = self.rig.gripper.read()
         now = self.rig.clock.now()
         self.observers.gripper(now, state)
         if self._estimating:
             self.feed.push(ENCODER, now, state.theta_rad)
+            if not self._encoder_times_s:
+                self._first_encoder_t_s = now  # frames taken before it are not estimated
+            self._encoder_times_s.append(now)
         grasping = self._grasping
         if grasping and self.rig.camera is not None:
-            self._read_camera(now)
-        if self._estimating:
-            self.feed.release(self._last_force_t_s)
+            self._read_camera()
         if not grasping:
+            if self._estimating:
+                self.feed.release(min(self._last_force_t_s, now - self._hold_s))
             return
-        silent_s = now - self._last_force_t_s
+        silent_s, late_peak = self._force_silence()
+        peak = max(peak, late_peak)
+        if self._estimating:
+            self.feed.release(min(self._last_force_t_s, now - self._hold_s))
         if silent_s > self.config.watchdog_s:
             raise _SafeStop("watchdog", f"no force sample for {silent_s * 1000:.1f} ms "
                             f"(limit {self.config.watchdog_s * 1000:.0f} ms)")

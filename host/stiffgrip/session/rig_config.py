@@ -17,8 +17,11 @@
     base_from_left = "base_from_left.json"  # the left camera's pose in the arm's base frame
     block_size_mm = [25.0, 25.0, 25.0]       # the red block's size (default 25 mm cube)
     [cameras.stereo_left]        # stereo_left and stereo_right come together
-    index = 0                    # /dev/video0
+    device = "/dev/v4l/by-id/usb-046d_0825-video-index0"  # a stable device path, or
+    # index = 0                  #   an OpenCV index (/dev/video0), or
+    # url = "http://host:8080/stream.mjpg"  # a network stream (MJPEG over HTTP, RTSP)
     calibration = "stereo.json"  # the pair's calibration (`stiffgrip calibrate stereo`)
+    latency_ms = 60              # optional: exposure to delivery (default 0)
     [cameras.stereo_right]
     index = 1
     [cameras.front]              # the EKF's camera (eq. 2's f/d and p0: the estimation config)
@@ -30,6 +33,9 @@
 
     [estimation]                 # optional: this rig's estimation config (host/docs/estimation.md)
     file = "estimation.toml"     # its gripper (L, a, alpha, k_g) and front camera (f/d, p0)
+
+    [simulation]                 # only in the rig config of `stiffgrip emulate rig`: its side
+    url = "http://127.0.0.1:PORT"  # channel (the truth, fault injection); hardware has none
 
 Everything is checked on loading; an error (`RigConfigError`) names the file, the key and what
 to write there. Units: the file is in millimetres where it has lengths; `RigConfig` is SI.
@@ -49,13 +55,16 @@ from ..protocol import load_spec
 from ..toml_files import read_toml
 
 CAMERA_ROLES = ("stereo_left", "stereo_right", "front")
-_TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation")
+_TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation", "simulation")
+_SIMULATION_KEYS = ("url",)
 _ESTIMATION_KEYS = ("file",)
 _FORCE_KEYS = ("port", "baud")
 _BUS_KEYS = ("port", "baud", "latency_timer_ms", "return_delay_us", "retries",
              "power_loss_policy")
 _DYNAMIXEL_KEYS = (*_BUS_KEYS, "servo_ids", "bus_file")
-_CAMERA_KEYS = ("index", "calibration", "jaw_axis")
+CAMERA_SOURCE_KEYS = ("index", "device", "url")
+_CAMERA_KEYS = (*CAMERA_SOURCE_KEYS, "calibration", "jaw_axis", "latency_ms")
+MAX_CAMERA_LATENCY_MS = 1000.0
 _CAMERAS_KEYS = (*CAMERA_ROLES, "base_from_left", "block_size_mm")
 DEFAULT_BLOCK_SIZE_M = (0.025, 0.025, 0.025)
 _TARGET_KEYS = ("position_mm",)
@@ -71,12 +80,19 @@ class RigConfigError(ValueError):
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """One camera: its OpenCV index (/dev/videoN), its calibration file, if any, and (the
-    front camera) the jaw's unit direction (u, v) in its image."""
+    """One camera: where it is (an OpenCV index, /dev/videoN; a device path; or a stream URL),
+    its calibration file, if any, (the front camera) the jaw's unit direction (u, v) in its
+    image, and its latency: how long a frame takes from exposure to delivery, s."""
 
-    index: int
+    source: int | str
     calibration: Path | None = None
     jaw_axis: tuple[float, float] | None = None
+    latency_s: float = 0.0
+
+    @property
+    def label(self) -> str:
+        """How the camera is named in messages: "index 0", "/dev/v4l/...", "http://..."."""
+        return f"index {self.source}" if isinstance(self.source, int) else self.source
 
 
 @dataclass(frozen=True)
@@ -97,7 +113,8 @@ class RigConfig:
     cameras: by role (`CAMERA_ROLES`), only those configured; stereo: what locating with the
     pair needs; estimation: the rig's estimation config (None: the defaults);
     target_position_m: the object's place in the base frame (m) when given instead of the
-    stereo cameras; path: the file read.
+    stereo cameras; simulation_url: the side channel of a simulated rig (None on hardware);
+    path: the file read.
     """
 
     force_port: str
@@ -107,6 +124,7 @@ class RigConfig:
     stereo: StereoSetup | None = None
     estimation: EstimationConfig | None = None
     target_position_m: tuple[float, float, float] | None = None
+    simulation_url: str | None = None
     path: Path | None = None
 
 
@@ -233,9 +251,11 @@ def _cameras(path: Path, data: Any) -> tuple[dict[str, CameraConfig], StereoSetu
         if role not in top.data:
             continue
         table = _Reader(path, f"cameras.{role}", top.data[role], _CAMERA_KEYS)
-        index = table.get("index", int, required=True, example="index = 0 (for /dev/video0)")
-        if index < 0:
-            raise table.error(f"cameras.{role}.index = {index}: must be 0 or more (/dev/videoN)")
+        source = _camera_source(table, role)
+        latency_ms = table.get("latency_ms", float, 0.0, example="latency_ms = 60")
+        if not (math.isfinite(latency_ms) and 0 <= latency_ms <= MAX_CAMERA_LATENCY_MS):
+            raise table.error(f"cameras.{role}.latency_ms = {latency_ms}: give the frames' "
+                              f"delay in ms, 0 to {MAX_CAMERA_LATENCY_MS:g}")
         axis = _numbers(table, "jaw_axis", 2, "jaw_axis = [1.0, 0.0]")
         if axis is not None:
             if role != "front":
@@ -245,14 +265,38 @@ def _cameras(path: Path, data: Any) -> tuple[dict[str, CameraConfig], StereoSetu
                 raise table.error("cameras.front.jaw_axis = [0, 0]: give the jaw's direction "
                                   "in the image, e.g. jaw_axis = [1.0, 0.0]")
             axis = [v / norm for v in axis]
-        cameras[role] = CameraConfig(index, table.path_value("calibration"),
-                                     None if axis is None else (axis[0], axis[1]))
-    indices = [c.index for c in cameras.values()]
-    duplicates = sorted({i for i in indices if indices.count(i) > 1})
+        cameras[role] = CameraConfig(source, table.path_value("calibration"),
+                                     None if axis is None else (axis[0], axis[1]),
+                                     latency_ms / 1000)
+    sources = [c.source for c in cameras.values()]
+    duplicates = [c.label for c in cameras.values() if sources.count(c.source) > 1]
     if duplicates:
-        raise top.error(f"camera index {duplicates[0]} is used by two cameras; give each "
-                        "camera its own index")
+        raise top.error(f"camera {duplicates[0]} is used by two cameras; give each camera "
+                        "its own")
     return cameras, _stereo(top, cameras)
+
+
+def _camera_source(table: _Reader, role: str) -> int | str:
+    """The one of index, device or url the camera's table gives."""
+    given = [key for key in CAMERA_SOURCE_KEYS if key in table.data]
+    if len(given) != 1:
+        problem = "missing" if not given else f"both {given[0]} and {given[1]} given"
+        raise table.error(f"cameras.{role}: {problem}; give one of index = 0 (/dev/video0), "
+                          'device = "/dev/v4l/by-id/..." or url = "http://..."')
+    key = given[0]
+    if key == "index":
+        index = table.get("index", int)
+        if index < 0:
+            raise table.error(f"cameras.{role}.index = {index}: must be 0 or more (/dev/videoN)")
+        return int(index)
+    text = table.get(key, str, example=f'{key} = "..."').strip()
+    if key == "device" and not text.startswith("/dev/"):
+        raise table.error(f"cameras.{role}.device = {text!r}: give a device path under /dev, "
+                          'e.g. "/dev/v4l/by-id/usb-046d_0825-video-index0"')
+    if key == "url" and "://" not in text:
+        raise table.error(f"cameras.{role}.url = {text!r}: give a stream URL such as "
+                          '"http://192.168.1.20:8080/stream.mjpg" or "rtsp://..."')
+    return text
 
 
 def _stereo(top: _Reader, cameras: dict[str, CameraConfig]) -> StereoSetup | None:
@@ -301,6 +345,16 @@ def _target(path: Path, data: Any) -> tuple[float, float, float]:
     return x, y, z
 
 
+def _simulation(path: Path, data: Any) -> str:
+    table = _Reader(path, "simulation", data, _SIMULATION_KEYS)
+    url = table.get("url", str, required=True, example='url = "http://127.0.0.1:PORT"')
+    if not url.startswith("http://127.0.0.1:"):
+        raise table.error(f"simulation.url = {url!r}: the simulated rig's side channel is on "
+                          "the loopback, http://127.0.0.1:PORT (`stiffgrip emulate rig` writes "
+                          "it)")
+    return url
+
+
 def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
     """Check and convert a parsed rig config; `path` is for messages and relative files."""
     top = _Reader(path, "", data, _TOP_KEYS)
@@ -319,6 +373,7 @@ def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
         stereo=stereo,
         estimation=estimation,
         target_position_m=_target(path, data["target"]) if "target" in data else None,
+        simulation_url=_simulation(path, data["simulation"]) if "simulation" in data else None,
         path=path,
     )
 

@@ -12,12 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from ..estimation.stiffness import StiffnessCurve
+from ..sim.grasp_world import TruthLog
 from .config import SessionConfig
 from .log import LOG_NAME, SessionLog, open_session_log
 from .machine import SessionResult
 from .output import write_session
 from .report import REPORT_NAME, report_data_from_result, write_report
-from .sim_world import TruthLog
 
 
 class RunFolder:

@@ -1,8 +1,9 @@
 """`run_session`: one grasp on any rig, its summary and its files; what every path runs.
 
-The fast deterministic session (`fast.run_fast_session`), the real-time simulated rig
-(`pty_rig.PtyRig`) and the hardware (`hardware_rig.HardwareRig`) differ only in the rig handed
-in; the session, the summary and the output are this one function.
+The fast deterministic session (`fast.run_fast_session`, `sim_rig.SimRig` in-process) and a
+rig config's rig (`hardware_rig.HardwareRig`: the hardware, or the simulated rig's process
+`stiffgrip emulate rig`) differ only in the rig handed in; the session, the summary and the
+output are this one function.
 """
 
 from __future__ import annotations
@@ -13,14 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..estimation.stiffness import StiffnessCurve
 from .config import SessionConfig
 from .devices import Rig
 from .machine import GraspSession, SessionResult
 from .observer import SessionObserver
 from .run_folder import RunFolder
-from .sim_world import TruthLog
-from .summary import build_summary
+from .summary import Scoring, build_summary
 
 
 @dataclass
@@ -37,7 +36,7 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
                 out_dir: str | Path | None = None, *,
                 on_phase: Callable[[str], object] | None = None,
                 on_start: Callable[[GraspSession], object] | None = None,
-                truth: TruthLog | None = None, true_law: StiffnessCurve | None = None,
+                scoring: Callable[[], Scoring | None] | None = None,
                 extra: dict[str, Any] | None = None, images: bool = False,
                 amend_summary: Callable[[dict[str, Any]], object] | None = None) -> SessionRun:
     """Run one `GraspSession` on rig and summarise it; with out_dir, write its run folder
@@ -45,7 +44,8 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
     session.npz).
 
     on_phase(name): as each phase begins; on_start(session): once, before it runs (to hand
-    a signal handler its `request_stop`). truth and true_law (a simulation's) score the fit.
+    a signal handler its `request_stop`). scoring() (a simulation's), asked once the grasp is
+    over, gives the truth and the true law the fit is scored against.
     extra: more summary entries (also the log's header); images: record the cameras' JPEG
     frames in the log; amend_summary(summary): a last change before it is written. Adds
     `session_time_s` (s, on the rig's clock) and `wall_time_s` (s) of the session itself.
@@ -65,6 +65,9 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
         if folder is not None:
             folder.abandon()
         raise
+    score = None if scoring is None else scoring()
+    truth = None if score is None else score.truth
+    true_law = None if score is None else score.true_law
     summary = build_summary(result, config, link_stats=rig.force.stats(),
                             servo_stats=rig.servo_stats(), truth=truth, true_law=true_law)
     summary["session_time_s"] = rig.clock.now() - started_s

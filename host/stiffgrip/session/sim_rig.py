@@ -22,28 +22,31 @@ Faults, each from a simulated time on:
 - `hide_marker(start_s, duration_s)`: the front camera loses the marker (a hand in front);
 - `fail_camera_at(t_s, silent)`: the front camera stops delivering, or its driver fails;
 - `dynamixel_storm(start_s, duration_s, drop_rate, corrupt_rate)`: the bus emulator drops or
-  garbles status packets over a burst (to the microsecond: the rig's clock switches it).
+  garbles status packets over a burst (to the microsecond: the rig's clock switches it);
+- `inject(fault)`: any of `sim.rig_faults`' faults (`stiffgrip session --fast --fault`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
+from ..clock import SimulatedClock
 from ..devices.dynamixel import BusConfig, Gripper
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from ..emulators.dynamixel import BusFaults, DynamixelBusCore
 from ..emulators.inprocess import InProcessTransport
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
-from ..sim.clock import SimulatedClock
+from ..sim.grasp_world import SimRigParams, SimWorld
 from ..sim.inprocess_rig import open_force_board, open_servo_chain
+from ..sim.rig_faults import BUS_SILENCE, CAMERA_FREEZE, FORCE_UNPLUG, SERVO_POWER_LOSS, Fault
 from .cameras import SimCamera, sim_front_camera
 from .device_health import ChainRigReports
 from .link_force import LinkForceSensor
 from .locate import StereoLocator, sim_stereo_locator
-from .sim_world import SimRigParams, SimWorld
 
 PUMP_STEP_S = 0.002  # the force link is serviced this often while the rig sleeps
 OPEN_SETTLE_S = 1.5  # the MX-28 opens fully well within this at its default speed
@@ -68,10 +71,16 @@ class _StormClock(SimulatedClock):
         super().__init__()
         self.bus_core: DynamixelBusCore | None = None
         self._storms: list[tuple[float, float, BusFaults]] = []
+        self._actions: list[tuple[float, Callable[[], object]]] = []
         self._next_change_s = math.inf
 
     def add_storm(self, start_s: float, end_s: float, faults: BusFaults) -> None:
         self._storms.append((start_s, end_s, faults))
+        self._apply(self.now())
+
+    def at(self, t_s: float, action: Callable[[], object]) -> None:
+        """Run action when the clock reaches t_s (s)."""
+        self._actions.append((t_s, action))
         self._apply(self.now())
 
     def advance(self, seconds: float) -> float:
@@ -85,7 +94,12 @@ class _StormClock(SimulatedClock):
             return
         active = [faults for start, end, faults in self._storms if start <= now < end]
         self.bus_core.faults = active[-1] if active else BusFaults()
+        due = [action for t_s, action in self._actions if t_s <= now]
+        self._actions = [(t_s, action) for t_s, action in self._actions if t_s > now]
+        for action in due:
+            action()
         later = [t for start, end, _ in self._storms for t in (start, end) if t > now]
+        later += [t_s for t_s, _ in self._actions]
         self._next_change_s = min(later, default=math.inf)
 
 
@@ -122,7 +136,6 @@ class SimRig(ChainRigReports):
                 self.sleep, seed)
         self.gripper.move_to(self.config.gripper.travel_min_m)
         self.sleep(OPEN_SETTLE_S)
-        self.world.object_placed = True
 
     # ------------------------------------------------------------------ time and faults
     def sleep(self, seconds: float) -> None:
@@ -150,6 +163,21 @@ class SimRig(ChainRigReports):
         (corrupt_rate, one bit flipped) each status packet; seeded, so repeatable."""
         self.clock.add_storm(start_s, start_s + duration_s,
                              BusFaults(drop_rate, corrupt_rate, self.params.seed))
+
+    def inject(self, fault: Fault) -> None:
+        """Schedule one of `sim.rig_faults`' faults at its time on this rig's clock."""
+        if fault.name == FORCE_UNPLUG:
+            self.mute_force_at(fault.at_s)
+        elif fault.name == BUS_SILENCE:
+            assert fault.duration_s is not None  # Fault requires one
+            self.dynamixel_storm(fault.at_s, fault.duration_s)
+        elif fault.name == CAMERA_FREEZE:
+            if fault.duration_s is None:
+                self.fail_camera_at(fault.at_s, silent=True)
+            else:
+                self._front().freeze(fault.at_s, fault.duration_s)
+        elif fault.name == SERVO_POWER_LOSS:
+            self.clock.at(fault.at_s, lambda: self.bus_core.power_loss(fault.power_off_s))
 
     def _front(self) -> SimCamera:
         if self.camera is None:

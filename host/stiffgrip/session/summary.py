@@ -10,6 +10,7 @@ times, the caller's extra entries, observer errors).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -17,11 +18,20 @@ import numpy as np
 from ..estimation.change import SOFTER
 from ..estimation.rls import EstimateNotReadyError
 from ..estimation.stiffness import StiffnessCurve
+from ..sim.grasp_world import TruthLog
 from .config import SessionConfig
 from .machine import SessionResult
-from .sim_world import TruthLog
 
 CURVE_POINTS = 201
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """What a simulation scores a session against: its truth (times on the session's rig
+    clock) and the object's true law (None: unknown). A hardware rig has neither."""
+
+    truth: TruthLog
+    true_law: StiffnessCurve | None = None
 
 
 def curve_r2(curve: StiffnessCurve, reference: StiffnessCurve, x_max_m: float) -> float:
@@ -74,6 +84,8 @@ def build_summary(result: SessionResult, config: SessionConfig, *,
                           for alarm in pipeline.alarms],
         "link": link_stats,
         "servos": servo_stats,
+        "last_force_t_s": result.last_force_t_s,
+        "release_command_t_s": result.release_command_t_s,
     }
     try:
         curve = pipeline.curve()

@@ -10,12 +10,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..clock import SimulatedClock
 from ..devices.dynamixel import BusConfig, DynamixelBus, ServoChain
 from ..emulators.dynamixel import DynamixelBusCore, InProcessPortHandler
 from ..emulators.firmware_twin import FirmwareTwin
 from ..emulators.inprocess import InProcessTransport
 from ..link import ForceLink
-from .clock import SimulatedClock
 from .demo_board import factory_calibrated_eeprom
 from .force_sensor import SensorChain, SensorChainParams
 

@@ -25,13 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..calibration.gripper import LinkForceProbe, TrackedMarker
+from ..clock import SimulatedClock
 from ..devices.dynamixel import BusConfig, Gripper
 from ..estimation.config import EstimationConfig
 from ..estimation.models import angle_to_jaw
 from ..vision.sources import FrameSource, RawFrame
 from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene
 from ..vision.synthetic_rig import front_camera
-from .clock import SimulatedClock
 from .inprocess_rig import open_force_board, open_servo_chain
 
 PUMP_STEP_S = 0.01  # the force link is serviced this often while the rig sleeps

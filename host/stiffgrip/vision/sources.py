@@ -13,6 +13,7 @@ backend only says how to get the next image:
 from __future__ import annotations
 
 import csv
+import math
 import re
 import time
 from abc import ABC, abstractmethod
@@ -29,6 +30,8 @@ from .errors import CameraUnavailable, EndOfStream
 from .synthetic import RenderTruth, Scene, SyntheticCamera
 
 C170_WIDTH_PX, C170_HEIGHT_PX, C170_FPS = 640, 480, 30.0
+STREAM_OPEN_TIMEOUT_MS = 5000  # a network stream that does not open in this long has failed
+STREAM_READ_TIMEOUT_MS = 1000  # ... or that sends no frame for this long
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 TIMESTAMP_SIDECAR = "timestamps.csv"  # columns: file,timestamp_s
 _NAME_TIMESTAMP = re.compile(r"_t(\d+(?:\.\d+)?)$")  # e.g. left_000012_t1.400000.png
@@ -123,12 +126,15 @@ class FrameSource(ABC):
 
 
 class LiveCamera(FrameSource):
-    """A USB webcam through OpenCV `VideoCapture`, by index (0) or device path (/dev/video2).
+    """A live camera through OpenCV `VideoCapture`: a USB webcam by index (0) or device path
+    (/dev/v4l/by-id/...), or a network stream by URL (http://.../stream.mjpg, rtsp://...).
 
     Requested settings are applied where the driver allows; `unsupported_settings` lists those
     it refused or silently ignored (read back differs), so a caller can warn instead of
-    assuming. Frames are stamped with the host's monotonic clock when `read()` returns: the
-    drivers' own timestamps (CAP_PROP_POS_MSEC) mean different things on different backends.
+    assuming. Frames are stamped with the host's clock when `read()` returns, less
+    `latency_s`, the camera's delay from exposure to delivery (measured once per camera): the
+    drivers' own timestamps (CAP_PROP_POS_MSEC) mean different things on different backends,
+    and a stream's have no tie to the host's clock.
     """
 
     def __init__(
@@ -142,12 +148,27 @@ class LiveCamera(FrameSource):
         api_preference: int = cv2.CAP_ANY,
         capture_factory: Callable[..., Any] = cv2.VideoCapture,
         clock: Callable[[], float] = time.monotonic,
+        latency_s: float = 0.0,
     ) -> None:
         super().__init__(f"camera {device}", fps, clock)
-        self._capture = capture_factory(device, api_preference)
+        if not (math.isfinite(latency_s) and latency_s >= 0):
+            raise ValueError(f"latency_s must be 0 or more, got {latency_s}")
+        self.latency_s = latency_s
+        is_url = isinstance(device, str) and "://" in device
+        if is_url and api_preference == cv2.CAP_ANY:
+            api_preference = cv2.CAP_FFMPEG  # the wheel's backend for network streams
+        if is_url:
+            # Without timeouts a stalled stream blocks read() for good, and the capture can
+            # then never be released safely.
+            self._capture = capture_factory(device, api_preference, [
+                cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, STREAM_OPEN_TIMEOUT_MS,
+                cv2.CAP_PROP_READ_TIMEOUT_MSEC, STREAM_READ_TIMEOUT_MS])
+        else:
+            self._capture = capture_factory(device, api_preference)
         if not self._capture.isOpened():
             self._capture.release()
-            hint = ("check the USB cable, `ls /dev/video*`, and that no other program is using "
+            hint = ("check the URL and that the stream is being served" if is_url else
+                    "check the USB cable, `ls /dev/video*`, and that no other program is using "
                     "it" if isinstance(device, int) or str(device).startswith("/dev/")
                     else "check the path")
             raise CameraUnavailable(f"cannot open camera {device!r}: {hint}")
@@ -176,7 +197,7 @@ class LiveCamera(FrameSource):
         ok, image = self._capture.read()
         if not ok or image is None:
             raise CameraUnavailable(f"{self.name} stopped delivering frames (unplugged?)")
-        return RawFrame(image)
+        return RawFrame(image, self._clock() - self.latency_s)
 
     def _close(self) -> None:
         self._capture.release()

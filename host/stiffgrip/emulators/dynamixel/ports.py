@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from stiffgrip.clock import Clock, SimulatedClock
 from stiffgrip.devices.dynamixel.port import LOW_LATENCY_TIMER_MS, LowLatencyPortHandler
 from stiffgrip.emulators.pty_bridge import PtyBridge
-from stiffgrip.sim.clock import Clock, SimulatedClock
 
 from .bus import DynamixelBusCore
 

@@ -1,15 +1,17 @@
 """`SimWorld`: what the simulated rigs simulate, apart from how their drivers reach it.
 
 The object between the jaws (an eq. 7 sponge in series with the gripper's compliance,
-`world.sponge_contact`), where it sits on the table, and the truth log a session is scored
-against. Both simulated rigs use it: the fast one (`sim_rig.SimRig`, in-process transports on a
-simulated clock) and the real-time one (ptys on the wall clock). It knows nothing of either:
-it is asked, at a time and a servo angle, what the object does.
+`grasp_contact.sponge_contact`), where it sits on the table, and the truth log a session is
+scored against. Both simulated rigs use it: the fast one (`session.sim_rig.SimRig`, in-process
+transports on a simulated clock) and the real-time one (`stiffgrip emulate rig`, its own
+process behind ptys and camera streams on the wall clock). It knows nothing of either: it is
+asked, at a time and a servo angle, what the object does.
 """
 
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import math
 import threading
 from dataclasses import dataclass, field
@@ -20,8 +22,8 @@ from ..devices.dynamixel.config import ServoConfig
 from ..estimation.config import EstimationConfig
 from ..estimation.models import angle_to_jaw
 from ..kinematics import ArmGeometry, forward
-from ..sim.sponge import Sponge
-from .world import GripContact, sponge_contact
+from .grasp_contact import GripContact, sponge_contact
+from .sponge import Sponge
 
 
 @dataclass(frozen=True)
@@ -93,8 +95,8 @@ class SimWorld:
         self.config = config
         self.gripper_servo = gripper_servo
         self.truth = TruthLog()
-        # The object goes between the jaws once they are open (at power-up the MX-28 sits at
-        # 0 rad, past the sponge's face).
+        # The object goes between the jaws the first time they are open wider than its face
+        # (at power-up the MX-28 sits at 0 rad, past the sponge's face), as a person places it.
         self.object_placed = False
         self._lock = threading.Lock()
 
@@ -107,9 +109,18 @@ class SimWorld:
         """The jaw, the compression and the force at a shaft angle (rad) and time (s)."""
         x_motor = float(angle_to_jaw(self.joint_angle_rad(servo_angle_rad), self.config.gripper))
         if not self.object_placed:
-            return GripContact(x_motor, 0.0, 0.0)
+            if x_motor >= self.params.sponge.contact_m:
+                return GripContact(x_motor, 0.0, 0.0)
+            self.object_placed = True
         return sponge_contact(x_motor, t_s, self.params.sponge,
                               self.config.gripper.k_g_n_per_m)
+
+    def soften(self, at_s: float, factor: float) -> None:
+        """From at_s (s, the rig's clock) on, every force of the object's law is scaled by
+        factor (0.7: 30% softer): damage."""
+        sponge = dataclasses.replace(self.params.sponge, change_time_s=at_s,
+                                     change_factor=factor)
+        self.params = dataclasses.replace(self.params, sponge=sponge)
 
     def shaft_torque_nm(self, servo_angle_rad: float, t_s: float) -> float:
         """The object's push on the gripper's shaft (N m, servo frame): F through eq. 3's lever."""
@@ -136,6 +147,22 @@ class SimWorld:
         position = forward(np.asarray(self.params.target_pose_rad, dtype=float), arm_geometry)
         self.truth.target_m = position
         return position
+
+    def truth_copy(self) -> TruthLog:
+        """The truth so far, copied (safe while the rig's threads go on logging)."""
+        with self._lock:
+            truth = self.truth
+            return TruthLog(list(truth.t_s), list(truth.compression_m), list(truth.force_n),
+                            list(truth.x_jaw_m),
+                            None if truth.target_m is None else truth.target_m.copy())
+
+    def jaw_since(self, start: int) -> tuple[list[tuple[float, float]], int]:
+        """The jaw's true travel logged from sample `start` on, as (t_s, x_m) pairs, and
+        the index to ask from next time."""
+        with self._lock:
+            truth = self.truth
+            end = len(truth.t_s)
+            return list(zip(truth.t_s[start:end], truth.x_jaw_m[start:end], strict=True)), end
 
     def x_jaw_at(self, t_s: float) -> float | None:
         """The jaw's true travel (m) at time t_s (s): what the front camera sees."""

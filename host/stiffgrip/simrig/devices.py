@@ -1,0 +1,180 @@
+"""The simulated rig's serial devices, behind ptys on the wall clock, both feeling one world.
+
+- The Dynamixel bus emulator (4 x AX-18A, MX-28 gripper) on a pty: the object's push on the
+  gripper's shaft is the MX-28's external torque.
+- The force board on another pty: the Python firmware twin (`firmware="twin"`), whose
+  FlexiForce feels the world's force at the gripper's angle of the moment, or the firmware ELF
+  under simavr (`firmware="simavr"`), whose ADC0 a thread sets to the sensor voltage of that
+  force (`sim.force_sensor.SensorChain`). Both boot with a factory calibration in EEPROM
+  (`sim.demo_board`), so the stream is in newtons.
+
+Faults, each from now on: `unplug_force_board()` (its pty closes, as a pulled USB cable),
+`silence_bus(duration_s)` (no status packet answers for a while), `power_loss(duration_s)`
+(the servos lose power and come back limp, reporting no error).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import tempfile
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+from ..clock import RigClock
+from ..devices.dynamixel import BusConfig
+from ..emulators.dynamixel import BusFaults, DynamixelBusCore, open_pty_bus
+from ..emulators.firmware_twin_pty import TwinPort, open_twin_port
+from ..emulators.simavr import SimavrBoard
+from ..sim.demo_board import factory_calibrated_eeprom
+from ..sim.force_sensor import SensorChain, SensorChainParams
+from ..sim.grasp_world import SimWorld
+
+FIRMWARES = ("twin", "simavr")
+VOLTAGE_PUMP_PERIOD_S = 2e-3  # simavr's ADC0 input is refreshed this often
+
+
+class VoltagePump:
+    """A thread that sets simavr's ADC0 to the sensor voltage of the world's force."""
+
+    def __init__(self, board: SimavrBoard, chain: SensorChain,
+                 force_at: Callable[[float], float], clock: RigClock,
+                 period_s: float = VOLTAGE_PUMP_PERIOD_S) -> None:
+        self.board, self.chain, self.force_at, self.clock = board, chain, force_at, clock
+        self.period_s = period_s
+        self.error: BaseException | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="simavr-voltage", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.wait(self.period_s):
+                t_s = self.clock.now()
+                self.board.set_voltage_mv(self.chain.voltage_mv(t_s, self.force_at(t_s)))
+        except Exception as error:
+            if self._stop.is_set():
+                return
+            # A frozen ADC0 would read as a steady force: silence the board instead, so the
+            # session's watchdog stops the grasp.
+            self.error = error
+            with contextlib.suppress(Exception):
+                self.board.close()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+class RigDevices:
+    """The bus and the force board of the simulated rig (see the module docstring).
+
+    world: what they feel; bus_config: the servos (the gripper's direction and offset tie the
+    shaft to the world's joint); clock: the rig's; firmware: "twin" or "simavr"; elf: the
+    firmware ELF for simavr (default: `firmware/build/uno/firmware.elf`). Call `close()`.
+    """
+
+    def __init__(self, world: SimWorld, bus_config: BusConfig, clock: RigClock, *,
+                 firmware: str = "twin", elf: str | Path | None = None) -> None:
+        if firmware not in FIRMWARES:
+            raise ValueError(f"firmware {firmware!r}: use one of {', '.join(FIRMWARES)}")
+        self.world, self.clock, self.firmware = world, clock, firmware
+        gripper = bus_config.servo("gripper")
+        self.bus_core = DynamixelBusCore({s.id: s.model for s in bus_config.servos})
+        self.bus_core.set_external_torque(gripper.id, self._shaft_torque_nm)
+        self._gripper_servo = self.bus_core.servo(gripper.id)
+        self.twin_port: TwinPort | None = None
+        self.simavr: SimavrBoard | None = None
+        self._pump: VoltagePump | None = None
+        self._closers: list[Callable[[], object]] = []
+        self._closed = False
+        self._unplugged = False
+        try:
+            self.bus = open_pty_bus(self.bus_core, clock)
+            self._closers.append(self.bus.close)
+            self.force_path = self._start_board(elf)
+        except BaseException:
+            self.close()
+            raise
+        self.bus_path = self.bus.path
+
+    def _start_board(self, elf: str | Path | None) -> str:
+        params = self.world.params
+        sensor = SensorChainParams.with_force_noise(params.force_noise_n, params.seed)
+        eeprom = factory_calibrated_eeprom(sensor)
+        if self.firmware == "twin":
+            self.twin_port = open_twin_port(force_n=self._force_at, eeprom=eeprom,
+                                            sensor=SensorChain(sensor), clock=self.clock)
+            self._closers.append(self.twin_port.close)
+            return self.twin_port.path
+        folder = Path(tempfile.mkdtemp(prefix="stiffgrip-simavr-"))
+        self._closers.append(lambda: shutil.rmtree(folder, ignore_errors=True))
+        eeprom_path = folder / "eeprom.bin"
+        eeprom_path.write_bytes(bytes(eeprom))
+        chain = SensorChain(sensor)
+        self.simavr = SimavrBoard(elf, voltage_mv=chain.voltage_mv(self.clock.now(), 0.0),
+                                  eeprom_path=eeprom_path)
+        self._closers.append(self.simavr.close)
+        self._pump = VoltagePump(self.simavr, chain, self._force_at, self.clock)
+        self._closers.append(self._pump.stop)
+        return self.simavr.path
+
+    # ------------------------------------------------------------------ health and faults
+    def failure(self) -> str | None:
+        """What stopped by itself (an emulator that failed), or None while all run."""
+        if not self.bus.bridge.running:
+            return f"the Dynamixel bus emulator stopped ({self.bus.bridge.error!r})"
+        if self.twin_port is not None and not self.twin_port.bridge.running and \
+                not self._unplugged:
+            return f"the firmware twin stopped ({self.twin_port.bridge.error!r})"
+        if self.simavr is not None and not self.simavr.running and not self._unplugged:
+            return "simavr stopped"
+        return None
+
+    def unplug_force_board(self) -> None:
+        """The force board goes away from now on (its pty closes), like a pulled USB cable."""
+        self._unplugged = True
+        if self.twin_port is not None:
+            self.twin_port.close()
+        if self._pump is not None:
+            self._pump.stop()
+        if self.simavr is not None:
+            self.simavr.close()
+
+    def silence_bus(self, silent: bool) -> None:
+        """While silent, no servo's status packet reaches the host (a loose bus cable)."""
+        with self.bus.bridge.lock:
+            self.bus_core.faults = BusFaults(drop_rate=1.0) if silent else BusFaults()
+
+    def power_loss(self, duration_s: float) -> None:
+        """The servos lose power for duration_s (s) and come back with torque off."""
+        with self.bus.bridge.lock:
+            self.bus_core.power_loss(duration_s)
+
+    # ------------------------------------------------------------------ the world
+    def _shaft_torque_nm(self, servo_angle_rad: float) -> float:
+        return self.world.shaft_torque_nm(servo_angle_rad, self.clock.now())
+
+    def _force_at(self, t_s: float) -> float:
+        """The contact force (N) at t_s (s, the rig's clock), for the force board.
+
+        The gripper's motion is brought up to t_s first, under the bus emulator's lock: the
+        emulator integrates a servo only when it is addressed, and after the approach (1.2 s
+        of arm-only traffic) that catch-up took long enough in the bus thread to make the
+        next gripper packets time out. Here it moves in 1 ms steps, and the force sees the
+        angle of the moment."""
+        with self.bus.bridge.lock:
+            self._gripper_servo.advance_to(t_s)
+            angle_rad = self._gripper_servo.angle_rad
+        return self.world.sample_force(angle_rad, t_s)
+
+    def close(self) -> None:
+        """Stop every emulator, last started first; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        while self._closers:
+            closer = self._closers.pop()
+            with contextlib.suppress(Exception):  # closing: the rest must close regardless
+                closer()

@@ -1,0 +1,169 @@
+"""`SimulatedRig`: the whole simulated rig, in the process of `stiffgrip emulate rig`.
+
+The world (`sim.grasp_world.SimWorld`: the sponge between the jaws in series with the
+gripper's compliance, the arm, the red block on the table) and its devices, reached only the
+way hardware is reached:
+- the Dynamixel bus and the force board on ptys (`simrig.devices`), in this process;
+- the three cameras as MJPEG streams on 127.0.0.1 with a webcam's delivery delay, rendered
+  in a process of their own (`simrig.camera_process`), which a thread here keeps told where
+  the jaw is (`JawFeed`);
+- a rig config naming them (`simrig.rig_files`), which `stiffgrip session --rig` reads as it
+  reads a hardware rig's;
+- the side channel a hardware rig does not have (`simrig.control`): the truth, and scheduled
+  faults and damage.
+
+This follows ArduPilot's SITL: the simulator is another process behind the same wires, so the
+session's drivers and the emulators never compete for one interpreter's lock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..clock import RigClock
+from ..devices.dynamixel import BusConfig
+from ..estimation.config import EstimationConfig
+from ..kinematics import ArmGeometry
+from ..sim.grasp_world import SimRigParams, SimWorld
+from ..sim.rig_cameras import base_from_camera, stereo_calibration_of, stereo_views
+from ..sim.rig_faults import Fault
+from .camera_process import CameraOptions, CameraProcess, CameraProcessError
+from .camera_streams import DEFAULT_DELAY_S
+from .control import RigControl
+from .devices import RigDevices
+from .rig_files import RigEndpoints, write_rig_files
+from .schedule import EventScheduler
+from .server import RigServer
+
+# The bus emulator answers from its own thread, which on a loaded machine may run late: the
+# driver's reply timeout (2 x this + 2 ms) gets that margin, so a late reply is not counted
+# lost. A real adapter keeps its own 1 ms.
+PTY_BUS_LATENCY_MS = 5.0
+JAW_FEED_PERIOD_S = 0.005  # the cameras learn the jaw's place this often (a frame: 33 ms)
+
+
+@dataclass(frozen=True)
+class RigOptions:
+    """params: the hidden truth (object, target pose, noise, seed; `vision` False: no
+    cameras, the rig config then gives the target's place); firmware: "twin" or "simavr";
+    elf: the firmware ELF for simavr; camera_delay_s: a frame's delivery delay, s;
+    http_port: the loopback server's port (0: a free one)."""
+
+    params: SimRigParams = field(default_factory=SimRigParams)
+    firmware: str = "twin"
+    elf: Path | None = None
+    camera_delay_s: float = DEFAULT_DELAY_S
+    http_port: int = 0
+
+
+class JawFeed:
+    """A thread that tells the camera process where the jaw truly is, every `period_s`."""
+
+    def __init__(self, world: SimWorld, cameras: CameraProcess,
+                 period_s: float = JAW_FEED_PERIOD_S) -> None:
+        self.world, self.cameras, self.period_s = world, cameras, period_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="jaw-feed", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        sent = 0
+        while not self._stop.wait(self.period_s):
+            samples, sent = self.world.jaw_since(sent)
+            if samples:
+                try:
+                    self.cameras.send_jaw(samples)
+                except CameraProcessError:
+                    return  # the rig's failure() reports it
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
+class SimulatedRig:
+    """The rig (see the module docstring), its files written into folder. Call `close()`."""
+
+    def __init__(self, options: RigOptions, folder: Path) -> None:
+        params = options.params
+        self.options = options
+        self.clock = RigClock()
+        self.estimation = EstimationConfig.default()
+        bus_config = BusConfig.default_rig("sim")
+        self.world = SimWorld(params, self.estimation, bus_config.servo("gripper"))
+        self.target_m = self.world.target_position_m(ArmGeometry())
+        self._closers: list[Callable[[], object]] = []
+        self.cameras: CameraProcess | None = None
+        try:
+            if params.vision:
+                # First: the cameras' interpreter starts while nothing else runs yet.
+                self.cameras = CameraProcess(CameraOptions(
+                    params, self.estimation.camera, tuple(float(v) for v in self.target_m),
+                    options.camera_delay_s, self.clock.epoch_s))
+                self._closers.append(self.cameras.close)
+            self.devices = RigDevices(self.world, bus_config, self.clock,
+                                      firmware=options.firmware, elf=options.elf)
+            self._closers.append(self.devices.close)
+            if self.cameras is not None:
+                self._closers.append(JawFeed(self.world, self.cameras).stop)
+            self.scheduler = EventScheduler(self.clock)
+            self._closers.append(self.scheduler.close)
+            self.control = RigControl(self.world, self.devices, self.cameras, self.clock,
+                                      self.scheduler)
+            self.server = RigServer({}, self.control, options.http_port)
+            self._closers.append(self.server.close)
+            self.config_path = self._write_files(folder)
+        except BaseException:
+            self.close()
+            raise
+
+    def _write_files(self, folder: Path) -> Path:
+        options, params = self.options, self.options.params
+        endpoints = RigEndpoints(
+            force_port=self.devices.force_path, bus_port=self.devices.bus_path,
+            bus_latency_ms=PTY_BUS_LATENCY_MS,
+            camera_urls={} if self.cameras is None else dict(self.cameras.urls),
+            camera_delay_s=options.camera_delay_s, simulation_url=self.server.url)
+        stereo, base_from_left = None, None
+        if self.cameras is not None:
+            left, right = stereo_views(params, self.target_m)
+            stereo = stereo_calibration_of(left.camera, right.camera)
+            base_from_left = base_from_camera(left.camera)
+        comment = (f"The simulated rig of `stiffgrip emulate rig` (seed {params.seed}, force "
+                   f"board: {options.firmware}), served until that process stops.\n"
+                   "An ordinary rig config: `stiffgrip session --rig` this file.")
+        target_mm = None if params.vision else [v * 1000 for v in self.target_m]
+        return write_rig_files(folder, endpoints, self.estimation, stereo, base_from_left,
+                               params.block_size_m, comment, target_mm=target_mm)
+
+    # ------------------------------------------------------------------ running
+    def inject(self, fault: Fault) -> None:
+        """Schedule a fault at its time on this rig's clock."""
+        self.control.inject(fault)
+
+    def soften(self, at_s: float, factor: float) -> None:
+        """Damage: the object's law is scaled by factor from at_s (s, this rig's clock)."""
+        self.control.soften(at_s, factor)
+
+    def failure(self) -> str | None:
+        """What stopped by itself (an emulator that failed), or None while all run."""
+        if self.cameras is not None and not self.cameras.running:
+            return "the camera process stopped"
+        return self.devices.failure()
+
+    def close(self) -> None:
+        """Stop the server, the cameras and the devices; idempotent."""
+        while self._closers:
+            closer = self._closers.pop()
+            with contextlib.suppress(Exception):  # closing: the rest must close regardless
+                closer()
+
+    def __enter__(self) -> SimulatedRig:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

@@ -1,0 +1,95 @@
+"""The files a simulated rig hands a session: an ordinary rig config and what it names.
+
+    rig.toml             [force] and [dynamixel] ports (ptys), [cameras] by URL with their
+                         latency, [estimation] file, and [simulation] url (the side channel)
+    estimation.toml      the gripper's geometry and compliance, the front camera's eq. 2
+    stereo.json          the stereo pair's calibration (`stiffgrip calibrate stereo`'s format)
+    base_from_left.json  the left camera's pose in the arm's base frame (the extrinsics)
+
+On a hardware rig the same files come from the calibration commands; here the simulation
+knows them exactly. `session.rig_config.load_rig_config` reads rig.toml as it reads any.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from ..estimation.config import EstimationConfig, config_to_dict
+from ..sim.rig_cameras import FRONT, FRONT_JAW_AXIS, LEFT, RIGHT
+from ..vision.calibration import StereoCalibration
+from ..vision.extrinsics import RigidFit, save_extrinsics
+from ..vision.geometry import RigidTransform
+
+RIG_FILE = "rig.toml"
+ESTIMATION_FILE = "estimation.toml"
+STEREO_FILE = "stereo.json"
+EXTRINSICS_FILE = "base_from_left.json"
+# The config's names for the rig's cameras.
+CAMERA_ROLES = {LEFT: "stereo_left", RIGHT: "stereo_right", FRONT: "front"}
+
+
+@dataclass(frozen=True)
+class RigEndpoints:
+    """Where the simulated rig's devices are: the force board's and the bus's ptys, the bus
+    reply latency the driver should allow (ms), each camera's stream URL with its delivery
+    delay (s), and the side channel's URL."""
+
+    force_port: str
+    bus_port: str
+    bus_latency_ms: float
+    camera_urls: dict[str, str]
+    camera_delay_s: float
+    simulation_url: str
+
+
+def write_rig_files(folder: Path, endpoints: RigEndpoints, estimation: EstimationConfig,
+                    stereo: StereoCalibration | None, base_from_left: RigidTransform | None,
+                    block_size_m: tuple[float, float, float], comment: str, *,
+                    target_mm: list[float] | None = None) -> Path:
+    """Write the files into folder (see the module docstring); the rig config's path.
+
+    stereo and base_from_left: the stereo pair's, when the rig has cameras; target_mm: the
+    object's place (mm, base frame) for a rig without them."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / ESTIMATION_FILE).write_text(tomli_w.dumps(config_to_dict(estimation)))
+    config: dict[str, object] = {
+        "force": {"port": endpoints.force_port},
+        "dynamixel": {"port": endpoints.bus_port,
+                      "latency_timer_ms": endpoints.bus_latency_ms},
+    }
+    if endpoints.camera_urls:
+        config["cameras"] = _cameras(folder, endpoints, stereo, base_from_left, block_size_m)
+    if target_mm is not None:
+        config["target"] = {"position_mm": target_mm}
+    config["estimation"] = {"file": ESTIMATION_FILE}
+    config["simulation"] = {"url": endpoints.simulation_url}
+    path = folder / RIG_FILE
+    header = "".join(f"# {line}\n" for line in comment.splitlines())
+    path.write_text(header + tomli_w.dumps(config))
+    return path
+
+
+def _cameras(folder: Path, endpoints: RigEndpoints, stereo: StereoCalibration | None,
+             base_from_left: RigidTransform | None,
+             block_size_m: tuple[float, float, float]) -> dict[str, object]:
+    """The [cameras] table, with the stereo pair's calibration files written beside it."""
+    if stereo is None or base_from_left is None:
+        raise ValueError("a rig with cameras needs the stereo calibration and pose")
+    stereo.save(folder / STEREO_FILE)
+    # The simulation knows the pose exactly: no residual to report.
+    save_extrinsics(folder / EXTRINSICS_FILE, RigidFit(base_from_left, np.zeros(1)))
+    cameras: dict[str, object] = {"base_from_left": EXTRINSICS_FILE,
+                                  "block_size_mm": [v * 1000 for v in block_size_m]}
+    latency_ms = endpoints.camera_delay_s * 1000
+    for name, url in endpoints.camera_urls.items():
+        table: dict[str, object] = {"url": url, "latency_ms": latency_ms}
+        if name == LEFT:
+            table["calibration"] = STEREO_FILE
+        if name == FRONT:
+            table["jaw_axis"] = list(FRONT_JAW_AXIS)
+        cameras[CAMERA_ROLES[name]] = table
+    return cameras
