@@ -46,9 +46,11 @@ def _summary(out: Path) -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-def _session_line(index: int, code: int, s: dict, wall_s: float) -> dict:
+def _session_line(index: int, code: int, s: dict, wall_s: float, stderr: str = "") -> dict:
     bus = s.get("servos", {}).get("bus", {})
+    lines = stderr.strip().splitlines()
     return {"index": index, "exit": code, "stop": s.get("stop_reason"),
+            "error": lines[-1] if code and lines else None,
             "detail": s.get("stop_detail"), "r2": s.get("r2"),
             "lost_samples": s.get("link", {}).get("lost_samples"),
             "bus_timeouts": bus.get("timeouts"), "bus_retries": bus.get("retries"),
@@ -63,7 +65,7 @@ def run_sessions(count: int, firmware: str, work: Path) -> dict:
         done = subprocess.run([*CLI, "--firmware", firmware, "--out", str(out)],
                               capture_output=True, text=True, stdin=subprocess.DEVNULL)
         line = _session_line(index, done.returncode, _summary(out),
-                             time.perf_counter() - started)
+                             time.perf_counter() - started, done.stderr)
         line["good"] = (line["stop"] in GOOD_STOPS and (line["r2"] or 0) >= 0.98
                         and line["lost_samples"] == 0)
         lines.append(line)
@@ -87,7 +89,8 @@ def run_unplug(count: int, work: Path) -> dict:
                                str(out)], capture_output=True, text=True,
                               stdin=subprocess.DEVNULL)
         s = _summary(out)
-        line = _session_line(index, done.returncode, s, time.perf_counter() - started)
+        line = _session_line(index, done.returncode, s, time.perf_counter() - started,
+                             done.stderr)
         if s.get("release_command_t_s") is not None and s.get("last_force_t_s") is not None:
             line["open_after_last_sample_ms"] = round(
                 1000 * (s["release_command_t_s"] - s["last_force_t_s"]), 1)

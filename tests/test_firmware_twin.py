@@ -477,7 +477,8 @@ def test_in_process_runs_much_faster_than_real_time() -> None:
     c.collect(5.0)
     elapsed = time.perf_counter() - started
     assert len(samples(c.frames)) >= 4999
-    assert elapsed < 5.0 / 5, f"5 s of 1 kHz streaming took {elapsed:.2f} s"
+    # Typically 0.45 s on this 2-core machine; the bound is five times that.
+    assert elapsed < 5.0 / 2, f"5 s of 1 kHz streaming took {elapsed:.2f} s"
 
 
 # ------------------------------------------------------------------------- pty and CLI

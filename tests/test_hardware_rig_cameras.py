@@ -4,6 +4,7 @@ through OpenCV-style captures (here fed synthetic frames), on an emulated bus an
 from __future__ import annotations
 
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from stiffgrip.vision.synthetic_rig import c170_intrinsics, stereo_cameras
 
 BLOCK_CENTRE_M = (0.24, 0.03, 0.02)
 BLOCK_SIZE_M = 0.03
+FPS = 30.0
 
 
 class SyntheticCapture:
@@ -31,6 +33,7 @@ class SyntheticCapture:
         self.rng = np.random.default_rng(seed)
         self.settings: dict[int, float] = {}
         self.open = True
+        self.started, self.frames = time.monotonic(), 0
 
     def isOpened(self) -> bool:  # OpenCV's name for it
         return self.open
@@ -43,6 +46,9 @@ class SyntheticCapture:
         return self.settings.get(prop, 0.0)
 
     def read(self) -> tuple[bool, np.ndarray]:
+        # A camera delivers at its rate, never faster: frame k not before k / 30 s.
+        self.frames += 1
+        time.sleep(max(0.0, self.started + self.frames / FPS - time.monotonic()))
         return True, self.camera.render(self.scene, self.rng).image
 
     def release(self) -> None:

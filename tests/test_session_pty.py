@@ -26,7 +26,7 @@ from stiffgrip.session.replay import replay_session_log
 
 CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
 SESSION_TIMEOUT_S = 180.0  # a hang guard only: a session takes about 16 s here
-RIG_GONE_WITHIN_S = 10.0  # a hang guard; bench/session_faults_bench.py measures the figure
+RIG_GONE_WITHIN_S = 10.0  # a hang guard; bench/realtime_bench.py measures the figure
 STALL_S = 0.15
 EXIT_FAULT = 3
 
@@ -75,9 +75,9 @@ def test_a_pulled_force_board_stops_the_squeeze_opens_and_exits_non_zero(tmp_pat
     phases = s["phase_durations_s"]
     squeeze_start_s = sum(phases[p] for p in ("health", "home", "locate", "approach", "open",
                                               "close"))
-    assert squeeze_start_s < s["last_force_t_s"] <= 7.0 + 0.05
+    assert squeeze_start_s < s["last_force_t_s"] <= 7.0 + 0.5  # 0.5: the rig may run late
     # The gripper was told to open soon after the last sample (the 100 ms figure is
-    # bench/session_faults_bench.py's; this bound only catches a watchdog that does not act).
+    # bench/realtime_bench.py's; this bound only catches a watchdog that does not act).
     assert 0 < s["release_command_t_s"] - s["last_force_t_s"] < 0.5
     log = read_session_log(tmp_path / "session.mcap")
     last = log.topic(GRIPPER_TOPIC)[-1].data

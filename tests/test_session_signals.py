@@ -24,7 +24,7 @@ from stiffgrip.session.log_reader import read_session_log
 
 CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
 SETTLE_S = 0.3  # into the squeeze before the signal
-RIG_GONE_WITHIN_S = 10.0  # a hang guard; bench/session_faults_bench.py measures the figure
+RIG_GONE_WITHIN_S = 10.0  # a hang guard; bench/realtime_bench.py measures the figure
 
 
 def _signal_in_squeeze(arguments: list[str], out: Path, signals: list[signal.Signals],

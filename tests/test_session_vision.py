@@ -20,7 +20,7 @@ from stiffgrip.session.sim_rig import SimRig
 from stiffgrip.sim.rig_cameras import FRONT, front_intrinsics
 from stiffgrip.vision.errors import CameraUnavailable
 from stiffgrip.vision.geometry import look_at
-from stiffgrip.vision.sources import SyntheticSource
+from stiffgrip.vision.sources import FrameSource, RawFrame, SyntheticSource
 from stiffgrip.vision.synthetic import Disc, Scene, SyntheticCamera
 from stiffgrip.vision.synthetic_rig import C170_SIZE_PX, c170_intrinsics
 
@@ -171,3 +171,33 @@ def test_a_live_camera_thread_detects_the_marker_and_reports_its_failure() -> No
         assert not health.ok and "failed" in health.detail
     finally:
         camera.close()
+
+
+class _PausedStream(FrameSource):
+    """A stream read after a pause: the frames it kept come in a burst (stamped 1 ms apart
+    on arrival), then new ones at 30 fps. Each image's first pixel is its index."""
+
+    KEPT = 5
+
+    def __init__(self) -> None:
+        super().__init__("paused stream", 30.0)
+        self.index = 0
+
+    def _grab(self) -> RawFrame:
+        k, self.index = self.index, self.index + 1
+        arrival_s = 1e-3 * k if k < self.KEPT else 1e-3 * self.KEPT + (k - self.KEPT + 1) / 30
+        image = np.zeros((8, 8, 3), np.uint8)
+        image[0, 0, 0] = k
+        return RawFrame(image, arrival_s)
+
+
+def test_an_on_demand_camera_skips_what_it_kept_while_paused() -> None:
+    camera = LiveSessionCamera("stereo_left", _PausedStream(), track=False,
+                               on_demand=True).start()
+    try:
+        frame = camera.capture(timeout_s=5.0)
+    finally:
+        camera.close()
+    # The burst's frames were kept during the pause; the first new one is what a snapshot
+    # of the scene now must be.
+    assert frame.image[0, 0, 0] == _PausedStream.KEPT and frame.fresh

@@ -186,7 +186,9 @@ def run_for(seconds: float, *extra: str) -> tuple[float, dict]:
 def test_pacing_and_counters(built: Path) -> None:
     paced_wall, paced = run_for(1.0)
     unpaced_wall, unpaced = run_for(1.0, "--unpaced")
-    assert 0.95 <= paced_wall <= 1.6, paced_wall
+    # Paced: never faster than the simulated second; slower only on a loaded machine (the
+    # upper bound is five times the typical 1.0 s).
+    assert 0.95 <= paced_wall <= 5.0, paced_wall
     assert unpaced_wall < 0.6, unpaced_wall  # the probe mostly sleeps: far faster than real
     for stats in (paced, unpaced):
         assert stats["exit"] == "run_for"

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import signal
 import subprocess
 import sys
 import time
 import urllib.error
 import urllib.request
+from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +32,7 @@ from stiffgrip.session.simulation_channel import SimulationChannel
 from stiffgrip.sim.grasp_world import SimRigParams
 from stiffgrip.sim.rig_cameras import CameraView, stereo_views
 from stiffgrip.sim.rig_faults import Fault, FaultSpecError, parse_fault
+from stiffgrip.simrig.bus_process import CELL_BYTES, AngleCell, GripperState
 from stiffgrip.simrig.camera_streams import CameraStream
 from stiffgrip.simrig.schedule import EventScheduler
 from stiffgrip.vision.detection import RedBlobDetector
@@ -59,7 +62,7 @@ def test_its_first_line_is_a_rig_config_that_names_every_device(rig) -> None:
     assert path == rig["folder"] / "rig.toml"
     config = load_rig_config(path)
     assert Path(config.force_port).exists() and Path(config.bus.port).exists()
-    assert config.bus.latency_timer_ms == 5.0
+    assert config.bus.latency_timer_ms == 10.0
     assert set(config.cameras) == {"front", "stereo_left", "stereo_right"}
     for camera in config.cameras.values():
         assert str(camera.source).startswith("http://127.0.0.1:")
@@ -75,7 +78,7 @@ def test_its_servos_answer_a_packet_sent_the_moment_the_port_opens(rig) -> None:
     config = load_rig_config(rig["first_line"])
     handler = PacketHandler(1.0)
     for _ in range(20):
-        port = LowLatencyPortHandler(config.bus.port, 5.0)
+        port = LowLatencyPortHandler(config.bus.port, config.bus.latency_timer_ms)
         assert port.openPort() and port.setBaudRate(config.bus.baud)
         _, result, _ = handler.ping(port, 5)
         port.closePort()
@@ -116,7 +119,7 @@ def test_its_side_channel_gives_the_truth_and_takes_faults(rig) -> None:
     channel = SimulationChannel(config.simulation_url, clock)
     scheduled = channel.schedule([Fault("bus_silence", 0.2, 0.3)])
     assert len(scheduled) == 1 and scheduled[0].startswith("bus_silence@")
-    port = LowLatencyPortHandler(config.bus.port, 5.0)
+    port = LowLatencyPortHandler(config.bus.port, config.bus.latency_timer_ms)
     assert port.openPort() and port.setBaudRate(config.bus.baud)
     handler = PacketHandler(1.0)
     try:
@@ -245,3 +248,41 @@ def test_clocks_of_two_processes_agree_through_the_monotonic_clock() -> None:
     t_s = theirs.now()
     assert math.isclose(ours.from_monotonic(theirs.to_monotonic(t_s)), t_s - 5.0,
                         abs_tol=0.01)
+
+
+def _write_states(memory_name: str, count: int) -> None:
+    memory = SharedMemory(name=memory_name)
+    cell = AngleCell(memory)
+    for k in range(1, count + 1):
+        cell.write(GripperState(float(k), 2.0 * k + 1.0, k % 2 == 0))
+    cell.release()
+    memory.close()
+
+
+def test_the_gripper_cell_is_never_read_torn_across_processes() -> None:
+    """The bus process publishes the gripper's angle to the force board's without a lock:
+    every state read is one that was written whole (a torn one once gave a 67 N spike)."""
+    memory = SharedMemory(create=True, size=CELL_BYTES)
+    memory.buf[:CELL_BYTES] = bytes(CELL_BYTES)
+    cell = AngleCell(memory)
+    writer = multiprocessing.get_context("spawn").Process(target=_write_states,
+                                                           args=(memory.name, 300_000))
+    try:
+        writer.start()
+        reads, last_t = 0, 0.0
+        while writer.is_alive() or reads == 0:
+            state = cell.read()
+            if state is None:
+                assert last_t == 0.0  # None only before the first write
+                continue
+            reads += 1
+            assert state.angle_rad == 2.0 * state.t_s + 1.0
+            assert state.object_placed == (int(state.t_s) % 2 == 0)
+            assert state.t_s >= last_t
+            last_t = state.t_s
+        writer.join(GUARD_S)
+        assert reads > 1000 and cell.read() == GripperState(300_000.0, 600_001.0, True)
+    finally:
+        cell.release()
+        memory.close()
+        memory.unlink()

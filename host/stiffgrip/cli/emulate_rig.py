@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import threading
@@ -79,11 +80,23 @@ def run(args: argparse.Namespace) -> int:
     folder = args.out or Path(tempfile.mkdtemp(prefix="stiffgrip-rig-"))
     options = RigOptions(SimRigParams(seed=args.seed, vision=not args.no_cameras),
                          firmware=args.firmware, camera_delay_s=args.camera_delay_ms / 1000)
+    # A signal while the rig starts (seconds: three processes) stops it once it has started,
+    # instead of interrupting whatever was half built.
+    stopped = threading.Event()
+    previous = {number: signal.signal(number, lambda *_: stopped.set())
+                for number in (signal.SIGINT, signal.SIGTERM)}
     try:
         rig = SimulatedRig(options, folder)
     except (SimavrError, OSError, ValueError) as error:
         _remove(folder, keep=args.out is not None)
         raise CliError(f"the simulated rig did not start: {error}", 1) from None
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    if stopped.is_set():
+        _close_within_deadline(rig)
+        _remove(folder, keep=args.out is not None)
+        return 0
     try:
         for fault in args.fault:
             rig.inject(fault)

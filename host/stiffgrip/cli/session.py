@@ -118,7 +118,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "under runs/)")
     parser.add_argument("--soften-at", type=float, metavar="S", default=None,
                         help="simulated rigs: the object softens (damage) at S seconds on "
-                             "the rig's clock (the squeeze begins about 6 s in)")
+                             "the rig's clock (the squeeze begins about 5 s in; 6 s with --fast)")
     parser.add_argument("--soften-by", type=float, metavar="FRACTION", default=0.3,
                         help="how much softer it gets then (default 0.3: 30%% softer)")
     parser.add_argument("--view", nargs="?", type=int, const=0, default=None, metavar="PORT",
@@ -131,8 +131,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         metavar="NAME@SECONDS[:DURATION]",
                         help="simulated rigs: rehearse a failure at SECONDS on the rig's "
                              "clock (repeatable): force_unplug, bus_silence (with :DURATION), "
-                             "camera_freeze, servo_power_loss (the squeeze begins about 6 s "
-                             "in)")
+                             "camera_freeze, servo_power_loss (the squeeze begins about 5 s "
+                             "in; 6 s with --fast)")
     parser.set_defaults(handler=run)
 
 

@@ -13,6 +13,9 @@ from .pty_bridge import PtyBridge
 
 Source = float | Callable[[float], float]
 DEFAULT_BOOT_DELAY_S = 0.1  # a real Uno's bootloader waits longer; the link allows 2.5 s
+# The twin's output is collected this often: samples reach the host up to 1 ms late (a USB
+# CDC board batches too), for half the wake-ups of the bridge's default 0.5 ms.
+TWIN_POLL_INTERVAL_S = 0.001
 
 
 class TwinPort:
@@ -81,7 +84,7 @@ def open_twin_port(
         twin.reset(boot_delay_s=boot_delay_s)
 
     bridge = PtyBridge(
-        twin, clock, on_client_open=reboot_on_open if reset_on_open else None,
-        name="firmware-twin",
+        twin, clock, poll_interval_s=TWIN_POLL_INTERVAL_S,
+        on_client_open=reboot_on_open if reset_on_open else None, name="firmware-twin",
     )
     return TwinPort(twin, bridge)

@@ -1,8 +1,12 @@
 """Put any DeviceCore behind a pseudo-terminal, in real time, so unmodified serial code can open it.
 
-A thread selects on the pty master with a short timeout, hands what the client wrote to
-`core.receive`, calls `core.advance(clock.now())` and writes what the core sent back. Nothing
-here knows what the core emulates (the firmware twin, a Dynamixel bus, ...).
+A thread selects on the pty master, hands what the client wrote to `core.receive`, calls
+`core.advance(clock.now())` and writes what the core sent back. It wakes when the client
+writes, and otherwise every `poll_interval_s`, or, for a core that can say when its next byte
+is due (`next_output_time_s`, as the Dynamixel bus can), only then (at most `idle_wait_s`
+apart): a bus that answers only when asked then costs nothing while nobody asks, and its
+thread takes the interpreter lock from the other emulators' threads only when it must.
+Nothing here knows what the core emulates (the firmware twin, a Dynamixel bus, ...).
 
 A client may close and reopen the slave at will. While no client has it open, the master reads
 EIO; the bridge then keeps the core running but discards its output, as a USB-serial adapter
@@ -32,6 +36,8 @@ from stiffgrip.clock import Clock, MonotonicClock
 from .core import DeviceCore
 
 DEFAULT_POLL_INTERVAL_S = 0.0005
+DEFAULT_IDLE_WAIT_S = 0.05  # a core with nothing due is still advanced this often
+DISCONNECTED_POLL_S = 0.005  # with no client, look for one this often (its first bytes wait)
 DEFAULT_MAX_PENDING_BYTES = 1 << 16
 READ_CHUNK_BYTES = 4096
 JOIN_TIMEOUT_S = 2.0
@@ -42,7 +48,9 @@ class PtyBridge:
 
     clock:               the core's time base (wall clock by default).
     poll_interval_s:     how long the thread waits for input before advancing the core anyway,
-                         in seconds; it bounds the latency of the core's output.
+                         in seconds; it bounds the latency of the core's output (a core with
+                         `next_output_time_s` is advanced when its output is due instead).
+    idle_wait_s:         the longest wait for such a core with nothing due, s.
     on_client_open:      called (with `lock` held) whenever a client opens the slave.
     max_pending_bytes:   output kept while the client does not read; beyond it bytes are
                          discarded and counted in `bytes_discarded`.
@@ -56,6 +64,7 @@ class PtyBridge:
         clock: Clock | None = None,
         *,
         poll_interval_s: float = DEFAULT_POLL_INTERVAL_S,
+        idle_wait_s: float = DEFAULT_IDLE_WAIT_S,
         on_client_open: Callable[[], None] | None = None,
         max_pending_bytes: int = DEFAULT_MAX_PENDING_BYTES,
         name: str = "pty-bridge",
@@ -63,6 +72,8 @@ class PtyBridge:
         self.core = core
         self.clock = clock or MonotonicClock()
         self.poll_interval_s = poll_interval_s
+        self.idle_wait_s = idle_wait_s
+        self._next_output_time = getattr(core, "next_output_time_s", None)
         self.on_client_open = on_client_open
         self.max_pending_bytes = max_pending_bytes
         self.lock = threading.RLock()
@@ -116,15 +127,25 @@ class PtyBridge:
         except BaseException as error:  # kept, and re-raised by close()
             self.error = error
 
+    def _wait_s(self) -> float:
+        """How long to wait for input before the core must be advanced, s."""
+        if self._next_output_time is None:
+            return self.poll_interval_s
+        with self.lock:
+            due_s = self._next_output_time()
+        if due_s is None:
+            return self.idle_wait_s
+        return min(max(0.0, due_s - self.clock.now()), self.idle_wait_s)
+
     def _poll_once(self) -> None:
         if self._connected:
             want_write = [self._master] if self._pending_out else []
             readable, writable, _ = select.select(
-                [self._master], want_write, [], self.poll_interval_s
+                [self._master], want_write, [], self._wait_s()
             )
         else:
             # The master stays "readable" (EIO) while nobody has the slave open: don't spin.
-            self._stop.wait(self.poll_interval_s)
+            self._stop.wait(max(self.poll_interval_s, DISCONNECTED_POLL_S))
             readable, writable = [self._master], []
         incoming = self._read_input() if readable else b""
         with self.lock:

@@ -59,6 +59,8 @@ DEFAULT_BACKLOG = 4  # frames a camera keeps for a slow reader; older ones are d
 # A frame arriving within this many periods of the one before is in step with the camera.
 IN_STEP_PERIODS = (0.5, 1.5)
 CLOSE_TIMEOUT_S = 2.0  # a reader is back within a frame, or its source's read timeout
+HEALTH_WAIT_S = 2.0  # a camera that delivers no frame in this long is not healthy
+ON_DEMAND_WAIT_S = 0.1  # a paused reader looks for a waiting capture (and a close) this often
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,8 @@ class CameraFrame:
     detection, the image (BGR, or None) and, for the front camera, p_px: eq. 2's p, the
     marker's pixel along the jaw axis (None when the marker was not found). timed: t_s can be
     trusted; False for a frame that reached the host out of step with the camera's rate (in
-    a burst after a stall, or after a gap), whose capture time is then a guess."""
+    a burst after a stall, or after a gap), whose capture time is then a guess. fresh: not
+    one of a burst (False for a frame a paused camera kept)."""
 
     camera: str
     t_s: float
@@ -75,6 +78,7 @@ class CameraFrame:
     image: NDArray[np.uint8] | None
     p_px: float | None = None
     timed: bool = True
+    fresh: bool = True
 
     @property
     def uv_px(self) -> tuple[float, float] | None:
@@ -297,12 +301,20 @@ class LiveSessionCamera:
     axis: the jaw axis (unit (u, v), from `vision.front_camera.jaw_axis` in the gripper
     calibration) for the front camera's p_px; None for the stereo cameras.
     keep_images: keep each frame's image (for the live view and the stereo locator).
+    on_demand: read frames only while a `capture` waits for one (the stereo pair, needed only
+    to locate the target: decoding two 30 fps streams for nothing cost ~18% of a core). A
+    paused camera's driver or stream keeps a few old frames, which come in a burst when
+    reading resumes: `capture` then waits for the first frame that arrives at least half a
+    period after the one before (it had to wait for the camera: it is new).
     """
 
     def __init__(self, name: str, source: FrameSource, *, track: bool = True,
                  axis: tuple[float, float] | None = None, backlog: int = DEFAULT_BACKLOG,
-                 keep_images: bool = True, detector: DetectorConfig | None = None) -> None:
+                 keep_images: bool = True, detector: DetectorConfig | None = None,
+                 on_demand: bool = False) -> None:
         self.name = name
+        self._on_demand = on_demand
+        self._waiters = 0  # captures waiting for a frame
         self.source = source
         self.rate_hz = source.nominal_fps
         self.latency_s = float(getattr(source, "latency_s", 0.0))
@@ -330,6 +342,11 @@ class LiveSessionCamera:
 
     def _run(self) -> None:
         while not self._stopping:
+            if self._on_demand:
+                with self._condition:
+                    if not self._condition.wait_for(
+                            lambda: self._waiters > 0 or self._stopping, ON_DEMAND_WAIT_S):
+                        continue
             try:
                 raw = self.source.read()
             except (CameraUnavailable, EndOfStream, OSError) as error:
@@ -339,9 +356,10 @@ class LiveSessionCamera:
                 return
             detection = (self._tracker.update(raw.image) if self._tracker is not None
                          else self._detector.detect(raw.image))
+            timed, fresh = self._arrival(raw)
             frame = CameraFrame(self.name, raw.timestamp_s, detection,
                                 raw.image if self._keep_images else None,
-                                _p_along(detection, self._axis), self._in_step(raw))
+                                _p_along(detection, self._axis), timed, fresh)
             with self._condition:
                 if len(self._frames) == self._frames.maxlen:
                     self.frames_dropped += 1
@@ -351,15 +369,17 @@ class LiveSessionCamera:
                 self.frames_out_of_step += not frame.timed
                 self._condition.notify_all()
 
-    def _in_step(self, raw: Frame) -> bool:
-        """Whether raw arrived one period after the frame before it, as a camera delivers: a
-        frame stamped on arrival then has a true capture time. Out of step (a burst after this
-        process stalled, or the first after a gap), its stamp is a guess: not to be fused."""
+    def _arrival(self, raw: Frame) -> tuple[bool, bool]:
+        """Whether raw arrived in step with the camera (about one period after the frame
+        before it: a frame stamped on arrival then has a true capture time; out of step, a
+        burst after this process stalled or the first after a gap, its stamp is a guess, not
+        to be fused), and whether it is fresh (not in a burst: it waited for the camera)."""
         last, self._last_arrival_s = self._last_arrival_s, raw.timestamp_s
         if last is None:
-            return False
+            return False, False
         periods = (raw.timestamp_s - last) * self.rate_hz
-        return IN_STEP_PERIODS[0] < periods < IN_STEP_PERIODS[1]
+        return (IN_STEP_PERIODS[0] < periods < IN_STEP_PERIODS[1],
+                periods > IN_STEP_PERIODS[0])
 
     def read(self) -> list[CameraFrame]:
         with self._condition:
@@ -370,12 +390,26 @@ class LiveSessionCamera:
         return frames
 
     def capture(self, timeout_s: float = 1.0) -> CameraFrame:
-        """The next frame to arrive from now on (frames already queued are dropped)."""
+        """The next frame to arrive from now on (frames already queued are dropped); for an
+        on-demand camera, the next one in step with its rate (not a stale one)."""
+
+        def ready() -> bool:
+            while self._frames and self._on_demand and not self._frames[0].fresh:
+                self._frames.popleft()  # from the burst of old frames a pause leaves
+            return bool(self._frames) or self._error is not None
+
         with self._condition:
             self._frames.clear()
-            if not self._condition.wait_for(lambda: self._frames or self._error is not None,
-                                            timeout_s):
-                raise CameraUnavailable(f"{self.name} camera: no frame within {timeout_s:g} s")
+            if self._on_demand and self._waiters == 0:
+                self._last_arrival_s = None  # what arrives first was kept during the pause
+            self._waiters += 1
+            self._condition.notify_all()
+            try:
+                if not self._condition.wait_for(ready, timeout_s):
+                    raise CameraUnavailable(f"{self.name} camera: no frame within "
+                                            f"{timeout_s:g} s")
+            finally:
+                self._waiters -= 1
             if not self._frames:
                 raise CameraUnavailable(f"{self.name} camera failed: {self._error}")
             return self._frames.popleft()
@@ -386,11 +420,17 @@ class LiveSessionCamera:
             return DeviceHealth(label, False, f"failed: {self._error}")
         if self._thread is None:
             return DeviceHealth(label, False, "not started")
+        if self._on_demand:
+            try:
+                self.capture(HEALTH_WAIT_S)
+            except CameraUnavailable as error:
+                return DeviceHealth(label, False, f"{self.source.name}: {error}")
         with self._condition:
             self._condition.wait_for(lambda: self.frames_read > 0 or self._error is not None,
-                                     2.0)
+                                     HEALTH_WAIT_S)
         if self.frames_read == 0:
-            return DeviceHealth(label, False, f"{self.source.name}: no frame in 2 s")
+            return DeviceHealth(label, False,
+                                f"{self.source.name}: no frame in {HEALTH_WAIT_S:g} s")
         return DeviceHealth(label, True, f"{self.source.name} at {self.rate_hz:g} fps")
 
     def stats(self) -> dict[str, Any]:

@@ -207,8 +207,8 @@ class HardwareRig(SerialRig):
                 raise SessionError(f"the stereo calibration ({stereo.calibration}, "
                                    f"{stereo.base_from_left}): {error}; run `stiffgrip "
                                    "calibrate stereo` again") from None
-            left = open_camera("stereo_left", track=False)
-            right = open_camera("stereo_right", track=False)
+            left = open_camera("stereo_left", track=False, on_demand=True)
+            right = open_camera("stereo_right", track=False, on_demand=True)
             locator = StereoLocator(left, right, calibration, base_from_left,
                                     stereo.block_size_m)
         self.camera, self.locator = front, locator

@@ -99,6 +99,7 @@ class SimWorld:
         # (at power-up the MX-28 sits at 0 rad, past the sponge's face), as a person places it.
         self.object_placed = False
         self._lock = threading.Lock()
+        self._last_contact: tuple[object, GripContact] = (None, GripContact(0.0, 0.0, 0.0))
 
     def joint_angle_rad(self, servo_angle_rad: float) -> float:
         """The gripper joint's theta (rad, eq. 3) at a servo shaft angle (rad)."""
@@ -112,8 +113,16 @@ class SimWorld:
             if x_motor >= self.params.sponge.contact_m:
                 return GripContact(x_motor, 0.0, 0.0)
             self.object_placed = True
-        return sponge_contact(x_motor, t_s, self.params.sponge,
-                              self.config.gripper.k_g_n_per_m)
+        sponge = self.params.sponge
+        # The servo holds still between steps, so the force board asks the same question at
+        # most of its 1 kHz samples: the answer is kept (the bisection costs ~20 us).
+        key = (x_motor, sponge, sponge.law_at(t_s))
+        last_key, last_contact = self._last_contact
+        if key == last_key:
+            return last_contact
+        contact = sponge_contact(x_motor, t_s, sponge, self.config.gripper.k_g_n_per_m)
+        self._last_contact = (key, contact)  # one assignment: the rig's threads share it
+        return contact
 
     def soften(self, at_s: float, factor: float) -> None:
         """From at_s (s, the rig's clock) on, every force of the object's law is scaled by
@@ -156,13 +165,21 @@ class SimWorld:
                             list(truth.x_jaw_m),
                             None if truth.target_m is None else truth.target_m.copy())
 
-    def jaw_since(self, start: int) -> tuple[list[tuple[float, float]], int]:
-        """The jaw's true travel logged from sample `start` on, as (t_s, x_m) pairs, and
-        the index to ask from next time."""
+    def jaw_since(self, t_s: float) -> list[tuple[float, float]]:
+        """The jaw's true travel logged after t_s (s), as (t_s, x_m) pairs."""
         with self._lock:
             truth = self.truth
-            end = len(truth.t_s)
-            return list(zip(truth.t_s[start:end], truth.x_jaw_m[start:end], strict=True)), end
+            start = bisect.bisect_right(truth.t_s, t_s)
+            return list(zip(truth.t_s[start:], truth.x_jaw_m[start:], strict=True))
+
+    def forget_before(self, t_s: float) -> None:
+        """Drop the truth logged before t_s (s): a rig that serves for hours keeps a window."""
+        with self._lock:
+            truth = self.truth
+            k = bisect.bisect_left(truth.t_s, t_s)
+            if k:
+                for column in (truth.t_s, truth.compression_m, truth.force_n, truth.x_jaw_m):
+                    del column[:k]
 
     def x_jaw_at(self, t_s: float) -> float | None:
         """The jaw's true travel (m) at time t_s (s): what the front camera sees."""

@@ -1,7 +1,8 @@
 """The simulated rig's side channel: what a hardware rig does not have.
 
-- The truth (`truth_document`): at every force sample the true time, compression, force and
-  jaw travel, the object's true place and law, and the faults that ran. A session scores its
+- The truth (`truth_document`): at every force sample of the last five minutes the true
+  time, compression, force and jaw travel, the object's true place and law, and the faults
+  that ran. A session scores its
   estimates against it; none of it passes through the drivers.
 - Scheduled faults and damage (`schedule`): the faults of `sim.rig_faults`, and a softening
   of the object, each at a time on the monotonic clock (which every process on the machine
@@ -77,7 +78,7 @@ class RigControl:
         if not (math.isfinite(at_s) and math.isfinite(factor) and factor > 0):
             raise ControlError(f"soften at {at_s} by factor {factor}: give a finite time and a "
                                "positive factor")
-        self.world.soften(at_s, factor)
+        self.devices.soften(at_s, factor)
         self.scheduler.at(at_s, f"{SOFTEN} x{factor:g}", lambda: None)
 
     def schedule(self, events: Any) -> list[str]:

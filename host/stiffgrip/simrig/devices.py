@@ -1,16 +1,17 @@
 """The simulated rig's serial devices, behind ptys on the wall clock, both feeling one world.
 
-- The Dynamixel bus emulator (4 x AX-18A, MX-28 gripper) on a pty: the object's push on the
-  gripper's shaft is the MX-28's external torque.
-- The force board on another pty: the Python firmware twin (`firmware="twin"`), whose
-  FlexiForce feels the world's force at the gripper's angle of the moment, or the firmware ELF
-  under simavr (`firmware="simavr"`), whose ADC0 a thread sets to the sensor voltage of that
-  force (`sim.force_sensor.SensorChain`). Both boot with a factory calibration in EEPROM
-  (`sim.demo_board`), so the stream is in newtons.
+- The Dynamixel bus emulator (4 x AX-18A, MX-28 gripper) on a pty, in a process of its own
+  (`simrig.bus_process` says why): the object's push on the gripper's shaft is the MX-28's
+  external torque, and the gripper's shaft angle comes back here every millisecond.
+- The force board on another pty, in this process: the Python firmware twin
+  (`firmware="twin"`), whose FlexiForce feels the world's force at the gripper's angle of the
+  moment, or the firmware ELF under simavr (`firmware="simavr"`), whose ADC0 a thread sets to
+  the sensor voltage of that force (`sim.force_sensor.SensorChain`). Both boot with a factory
+  calibration in EEPROM (`sim.demo_board`), so the stream is in newtons.
 
 Faults, each from now on: `unplug_force_board()` (its pty closes, as a pulled USB cable),
-`silence_bus(duration_s)` (no status packet answers for a while), `power_loss(duration_s)`
-(the servos lose power and come back limp, reporting no error).
+`silence_bus(silent)` (no status packet answers), `power_loss(duration_s)` (the servos lose
+power and come back limp, reporting no error); and damage, `soften(at_s, factor)`.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from pathlib import Path
 
 from ..clock import RigClock
 from ..devices.dynamixel import BusConfig
-from ..emulators.dynamixel import BusFaults, DynamixelBusCore, open_pty_bus
 from ..emulators.firmware_twin_pty import TwinPort, open_twin_port
 from ..emulators.simavr import SimavrBoard
 from ..sim.demo_board import factory_calibrated_eeprom
 from ..sim.force_sensor import SensorChain, SensorChainParams
 from ..sim.grasp_world import SimWorld
+from .bus_process import BusOptions, BusProcess
 
 FIRMWARES = ("twin", "simavr")
 VOLTAGE_PUMP_PERIOD_S = 2e-3  # simavr's ADC0 input is refreshed this often
@@ -80,10 +81,6 @@ class RigDevices:
         if firmware not in FIRMWARES:
             raise ValueError(f"firmware {firmware!r}: use one of {', '.join(FIRMWARES)}")
         self.world, self.clock, self.firmware = world, clock, firmware
-        gripper = bus_config.servo("gripper")
-        self.bus_core = DynamixelBusCore({s.id: s.model for s in bus_config.servos})
-        self.bus_core.set_external_torque(gripper.id, self._shaft_torque_nm)
-        self._gripper_servo = self.bus_core.servo(gripper.id)
         self.twin_port: TwinPort | None = None
         self.simavr: SimavrBoard | None = None
         self._pump: VoltagePump | None = None
@@ -91,7 +88,8 @@ class RigDevices:
         self._closed = False
         self._unplugged = False
         try:
-            self.bus = open_pty_bus(self.bus_core, clock)
+            self.bus = BusProcess(BusOptions(world.params, world.config, bus_config,
+                                             clock.epoch_s))
             self._closers.append(self.bus.close)
             self.force_path = self._start_board(elf)
         except BaseException:
@@ -123,8 +121,8 @@ class RigDevices:
     # ------------------------------------------------------------------ health and faults
     def failure(self) -> str | None:
         """What stopped by itself (an emulator that failed), or None while all run."""
-        if not self.bus.bridge.running:
-            return f"the Dynamixel bus emulator stopped ({self.bus.bridge.error!r})"
+        if not self.bus.running:
+            return "the Dynamixel bus emulator's process stopped"
         if self.twin_port is not None and not self.twin_port.bridge.running and \
                 not self._unplugged:
             return f"the firmware twin stopped ({self.twin_port.bridge.error!r})"
@@ -144,30 +142,28 @@ class RigDevices:
 
     def silence_bus(self, silent: bool) -> None:
         """While silent, no servo's status packet reaches the host (a loose bus cable)."""
-        with self.bus.bridge.lock:
-            self.bus_core.faults = BusFaults(drop_rate=1.0) if silent else BusFaults()
+        self.bus.silence(silent)
 
     def power_loss(self, duration_s: float) -> None:
         """The servos lose power for duration_s (s) and come back with torque off."""
-        with self.bus.bridge.lock:
-            self.bus_core.power_loss(duration_s)
+        self.bus.power_loss(duration_s)
+
+    def soften(self, at_s: float, factor: float) -> None:
+        """Damage: from at_s (s) the object's law is scaled by factor, for both devices."""
+        self.world.soften(at_s, factor)
+        self.bus.soften(at_s, factor)
 
     # ------------------------------------------------------------------ the world
-    def _shaft_torque_nm(self, servo_angle_rad: float) -> float:
-        return self.world.shaft_torque_nm(servo_angle_rad, self.clock.now())
-
     def _force_at(self, t_s: float) -> float:
-        """The contact force (N) at t_s (s, the rig's clock), for the force board.
-
-        The gripper's motion is brought up to t_s first, under the bus emulator's lock: the
-        emulator integrates a servo only when it is addressed, and after the approach (1.2 s
-        of arm-only traffic) that catch-up took long enough in the bus thread to make the
-        next gripper packets time out. Here it moves in 1 ms steps, and the force sees the
-        angle of the moment."""
-        with self.bus.bridge.lock:
-            self._gripper_servo.advance_to(t_s)
-            angle_rad = self._gripper_servo.angle_rad
-        return self.world.sample_force(angle_rad, t_s)
+        """The contact force (N) at t_s (s, the rig's clock), for the force board: at the
+        gripper's shaft angle the bus process published last (at most ~1 ms old; the jaw
+        moves ~2 um in that time during the squeeze). Before the first, the MX-28 sits at
+        its power-up angle, 0 rad."""
+        gripper = self.bus.gripper()
+        if gripper is None:
+            return self.world.sample_force(0.0, t_s)
+        self.world.object_placed = gripper.object_placed  # the bus process's world decides
+        return self.world.sample_force(gripper.angle_rad, t_s)
 
     def close(self) -> None:
         """Stop every emulator, last started first; idempotent."""

@@ -19,6 +19,7 @@ session's drivers and the emulators never compete for one interpreter's lock.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,11 +40,14 @@ from .rig_files import RigEndpoints, write_rig_files
 from .schedule import EventScheduler
 from .server import RigServer
 
-# The bus emulator answers from its own thread, which on a loaded machine may run late: the
-# driver's reply timeout (2 x this + 2 ms) gets that margin, so a late reply is not counted
-# lost. A real adapter keeps its own 1 ms.
-PTY_BUS_LATENCY_MS = 5.0
+# The bus emulator is a process that shares the machine's CPUs with the session and, on a
+# laptop, whatever else runs: the driver's reply timeout (2 x this + 2 ms = 22 ms) gets that
+# margin, so a reply that comes late is not counted lost (beside two busy processes the
+# emulator answered within 8 ms, but its process can be kept off a CPU for longer). A real
+# adapter keeps its own 1 ms.
+PTY_BUS_LATENCY_MS = 10.0
 JAW_FEED_PERIOD_S = 0.005  # the cameras learn the jaw's place this often (a frame: 33 ms)
+TRUTH_WINDOW_S = 300.0  # the side channel's truth covers the last five minutes
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,26 @@ class RigOptions:
     http_port: int = 0
 
 
+class TruthWindow:
+    """A thread that keeps the world's truth log to its last `window_s` (s): at the force
+    board's 1 kHz an unbounded log grows by ~130 kB a second, and a rig may serve all day."""
+
+    def __init__(self, world: SimWorld, clock: RigClock,
+                 window_s: float = TRUTH_WINDOW_S) -> None:
+        self.world, self.clock, self.window_s = world, clock, window_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="truth-window", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(1.0):
+            self.world.forget_before(self.clock.now() - self.window_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
 class JawFeed:
     """A thread that tells the camera process where the jaw truly is, every `period_s`."""
 
@@ -71,10 +95,11 @@ class JawFeed:
         self._thread.start()
 
     def _run(self) -> None:
-        sent = 0
+        sent_s = -math.inf
         while not self._stop.wait(self.period_s):
-            samples, sent = self.world.jaw_since(sent)
+            samples = self.world.jaw_since(sent_s)
             if samples:
+                sent_s = samples[-1][0]
                 try:
                     self.cameras.send_jaw(samples)
                 except CameraProcessError:
@@ -110,6 +135,7 @@ class SimulatedRig:
             self._closers.append(self.devices.close)
             if self.cameras is not None:
                 self._closers.append(JawFeed(self.world, self.cameras).stop)
+            self._closers.append(TruthWindow(self.world, self.clock).stop)
             self.scheduler = EventScheduler(self.clock)
             self._closers.append(self.scheduler.close)
             self.control = RigControl(self.world, self.devices, self.cameras, self.clock,

@@ -1,0 +1,245 @@
+"""The simulated rig's Dynamixel bus in a process of its own, with one thread.
+
+The bus must answer each packet within the driver's reply timeout (22 ms here). Every thread
+of a Python process shares one interpreter lock: when the operating system preempts the
+thread that holds it (on a loaded machine other processes want the CPU too), a thread woken
+by a packet waits until that one runs again, once per system call of its reply. With the
+force board's emulator, the jaw feed and the side channel in the same process, the bus's
+thread was such a thread. Alone in its process, it has no one to wait for. (The issue that
+asked for the rig as a process measured the same drivers against `stiffgrip emulate
+dynamixel` and `emulate firmware`, each a process: no bus timeout in 6 sessions beside two
+busy processes.)
+
+The bus's world and the force board's are the same, so they are kept in step between the two
+processes:
+- this process integrates the gripper servo every millisecond (its motion, under the
+  object's push through eq. 3's lever) and publishes its shaft angle in shared memory;
+- the force board's process reads that angle to know what the FlexiForce feels
+  (`gripper`);
+- the push on the shaft is computed here from this process's copy of the world
+  (`sim.grasp_world.SimWorld`, a function of angle and time), which alone decides when the
+  object goes between the jaws and publishes that too; damage reaches both copies.
+Faults (silence, power loss) and damage arrive on the pipe to the parent; the child stops
+when told to, or when that pipe closes (the parent died).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import threading
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.shared_memory import SharedMemory
+
+import numpy as np
+
+from ..clock import RigClock
+from ..devices.dynamixel import BusConfig
+from ..emulators.dynamixel import BusFaults, DynamixelBusCore
+from ..emulators.pty_bridge import PtyBridge
+from ..estimation.config import EstimationConfig
+from ..sim.grasp_world import SimRigParams, SimWorld
+
+STARTUP_TIMEOUT_S = 30.0
+STOP_TIMEOUT_S = 1.0
+ANGLE_PERIOD_S = 1e-3  # the gripper's angle is published this often: the force board's rate
+# The shared memory: four aligned 8-byte words, a sequence number (odd while a write is under
+# way), then the time (s, the rig's clock), the gripper's shaft angle (rad) and whether the
+# object is between the jaws (1.0 or 0.0).
+CELL_WORDS = 4
+CELL_BYTES = 8 * CELL_WORDS
+
+class BusProcessError(RuntimeError):
+    """The bus process did not start, or has stopped."""
+
+
+@dataclass(frozen=True)
+class BusOptions:
+    """What the bus process needs: the world's truth and estimation config (the gripper's
+    geometry and compliance, for the object's push), the servos, and the rig clock's epoch
+    (s, monotonic)."""
+
+    params: SimRigParams
+    estimation: EstimationConfig
+    bus: BusConfig
+    epoch_s: float
+
+
+@dataclass(frozen=True)
+class GripperState:
+    """What the bus process publishes: when (s, the rig's clock), the gripper's shaft angle
+    (rad) and whether the object has been put between the jaws (its world decides)."""
+
+    t_s: float
+    angle_rad: float
+    object_placed: bool
+
+
+class AngleCell:
+    """One `GripperState` in shared memory, written by one process and read by another
+    without a lock (a seqlock): the writer makes the sequence odd, writes the state, makes
+    it even; a reader takes the state only if the sequence was the same even number before
+    and after. Each word is one aligned 8-byte store and load (numpy scalars; `struct`
+    writes byte by byte, and a sequence number read half old, half new, could pass)."""
+
+    def __init__(self, memory: SharedMemory) -> None:
+        self._sequence_word = np.ndarray((1,), dtype=np.int64, buffer=memory.buf)
+        self._state_words = np.ndarray((CELL_WORDS - 1,), dtype=np.float64,
+                                       buffer=memory.buf, offset=8)
+        self._sequence = 0
+
+    def write(self, state: GripperState) -> None:
+        words = self._state_words
+        self._sequence += 1
+        self._sequence_word[0] = self._sequence
+        words[0] = state.t_s
+        words[1] = state.angle_rad
+        words[2] = 1.0 if state.object_placed else 0.0
+        self._sequence += 1
+        self._sequence_word[0] = self._sequence
+
+    def release(self) -> None:
+        """Let go of the memory (it cannot be closed while the views exist)."""
+        del self._sequence_word, self._state_words
+
+    def read(self) -> GripperState | None:
+        """The latest state, or None before the first write."""
+        sequence_word, words = self._sequence_word, self._state_words
+        while True:
+            before = int(sequence_word[0])
+            t_s, angle_rad, placed = float(words[0]), float(words[1]), float(words[2])
+            if before % 2 == 0 and int(sequence_word[0]) == before:
+                return None if before == 0 else GripperState(t_s, angle_rad, placed != 0.0)
+
+
+class BusProcess:
+    """The parent's handle on the bus process (see the module docstring): `path` is its pty.
+    Call `close()`."""
+
+    def __init__(self, options: BusOptions, startup_timeout_s: float = STARTUP_TIMEOUT_S
+                 ) -> None:
+        self._memory = SharedMemory(create=True, size=CELL_BYTES)
+        self._memory.buf[:CELL_BYTES] = bytes(CELL_BYTES)
+        self._angle = AngleCell(self._memory)
+        context = multiprocessing.get_context("spawn")  # no fork of a threaded process
+        self._conn, child = context.Pipe()
+        self._lock = threading.Lock()
+        self._process = context.Process(target=serve_bus,
+                                        args=(child, options, self._memory.name),
+                                        name="stiffgrip-bus", daemon=True)
+        self._process.start()
+        child.close()
+        try:
+            if not self._conn.poll(startup_timeout_s):
+                raise BusProcessError(f"the bus did not start within {startup_timeout_s:g} s")
+            kind, detail = self._conn.recv()
+            if kind != "ready":
+                raise BusProcessError(f"the bus did not start: {detail}")
+        except BaseException:
+            self.close()
+            raise
+        self.path: str = detail
+
+    @property
+    def running(self) -> bool:
+        return self._process.is_alive()
+
+    def gripper(self) -> GripperState | None:
+        """The gripper as last published (at most ~1 ms old), None before the first."""
+        return self._angle.read()
+
+    def silence(self, silent: bool) -> None:
+        self._send(("silence", silent))
+
+    def power_loss(self, duration_s: float) -> None:
+        self._send(("power_loss", duration_s))
+
+    def soften(self, at_s: float, factor: float) -> None:
+        self._send(("soften", at_s, factor))
+
+    def _send(self, message: tuple) -> None:
+        with self._lock:
+            try:
+                self._conn.send(message)
+            except (OSError, ValueError) as error:
+                raise BusProcessError(f"the bus process is gone ({error})") from None
+
+    def close(self) -> None:
+        with contextlib.suppress(BusProcessError):
+            self._send(("stop",))
+        self._process.join(STOP_TIMEOUT_S)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join(STOP_TIMEOUT_S)
+        self._conn.close()
+        self._angle.release()
+        self._memory.close()
+        with contextlib.suppress(FileNotFoundError):
+            self._memory.unlink()
+
+
+class PublishingBusCore:
+    """The bus core, its gripper servo integrated and its state published at least every
+    ANGLE_PERIOD_S: the bridge's one thread does both (`next_output_time_s` wakes it)."""
+
+    def __init__(self, core: DynamixelBusCore, gripper_id: int, world: SimWorld,
+                 cell: AngleCell) -> None:
+        self.core, self.gripper_id, self.world, self.cell = core, gripper_id, world, cell
+        self._published_s = -1.0
+
+    def receive(self, data: bytes) -> None:
+        self.core.receive(data)
+
+    def advance(self, now_s: float) -> bytes:
+        out = self.core.advance(now_s)
+        if now_s - self._published_s >= ANGLE_PERIOD_S:
+            angle_rad = self.core.servo(self.gripper_id).angle_rad
+            self.cell.write(GripperState(now_s, angle_rad, self.world.object_placed))
+            self._published_s = now_s
+        return out
+
+    def next_output_time_s(self) -> float:
+        due = self.core.next_output_time_s()
+        publish_s = self._published_s + ANGLE_PERIOD_S
+        return publish_s if due is None else min(due, publish_s)
+
+
+def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
+    """The bus process's main: serve the bus until told to stop or orphaned."""
+    memory = SharedMemory(name=memory_name)
+    try:
+        clock = RigClock(options.epoch_s)
+        gripper = options.bus.servo("gripper")
+        world = SimWorld(options.params, options.estimation, gripper)
+        core = DynamixelBusCore({s.id: s.model for s in options.bus.servos},
+                                baud=options.bus.baud)
+        core.set_external_torque(gripper.id,
+                                 lambda angle: world.shaft_torque_nm(angle, clock.now()))
+        cell = AngleCell(memory)
+        bridge = PtyBridge(PublishingBusCore(core, gripper.id, world, cell), clock,
+                           name="dynamixel-bus")
+    except Exception as error:
+        conn.send(("error", f"{type(error).__name__}: {error}"))
+        return
+    try:
+        conn.send(("ready", bridge.path))
+        while True:
+            try:
+                kind, *rest = conn.recv()
+            except (EOFError, OSError):
+                return  # the parent is gone
+            with bridge.lock:
+                if kind == "silence":
+                    core.faults = BusFaults(drop_rate=1.0) if rest[0] else BusFaults()
+                elif kind == "power_loss":
+                    core.power_loss(rest[0])
+                elif kind == "soften":
+                    world.soften(*rest)
+                elif kind == "stop":
+                    return
+    finally:
+        with contextlib.suppress(Exception):
+            bridge.close()
+        cell.release()
+        memory.close()
