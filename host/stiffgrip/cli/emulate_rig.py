@@ -25,6 +25,7 @@ from pathlib import Path
 from ..emulators.simavr import SimavrError
 from ..sim.grasp_world import SimRigParams
 from ..simrig.camera_streams import DEFAULT_DELAY_S
+from ..simrig.child_process import RigChildError
 from ..simrig.devices import FIRMWARES
 from ..simrig.rig import RigOptions, SimulatedRig
 from . import arguments
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                 for number in (signal.SIGINT, signal.SIGTERM)}
     try:
         rig = SimulatedRig(options, folder)
-    except (SimavrError, OSError, ValueError) as error:
+    except (SimavrError, RigChildError, OSError, ValueError) as error:
         _remove(folder, keep=args.out is not None)
         raise CliError(f"the simulated rig did not start: {error}", 1) from None
     finally:

@@ -26,11 +26,10 @@ when told to, or when that pipe closes (the parent died).
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
-import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
+from typing import Any
 
 import numpy as np
 
@@ -40,19 +39,14 @@ from ..emulators.dynamixel import BusFaults, DynamixelBusCore
 from ..emulators.pty_bridge import PtyBridge
 from ..estimation.config import EstimationConfig
 from ..sim.grasp_world import SimRigParams, SimWorld
+from .child_process import ChildProcess, serve_messages
 
-STARTUP_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 1.0
 ANGLE_PERIOD_S = 1e-3  # the gripper's angle is published this often: the force board's rate
 # The shared memory: four aligned 8-byte words, a sequence number (odd while a write is under
 # way), then the time (s, the rig's clock), the gripper's shaft angle (rad) and whether the
 # object is between the jaws (1.0 or 0.0).
 CELL_WORDS = 4
 CELL_BYTES = 8 * CELL_WORDS
-
-class BusProcessError(RuntimeError):
-    """The bus process did not start, or has stopped."""
-
 
 @dataclass(frozen=True)
 class BusOptions:
@@ -115,64 +109,42 @@ class AngleCell:
 
 class BusProcess:
     """The parent's handle on the bus process (see the module docstring): `path` is its pty.
-    Call `close()`."""
+    Call `close()`; RigChildError if it does not start."""
 
-    def __init__(self, options: BusOptions, startup_timeout_s: float = STARTUP_TIMEOUT_S
-                 ) -> None:
+    def __init__(self, options: BusOptions) -> None:
         self._memory = SharedMemory(create=True, size=CELL_BYTES)
         self._memory.buf[:CELL_BYTES] = bytes(CELL_BYTES)
         self._angle = AngleCell(self._memory)
-        context = multiprocessing.get_context("spawn")  # no fork of a threaded process
-        self._conn, child = context.Pipe()
-        self._lock = threading.Lock()
-        self._process = context.Process(target=serve_bus,
-                                        args=(child, options, self._memory.name),
-                                        name="stiffgrip-bus", daemon=True)
-        self._process.start()
-        child.close()
         try:
-            if not self._conn.poll(startup_timeout_s):
-                raise BusProcessError(f"the bus did not start within {startup_timeout_s:g} s")
-            kind, detail = self._conn.recv()
-            if kind != "ready":
-                raise BusProcessError(f"the bus did not start: {detail}")
+            self._child = ChildProcess("Dynamixel bus", serve_bus,
+                                       (options, self._memory.name))
         except BaseException:
-            self.close()
+            self._release_memory()
             raise
-        self.path: str = detail
+        self.path: str = self._child.details[0]
 
     @property
     def running(self) -> bool:
-        return self._process.is_alive()
+        return self._child.running
 
     def gripper(self) -> GripperState | None:
         """The gripper as last published (at most ~1 ms old), None before the first."""
         return self._angle.read()
 
     def silence(self, silent: bool) -> None:
-        self._send(("silence", silent))
+        self._child.send(("silence", silent))
 
     def power_loss(self, duration_s: float) -> None:
-        self._send(("power_loss", duration_s))
+        self._child.send(("power_loss", duration_s))
 
     def soften(self, at_s: float, factor: float) -> None:
-        self._send(("soften", at_s, factor))
-
-    def _send(self, message: tuple) -> None:
-        with self._lock:
-            try:
-                self._conn.send(message)
-            except (OSError, ValueError) as error:
-                raise BusProcessError(f"the bus process is gone ({error})") from None
+        self._child.send(("soften", at_s, factor))
 
     def close(self) -> None:
-        with contextlib.suppress(BusProcessError):
-            self._send(("stop",))
-        self._process.join(STOP_TIMEOUT_S)
-        if self._process.is_alive():
-            self._process.kill()
-            self._process.join(STOP_TIMEOUT_S)
-        self._conn.close()
+        self._child.close()
+        self._release_memory()
+
+    def _release_memory(self) -> None:
         self._angle.release()
         self._memory.close()
         with contextlib.suppress(FileNotFoundError):
@@ -222,22 +194,18 @@ def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
     except Exception as error:
         conn.send(("error", f"{type(error).__name__}: {error}"))
         return
+    def handle(kind: str, rest: list[Any]) -> None:
+        with bridge.lock:
+            if kind == "silence":
+                core.faults = BusFaults(drop_rate=1.0) if rest[0] else BusFaults()
+            elif kind == "power_loss":
+                core.power_loss(rest[0])
+            elif kind == "soften":
+                world.soften(*rest)
+
     try:
         conn.send(("ready", bridge.path))
-        while True:
-            try:
-                kind, *rest = conn.recv()
-            except (EOFError, OSError):
-                return  # the parent is gone
-            with bridge.lock:
-                if kind == "silence":
-                    core.faults = BusFaults(drop_rate=1.0) if rest[0] else BusFaults()
-                elif kind == "power_loss":
-                    core.power_loss(rest[0])
-                elif kind == "soften":
-                    world.soften(*rest)
-                elif kind == "stop":
-                    return
+        serve_messages(conn, handle)
     finally:
         with contextlib.suppress(Exception):
             bridge.close()

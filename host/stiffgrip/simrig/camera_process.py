@@ -16,11 +16,10 @@ its pipe to the parent closes (the parent died).
 from __future__ import annotations
 
 import bisect
-import contextlib
-import multiprocessing
 import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from typing import Any
 
 import numpy as np
 
@@ -29,10 +28,9 @@ from ..estimation.config import CameraConfig
 from ..sim.grasp_world import SimRigParams
 from ..sim.rig_cameras import FRONT, FRONT_BAND_ROWS, front_view_of, stereo_views
 from .camera_streams import CameraStream
+from .child_process import ChildProcess, serve_messages
 from .server import RigServer
 
-STARTUP_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 1.0
 JAW_HISTORY_S = 5.0  # the jaw's travel is kept this long: frames are taken ~now
 
 
@@ -50,63 +48,29 @@ class CameraOptions:
     http_port: int = 0
 
 
-class CameraProcessError(RuntimeError):
-    """The camera process did not start, or stopped."""
-
-
 class CameraProcess:
     """The parent's handle on the camera process (see the module docstring): `urls` by
-    camera name once it serves. Call `close()`."""
+    camera name once it serves. Call `close()`; RigChildError if it does not start."""
 
-    def __init__(self, options: CameraOptions,
-                 startup_timeout_s: float = STARTUP_TIMEOUT_S) -> None:
-        context = multiprocessing.get_context("spawn")  # no fork of a threaded process
-        self._conn, child = context.Pipe()
-        self._lock = threading.Lock()  # one sender at a time: the jaw feed, the faults
-        self._process = context.Process(target=serve_cameras, args=(child, options),
-                                        name="stiffgrip-cameras", daemon=True)
-        self._process.start()
-        child.close()
-        try:
-            if not self._conn.poll(startup_timeout_s):
-                raise CameraProcessError(f"the cameras did not start within "
-                                         f"{startup_timeout_s:g} s")
-            kind, *rest = self._conn.recv()
-            if kind != "ready":
-                raise CameraProcessError(f"the cameras did not start: {rest[0]}")
-        except BaseException:
-            self.close()
-            raise
-        port, names = rest
+    def __init__(self, options: CameraOptions) -> None:
+        self._child = ChildProcess("cameras", serve_cameras, (options,))
+        port, names = self._child.details
         self.urls = {name: f"http://127.0.0.1:{port}/camera/{name}.mjpg" for name in names}
 
     @property
     def running(self) -> bool:
-        return self._process.is_alive()
+        return self._child.running
 
     def send_jaw(self, samples: list[tuple[float, float]]) -> None:
         """The jaw's true travel: (t_s, x_m) pairs (s on the rig's clock, m)."""
-        self._send(("jaw", samples))
+        self._child.send(("jaw", samples))
 
     def freeze(self, name: str, duration_s: float | None) -> None:
         """Camera `name` delivers no frame from now on, for duration_s (s; None: for good)."""
-        self._send(("freeze", name, duration_s))
-
-    def _send(self, message: tuple) -> None:
-        with self._lock:
-            try:
-                self._conn.send(message)
-            except (OSError, ValueError) as error:
-                raise CameraProcessError(f"the camera process is gone ({error})") from None
+        self._child.send(("freeze", name, duration_s))
 
     def close(self) -> None:
-        with contextlib.suppress(CameraProcessError):
-            self._send(("stop",))
-        self._process.join(STOP_TIMEOUT_S)
-        if self._process.is_alive():
-            self._process.kill()
-            self._process.join(STOP_TIMEOUT_S)
-        self._conn.close()
+        self._child.close()
 
 
 class JawTrack:
@@ -141,21 +105,15 @@ def serve_cameras(conn: Connection, options: CameraOptions) -> None:
     except Exception as error:
         conn.send(("error", f"{type(error).__name__}: {error}"))
         return
+    def handle(kind: str, rest: list[Any]) -> None:
+        if kind == "jaw":
+            jaw.add(rest[0])
+        elif kind == "freeze" and rest[0] in streams:
+            streams[rest[0]].freeze(rest[1])
+
     try:
         conn.send(("ready", server.port, list(streams)))
-        while True:
-            try:
-                kind, *rest = conn.recv()
-            except (EOFError, OSError):
-                return  # the parent is gone
-            if kind == "jaw":
-                jaw.add(rest[0])
-            elif kind == "freeze":
-                name, duration_s = rest
-                if name in streams:
-                    streams[name].freeze(duration_s)
-            elif kind == "stop":
-                return
+        serve_messages(conn, handle)
     finally:
         server.close()
         for stream in streams.values():

@@ -32,8 +32,9 @@ from ..kinematics import ArmGeometry
 from ..sim.grasp_world import SimRigParams, SimWorld
 from ..sim.rig_cameras import base_from_camera, stereo_calibration_of, stereo_views
 from ..sim.rig_faults import Fault
-from .camera_process import CameraOptions, CameraProcess, CameraProcessError
+from .camera_process import CameraOptions, CameraProcess
 from .camera_streams import DEFAULT_DELAY_S
+from .child_process import RigChildError
 from .control import RigControl
 from .devices import RigDevices
 from .rig_files import RigEndpoints, write_rig_files
@@ -64,20 +65,20 @@ class RigOptions:
     http_port: int = 0
 
 
-class TruthWindow:
-    """A thread that keeps the world's truth log to its last `window_s` (s): at the force
-    board's 1 kHz an unbounded log grows by ~130 kB a second, and a rig may serve all day."""
+class Periodic:
+    """A thread that calls step() every period_s (s) until `stop()`, or until step returns
+    False."""
 
-    def __init__(self, world: SimWorld, clock: RigClock,
-                 window_s: float = TRUTH_WINDOW_S) -> None:
-        self.world, self.clock, self.window_s = world, clock, window_s
+    def __init__(self, name: str, period_s: float, step: Callable[[], bool | None]) -> None:
+        self.period_s, self.step = period_s, step
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="truth-window", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
-        while not self._stop.wait(1.0):
-            self.world.forget_before(self.clock.now() - self.window_s)
+        while not self._stop.wait(self.period_s):
+            if self.step() is False:
+                return
 
     def stop(self) -> None:
         self._stop.set()
@@ -85,29 +86,25 @@ class TruthWindow:
 
 
 class JawFeed:
-    """A thread that tells the camera process where the jaw truly is, every `period_s`."""
+    """Tells the camera process where the jaw truly is, every JAW_FEED_PERIOD_S."""
 
-    def __init__(self, world: SimWorld, cameras: CameraProcess,
-                 period_s: float = JAW_FEED_PERIOD_S) -> None:
-        self.world, self.cameras, self.period_s = world, cameras, period_s
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="jaw-feed", daemon=True)
-        self._thread.start()
+    def __init__(self, world: SimWorld, cameras: CameraProcess) -> None:
+        self.world, self.cameras = world, cameras
+        self._sent_s = -math.inf
+        self._thread = Periodic("jaw-feed", JAW_FEED_PERIOD_S, self._step)
 
-    def _run(self) -> None:
-        sent_s = -math.inf
-        while not self._stop.wait(self.period_s):
-            samples = self.world.jaw_since(sent_s)
-            if samples:
-                sent_s = samples[-1][0]
-                try:
-                    self.cameras.send_jaw(samples)
-                except CameraProcessError:
-                    return  # the rig's failure() reports it
+    def _step(self) -> bool:
+        samples = self.world.jaw_since(self._sent_s)
+        if samples:
+            self._sent_s = samples[-1][0]
+            try:
+                self.cameras.send_jaw(samples)
+            except RigChildError:
+                return False  # the rig's failure() reports it
+        return True
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2.0)
+        self._thread.stop()
 
 
 class SimulatedRig:
@@ -135,7 +132,9 @@ class SimulatedRig:
             self._closers.append(self.devices.close)
             if self.cameras is not None:
                 self._closers.append(JawFeed(self.world, self.cameras).stop)
-            self._closers.append(TruthWindow(self.world, self.clock).stop)
+            # At the force board's 1 kHz an unbounded truth log grows by ~130 kB a second,
+            # and a rig may serve all day: it keeps the last TRUTH_WINDOW_S.
+            self._closers.append(Periodic("truth-window", 1.0, self._forget_old_truth).stop)
             self.scheduler = EventScheduler(self.clock)
             self._closers.append(self.scheduler.close)
             self.control = RigControl(self.world, self.devices, self.cameras, self.clock,
@@ -165,6 +164,9 @@ class SimulatedRig:
         target_mm = None if params.vision else [v * 1000 for v in self.target_m]
         return write_rig_files(folder, endpoints, self.estimation, stereo, base_from_left,
                                params.block_size_m, comment, target_mm=target_mm)
+
+    def _forget_old_truth(self) -> None:
+        self.world.forget_before(self.clock.now() - TRUTH_WINDOW_S)
 
     # ------------------------------------------------------------------ running
     def inject(self, fault: Fault) -> None:
