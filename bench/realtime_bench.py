@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import statistics
 import subprocess
@@ -57,7 +58,7 @@ def _session_line(index: int, code: int, s: dict, wall_s: float, stderr: str = "
             "bus_failures": bus.get("failures"), "wall_s": round(wall_s, 2)}
 
 
-def run_sessions(count: int, firmware: str, work: Path) -> dict:
+def run_sessions(count: int, firmware: str, work: Path, keep: Path | None) -> dict:
     lines = []
     for index in range(count):
         out = work / f"session-{index}"
@@ -68,6 +69,8 @@ def run_sessions(count: int, firmware: str, work: Path) -> dict:
                              time.perf_counter() - started, done.stderr)
         line["good"] = (line["stop"] in GOOD_STOPS and (line["r2"] or 0) >= 0.98
                         and line["lost_samples"] == 0)
+        if not line["good"] and keep is not None and out.exists():
+            shutil.copytree(out, keep / out.name, dirs_exist_ok=True)
         lines.append(line)
         print(json.dumps(line), flush=True)
     return {"sessions": count, "firmware": firmware, "good": sum(x["good"] for x in lines),
@@ -185,12 +188,14 @@ def main() -> int:
     parser.add_argument("--count", type=int, default=10)
     parser.add_argument("--busy", type=int, default=0, help="busy processes beside it")
     parser.add_argument("--firmware", choices=("twin", "simavr"), default="twin")
+    parser.add_argument("--keep-failures", type=Path, metavar="DIR", default=None,
+                        help="sessions: copy the run folder of each session that fell short")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="stiffgrip-bench-") as folder, \
             busy_processes(args.busy):
         work = Path(folder)
         if args.what == "sessions":
-            summary = run_sessions(args.count, args.firmware, work)
+            summary = run_sessions(args.count, args.firmware, work, args.keep_failures)
         elif args.what == "unplug":
             summary = run_unplug(args.count, work)
         elif args.what == "stall":

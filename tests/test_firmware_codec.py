@@ -29,14 +29,23 @@ VECTORS = json.loads((REPO_ROOT / "protocol" / "vectors.json").read_text())
 
 
 class Harness:
-    """One harness process; `call` sends a command line and returns its result lines."""
+    """One harness process; `call` sends a command line and returns its result lines. A
+    harness that an earlier call crashed (that call's test failed for it) is started anew, so
+    the crash fails one test, not every one after it."""
 
     def __init__(self, path: Path) -> None:
-        self.process = subprocess.Popen(
-            [str(path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1
+        self.path = path
+        self.process = self._start()
+
+    def _start(self) -> subprocess.Popen[str]:
+        return subprocess.Popen(
+            [str(self.path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+            bufsize=1,
         )
 
     def call(self, line: str) -> list[str]:
+        if self.process.poll() is not None:
+            self.process = self._start()
         assert self.process.stdin and self.process.stdout
         self.process.stdin.write(line + "\n")
         self.process.stdin.flush()

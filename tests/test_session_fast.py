@@ -76,13 +76,13 @@ def test_force_limit_is_respected() -> None:
     assert s["max_compression_m"] < SessionConfig().target_compression_m
 
 
-def test_watchdog_stops_and_opens_when_the_force_stream_stops() -> None:
-    muted_at: list[float] = []
+def test_watchdog_stops_and_opens_when_the_force_board_is_unplugged() -> None:
+    unplugged_at: list[float] = []
 
     def fault(phase: str, rig: SimRig) -> None:
         if phase == "squeeze":
-            muted_at.append(rig.clock.now() + 0.5)
-            rig.mute_force_at(muted_at[0])
+            unplugged_at.append(rig.clock.now() + 0.5)
+            rig.unplug_force_at(unplugged_at[0])
 
     session = run_fast_session(seed=2, on_phase=fault)
     s = session.summary
@@ -90,7 +90,7 @@ def test_watchdog_stops_and_opens_when_the_force_stream_stops() -> None:
     phases = s["phase_durations_s"]
     squeeze_end = session.rig.clock.now() - phases["release"] - phases.get("retreat", 0.0)
     # Caught within the 50 ms limit plus one tick and the last sample's latency.
-    assert squeeze_end - muted_at[0] <= 0.05 + 2 * SessionConfig().tick_s
+    assert squeeze_end - unplugged_at[0] <= 0.05 + 2 * SessionConfig().tick_s
     assert session.rig.truth.force_n[-1] == 0.0  # the gripper opened
     assert session.rig.gripper.read().x_m <= 1e-3
 

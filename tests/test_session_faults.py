@@ -3,6 +3,7 @@ Dynamixel timeout storm, and a requested stop in every phase."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -214,13 +215,37 @@ def test_a_stall_of_this_process_is_not_taken_for_a_silent_board() -> None:
     assert s["link"]["lost_samples"] == 0
 
 
-def test_a_silent_board_still_trips_the_watchdog_at_once() -> None:
+def test_an_unplugged_board_trips_the_watchdog_at_once() -> None:
+    def unplug(phase: str, rig: SimRig) -> None:
+        if phase == "squeeze":
+            rig.unplug_force_at(rig.clock.now() + 1.0)
+
+    s = run_fast_session(seed=2, on_phase=unplug).summary
+    assert s["stop_reason"] == "watchdog" and "port is gone" in s["stop_detail"]
+    # The open was commanded within a tick of the watchdog's 50 ms (simulated clock).
+    watchdog_s = SessionConfig().watchdog_s
+    assert watchdog_s < s["release_command_t_s"] - s["last_force_t_s"] <= watchdog_s + 2 * TICK_S
+
+
+def test_a_hung_board_gets_the_grace_and_the_jaws_hold_still_meanwhile() -> None:
+    commands: list[tuple[float, float]] = []
+
+    class Commands(SessionObserver):
+        def command(self, t_s: float, device: str, values: dict) -> None:
+            commands.append((t_s, values["target_m"]))
+
     def mute(phase: str, rig: SimRig) -> None:
         if phase == "squeeze":
             rig.mute_force_at(rig.clock.now() + 1.0)
 
-    s = run_fast_session(seed=2, on_phase=mute).summary
-    assert s["stop_reason"] == "watchdog"
-    # The open was commanded within a tick of the watchdog's 50 ms (simulated clock).
-    watchdog_s = SessionConfig().watchdog_s
-    assert watchdog_s < s["release_command_t_s"] - s["last_force_t_s"] <= watchdog_s + 2 * TICK_S
+    s = run_fast_session(seed=2, on_phase=mute, observers=[Commands()]).summary
+    assert s["stop_reason"] == "watchdog" and "port is there" in s["stop_detail"]
+    config = SessionConfig()
+    silent_s = s["release_command_t_s"] - s["last_force_t_s"]
+    limit_s = config.watchdog_s + config.watchdog_grace_s
+    assert limit_s < silent_s <= limit_s + 2 * TICK_S
+    # No closing step once the readings had stopped for the watchdog's 50 ms.
+    stale_s = s["last_force_t_s"] + config.watchdog_s + TICK_S
+    closing = [t for (t, target), (_, before) in itertools.pairwise([(0, 0), *commands])
+               if t > stale_s and target > before]
+    assert closing == []

@@ -43,18 +43,43 @@ FRAMES = 30
 GUARD_S = 10.0  # a hang guard, not a timing bound
 
 
+class _Rigs:
+    """`stiffgrip emulate rig`, as a user starts it, shared by the module's tests; one that
+    has died (its test fails for it) is started anew for the next test."""
+
+    def __init__(self, tmp_path_factory: pytest.TempPathFactory) -> None:
+        self.tmp_path_factory = tmp_path_factory
+        self.process: subprocess.Popen[str] | None = None
+        self.current: dict = {}
+
+    def running(self) -> dict:
+        if self.process is None or self.process.poll() is not None:
+            folder = self.tmp_path_factory.mktemp("rig")
+            self.process = subprocess.Popen([*CLI, "emulate", "rig", "--out", str(folder)],
+                                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                            text=True, stdin=subprocess.DEVNULL)
+            assert self.process.stdout is not None
+            first_line = self.process.stdout.readline().strip()
+            self.current = {"process": self.process, "first_line": first_line,
+                            "folder": folder}
+        return self.current
+
+    def stop(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            self.process.wait(timeout=GUARD_S)
+
+
 @pytest.fixture(scope="module")
-def rig(tmp_path_factory) -> dict:
-    """One `stiffgrip emulate rig`, as a user starts it, for the whole module."""
-    folder = tmp_path_factory.mktemp("rig")
-    process = subprocess.Popen([*CLI, "emulate", "rig", "--out", str(folder)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               stdin=subprocess.DEVNULL)
-    assert process.stdout is not None
-    first_line = process.stdout.readline().strip()
-    yield {"process": process, "first_line": first_line, "folder": folder}
-    process.send_signal(signal.SIGINT)
-    process.wait(timeout=GUARD_S)
+def rigs(tmp_path_factory) -> _Rigs:
+    rigs = _Rigs(tmp_path_factory)
+    yield rigs
+    rigs.stop()
+
+
+@pytest.fixture
+def rig(rigs: _Rigs) -> dict:
+    return rigs.running()
 
 
 def test_its_first_line_is_a_rig_config_that_names_every_device(rig) -> None:
@@ -62,7 +87,7 @@ def test_its_first_line_is_a_rig_config_that_names_every_device(rig) -> None:
     assert path == rig["folder"] / "rig.toml"
     config = load_rig_config(path)
     assert Path(config.force_port).exists() and Path(config.bus.port).exists()
-    assert config.bus.latency_timer_ms == 10.0
+    assert config.bus.latency_timer_ms == 20.0 and config.bus.retries == 5
     assert set(config.cameras) == {"front", "stereo_left", "stereo_right"}
     for camera in config.cameras.values():
         assert str(camera.source).startswith("http://127.0.0.1:")

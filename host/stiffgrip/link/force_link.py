@@ -205,6 +205,12 @@ class ForceLink:
     def closed(self) -> bool:
         return self._closed
 
+    @property
+    def connected(self) -> bool:
+        """A handshaken port is attached (False while the port has vanished and the link is
+        reconnecting, and once it gave up)."""
+        return self._connected.is_set() and not self._closed
+
     def __enter__(self) -> ForceLink:
         return self
 

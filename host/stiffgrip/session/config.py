@@ -48,7 +48,10 @@ class SessionConfig:
     force_limit_n: the hard force limit, N: the squeeze stops before a step would pass it and
         backs off if a reading reaches it.
     torque_limit: the gripper's torque cap, a fraction of stall torque.
-    watchdog_s: no force sample for longer than this while the jaws are closed: safe stop, s.
+    watchdog_s: no force sample for longer than this while the jaws are closed, and the
+        board's port gone (unplugged): safe stop, s. With the port still there the jaws hold
+        still from then on, and the stop comes watchdog_grace_s later (s): on a busy machine
+        the kernel can deliver a live board's bytes tens of milliseconds late.
     camera_timeout_s: no front camera frame for longer than this from the close to the end
         of the hold: the camera has failed, safe stop, s (a frame without the marker is a
         frame: losing the marker is not a failure, the EKF carries on with the encoder).
@@ -75,6 +78,7 @@ class SessionConfig:
     force_limit_n: float = 15.0
     torque_limit: float = 0.5
     watchdog_s: float = 0.05
+    watchdog_grace_s: float = 0.1
     camera_timeout_s: float = 0.5
     hold_s: float = 0.5
     fuse_camera: bool = True
@@ -90,7 +94,7 @@ class SessionConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SessionConfig.{name} must be positive, got {value}")
-        for name in ("hold_s", "retreat_lift_m"):
+        for name in ("hold_s", "retreat_lift_m", "watchdog_grace_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"SessionConfig.{name} must be zero or positive, got {value}")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..link import ForceLink
+from ..link import ForceLink, LinkError
 from ..protocol import version_text
 from .devices import DeviceHealth, ForceReading
 
@@ -23,7 +23,14 @@ class LinkForceSensor:
     def sync(self) -> bool:
         """Everything the board sent up to now is read (see `ForceLink.sync`); False when the
         link is down or its reader was late."""
-        return self.link.sync()
+        try:
+            return self.link.sync()
+        except LinkError:  # the port is gone: nothing more will come from it
+            return False
+
+    def connected(self) -> bool:
+        """The board's port is there (False once it vanished: unplugged)."""
+        return self.link.connected
 
     def read(self) -> list[ForceReading]:
         return [ForceReading(s.t_host_s, s.force_n, s.t_mcu_us, s.raw_counts)

@@ -15,9 +15,11 @@ it was taken, so the feed holds every stream back by that much, and the frame jo
 encoder reading taken with it. Safety, from the first closing step until the release:
 - force limit: no squeeze step is taken that the last step's force rise says would pass the
   limit; a reading at or above it backs the jaw off one step and ends the squeeze;
-- watchdog: no force sample for more than `watchdog_s` -> stop closing and open the gripper;
-  the board's silence is judged after the port is drained (`ForceSensor.sync`), from the
-  samples' own times, so a stall of this process (a busy machine) is not taken for it;
+- watchdog: no force sample for more than `watchdog_s` -> the jaws hold still; with the
+  board's port gone (unplugged) the gripper opens at once, with it still there after
+  `watchdog_grace_s` more (a busy machine's kernel may deliver its bytes late). The silence
+  is judged after the port is drained (`ForceSensor.sync`), from the samples' own times, so
+  a stall of this process is not taken for it;
 - the front camera fails (raises, or no frame for `camera_timeout_s`) -> "camera_failure";
 - the Dynamixel bus fails (a transaction out of retries) -> "dynamixel_failure";
 - any other device failure -> "device_error";
@@ -140,6 +142,7 @@ class GraspSession:
         self._first_encoder_t_s = math.inf
         self._frames_late = 0  # frames that came after the feed had passed their time
         self._release_command_t_s: float | None = None  # when the release told it to open
+        self._force_stale = False  # no force sample for over watchdog_s: hold still
         self._hold_s = 0.0  # the feed releases events this long after the newest force
         self.approach_error_m: float | None = None
         self.target_m: np.ndarray | None = None
@@ -383,7 +386,8 @@ class GraspSession:
         while self._latest_force_n < self.config.contact_force_n:
             if self._target_m >= g.travel_max_m:
                 raise _SafeStop("no_contact", "the jaws closed fully without touching anything")
-            self._step(min(self._target_m + self.config.approach_step_m, g.travel_max_m))
+            if not self._force_stale:  # no closing without fresh force readings
+                self._step(min(self._target_m + self.config.approach_step_m, g.travel_max_m))
             self._tick()
 
     def _back_off(self) -> None:
@@ -418,6 +422,8 @@ class GraspSession:
                                        f"{predicted:.2f} N of the {c.force_limit_n:g} N limit")
             if self._target_m + c.squeeze_step_m > self.rig.gripper.geometry.travel_max_m:
                 return "travel_end", "the jaws reached their closed stop"
+            if self._force_stale:
+                continue  # no squeezing without fresh force readings: hold, and tick on
             force_before = force
             self._step(self._target_m + c.squeeze_step_m)
 
@@ -568,9 +574,16 @@ class GraspSession:
         peak = max(peak, late_peak)
         if self._estimating:
             self.feed.release(min(self._last_force_t_s, now - self._hold_s))
-        if silent_s > self.config.watchdog_s:
-            raise _SafeStop("watchdog", f"no force sample for {silent_s * 1000:.1f} ms "
-                            f"(limit {self.config.watchdog_s * 1000:.0f} ms)")
+        c = self.config
+        self._force_stale = silent_s > c.watchdog_s
+        if self._force_stale:
+            connected = self.rig.force.connected()
+            limit_s = c.watchdog_s if not connected else c.watchdog_s + c.watchdog_grace_s
+            if silent_s > limit_s:
+                why = ("the board's port is there" if connected else
+                       "the board's port is gone")
+                raise _SafeStop("watchdog", f"no force sample for {silent_s * 1000:.1f} ms "
+                                f"(limit {limit_s * 1000:.0f} ms: {why})")
         if peak >= self.config.force_limit_n:
             # Back off one squeeze step at once, then end the squeeze.
             self._step(max(self._target_m - self.config.squeeze_step_m,

@@ -10,7 +10,10 @@ then reaches it as it reaches hardware. It never outlives the session:
 - it runs with `--exit-on-eof` on a pipe from this process, so if this process dies, even by
   kill -9, the pipe closes and the child stops at once;
 - it runs in a session of its own, so a terminal's Ctrl-C reaches only this process, which
-  stops the grasp safely (the gripper opens) before it closes the rig.
+  stops the grasp safely (the gripper opens) before it closes the rig; and so the kernel
+  schedules it in an autogroup of its own, apart from busy work started from the user's
+  shell, which otherwise starved the kernel worker that moves pty bytes (host/docs/rigs.md,
+  "Timing that holds on a busy machine").
 Its stderr goes to a log file, shown when it fails.
 """
 

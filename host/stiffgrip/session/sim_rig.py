@@ -17,8 +17,8 @@ the jaw's travel, so a session can be scored against what really happened; `trut
 is the object's true place.
 
 Faults, each from a simulated time on:
-- `mute_force_at(t_s)`: the force board falls silent (the watchdog's fault), as an unplugged
-  or hung board would;
+- `mute_force_at(t_s)`: the force board falls silent, its port still there (a hung board);
+- `unplug_force_at(t_s)`: the force board's port goes away (an unplugged board);
 - `hide_marker(start_s, duration_s)`: the front camera loses the marker (a hand in front);
 - `fail_camera_at(t_s, silent)`: the front camera stops delivering, or its driver fails;
 - `dynamixel_storm(start_s, duration_s, drop_rate, corrupt_rate)`: the bus emulator drops or
@@ -28,6 +28,7 @@ Faults, each from a simulated time on:
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 
@@ -40,6 +41,7 @@ from ..emulators.dynamixel import BusFaults, DynamixelBusCore
 from ..emulators.inprocess import InProcessTransport
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
+from ..link import TransportClosed
 from ..sim.grasp_world import SimRigParams, SimWorld
 from ..sim.inprocess_rig import open_force_board, open_servo_chain
 from ..sim.rig_faults import BUS_SILENCE, CAMERA_FREEZE, FORCE_UNPLUG, SERVO_POWER_LOSS, Fault
@@ -53,13 +55,24 @@ OPEN_SETTLE_S = 1.5  # the MX-28 opens fully well within this at its default spe
 
 
 class _MutableTransport(InProcessTransport):
-    """An in-process transport whose device side can fall silent (a hung or unplugged board)."""
+    """An in-process transport whose device side can fall silent (a hung board) or vanish
+    (an unplugged one: its port reads and writes fail)."""
 
     mute_from_s = math.inf
+    unplug_from_s = math.inf
 
     def _read(self, max_bytes: int, timeout_s: float) -> bytes:
+        self._check_plugged()
         data = super()._read(max_bytes, timeout_s)
         return b"" if self.clock.now() >= self.mute_from_s else data
+
+    def _write(self, data: bytes) -> None:
+        self._check_plugged()
+        super()._write(data)
+
+    def _check_plugged(self) -> None:
+        if self.clock.now() >= self.unplug_from_s:
+            raise TransportClosed(f"{self.name}: the board was unplugged")
 
 
 class _StormClock(SimulatedClock):
@@ -143,11 +156,17 @@ class SimRig(ChainRigReports):
         end = self.clock.now() + max(seconds, 0.0)
         while (remaining := end - self.clock.now()) > 1e-12:
             self._transport.advance(min(PUMP_STEP_S, remaining))
-            self.link.poll(0.0)
+            if not self.link.closed:
+                with contextlib.suppress(TransportClosed):  # unplugged: the link is down,
+                    self.link.poll(0.0)  # which the session's watchdog sees
 
     def mute_force_at(self, t_s: float) -> None:
-        """From t_s (s) on, no byte of the force board reaches the host."""
+        """From t_s (s) on, no byte of the force board reaches the host (a hung board)."""
         self._transport.mute_from_s = t_s
+
+    def unplug_force_at(self, t_s: float) -> None:
+        """From t_s (s) on, the force board's port is gone (a pulled USB cable)."""
+        self._transport.unplug_from_s = t_s
 
     def hide_marker(self, start_s: float, duration_s: float) -> None:
         """The front camera does not see the marker in [start_s, start_s + duration_s)."""
@@ -167,7 +186,7 @@ class SimRig(ChainRigReports):
     def inject(self, fault: Fault) -> None:
         """Schedule one of `sim.rig_faults`' faults at its time on this rig's clock."""
         if fault.name == FORCE_UNPLUG:
-            self.mute_force_at(fault.at_s)
+            self.unplug_force_at(fault.at_s)
         elif fault.name == BUS_SILENCE:
             assert fault.duration_s is not None  # Fault requires one
             self.dynamixel_storm(fault.at_s, fault.duration_s)

@@ -42,11 +42,12 @@ from .schedule import EventScheduler
 from .server import RigServer
 
 # The bus emulator is a process that shares the machine's CPUs with the session and, on a
-# laptop, whatever else runs: the driver's reply timeout (2 x this + 2 ms = 22 ms) gets that
-# margin, so a reply that comes late is not counted lost (beside two busy processes the
-# emulator answered within 8 ms, but its process can be kept off a CPU for longer). A real
-# adapter keeps its own 1 ms.
-PTY_BUS_LATENCY_MS = 10.0
+# laptop, whatever else runs, and every byte crosses the kernel's pty: beside two busy
+# processes both were seen to hold a reply back for 50 to 100 ms now and then. The driver
+# therefore waits 2 x 20 + 2 = 42 ms for a reply and tries 6 times (250 ms in all) before it
+# calls the bus failed. A real adapter keeps its own 1 ms latency and 3 retries.
+PTY_BUS_LATENCY_MS = 20.0
+PTY_BUS_RETRIES = 5
 JAW_FEED_PERIOD_S = 0.005  # the cameras learn the jaw's place this often (a frame: 33 ms)
 TRUTH_WINDOW_S = 300.0  # the side channel's truth covers the last five minutes
 
@@ -150,7 +151,7 @@ class SimulatedRig:
         options, params = self.options, self.options.params
         endpoints = RigEndpoints(
             force_port=self.devices.force_path, bus_port=self.devices.bus_path,
-            bus_latency_ms=PTY_BUS_LATENCY_MS,
+            bus_latency_ms=PTY_BUS_LATENCY_MS, bus_retries=PTY_BUS_RETRIES,
             camera_urls={} if self.cameras is None else dict(self.cameras.urls),
             camera_delay_s=options.camera_delay_s, simulation_url=self.server.url)
         stereo, base_from_left = None, None

@@ -35,12 +35,13 @@ CAMERA_ROLES = {LEFT: "stereo_left", RIGHT: "stereo_right", FRONT: "front"}
 @dataclass(frozen=True)
 class RigEndpoints:
     """Where the simulated rig's devices are: the force board's and the bus's ptys, the bus
-    reply latency the driver should allow (ms), each camera's stream URL with its delivery
-    delay (s), and the side channel's URL."""
+    reply latency the driver should allow (ms) and its retries, each camera's stream URL
+    with its delivery delay (s), and the side channel's URL."""
 
     force_port: str
     bus_port: str
     bus_latency_ms: float
+    bus_retries: int
     camera_urls: dict[str, str]
     camera_delay_s: float
     simulation_url: str
@@ -59,7 +60,8 @@ def write_rig_files(folder: Path, endpoints: RigEndpoints, estimation: Estimatio
     config: dict[str, object] = {
         "force": {"port": endpoints.force_port},
         "dynamixel": {"port": endpoints.bus_port,
-                      "latency_timer_ms": endpoints.bus_latency_ms},
+                      "latency_timer_ms": endpoints.bus_latency_ms,
+                      "retries": endpoints.bus_retries},
     }
     if endpoints.camera_urls:
         config["cameras"] = _cameras(folder, endpoints, stereo, base_from_left, block_size_m)
