@@ -189,3 +189,34 @@ def test_config_validation_messages(tmp_path):
     path.write_text("[bus]\nbaud = 1000000\nbogus = 1\n")
     with pytest.raises(DynamixelConfigError, match="bogus"):
         load_bus_config(path)
+
+
+class _LateReplyPort(InProcessPortHandler):
+    """A port on which, once, a late status packet with no parameters (an earlier ping's
+    reply, delayed past its timeout) arrives just after the next packet goes out."""
+
+    late_after_writes = 2  # the ping's packet, then the read of its model number
+
+    def writePort(self, packet: list[int] | bytes) -> int:
+        written = super().writePort(packet)
+        self.late_after_writes -= 1
+        if self.late_after_writes == 0:
+            servo_id = packet[2]
+            self._pending += bytes([0xFF, 0xFF, servo_id, 2, 0, ~(servo_id + 2) & 0xFF])
+        return written
+
+
+def test_a_late_short_reply_is_a_corrupt_reply_that_is_retried():
+    """dynamixel-sdk's ping takes a short stale reply as its model-number read and indexes
+    past its end (IndexError): that attempt counts as a corrupt reply, the real reply that
+    comes after it is dropped, and the retry succeeds (without the drop, every retry took
+    the previous attempt's reply and failed the same way)."""
+    config = BusConfig.default_rig("sim:dynamixel")
+    core = DynamixelBusCore({s.id: s.model for s in config.servos})
+    port = _LateReplyPort(core)
+    port.openPort()
+    bus = DynamixelBus(port, config.retries)
+    assert bus.ping(5) == core.servo(5).model.number
+    assert bus.stats.corrupt_replies == 1 and bus.stats.retries == 1
+    assert bus.stats.failures == 0
+    assert bus.stats.late_replies_dropped >= 1

@@ -534,3 +534,39 @@ def test_serial_transport_reports_an_unplug_as_transport_closed() -> None:
     finally:
         transport.close()
         port.close()
+
+
+def test_monitor_says_when_the_board_goes_and_exits_non_zero_without_it() -> None:
+    """The board behind `monitor` dies 1 s in (its pty vanishes, as a pulled cable's port
+    does): stderr says so at once, the status lines stop saying "link ok", and a run that
+    ends without the board exits 1 with a one-line message."""
+    import time
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1] / "host")
+    board = subprocess.Popen(
+        [sys.executable, "-m", "stiffgrip.cli.main", "emulate", "firmware", "--force-n", "5"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+    try:
+        assert board.stdout is not None
+        port = board.stdout.readline().strip()
+        monitor = subprocess.Popen(
+            [sys.executable, "-m", "stiffgrip.cli.main", "monitor", "--port", port,
+             "--seconds", "4"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        assert monitor.stdout is not None
+        first = monitor.stdout.readline()  # the board is streaming
+        time.sleep(0.5)
+        board.kill()
+        board.wait(timeout=10)
+        rest, err = monitor.communicate(timeout=60)
+        out = first + rest
+    finally:
+        board.kill()
+    assert monitor.returncode == 1, out + err
+    assert "Traceback" not in err
+    assert f"the board's port {port} is gone" in err
+    assert err.strip().splitlines()[-1].startswith("stiffgrip monitor: the board's port")
+    status = [line for line in out.splitlines() if line.startswith("rate ")]
+    assert any("link ok" in line for line in status)  # while the board was there
+    assert "LOST (reconnecting)" in status[-1] and "rate -- Hz" in status[-1]

@@ -170,7 +170,6 @@ def test_an_undamaged_object_raises_no_change_alarm(fast: FastSession) -> None:
 
 
 @pytest.mark.parametrize("arguments, message", [
-    (["--soften-at", "-1"], "--soften-at -1.0: give a time in seconds"),
     (["--soften-at", "5", "--soften-by", "1.5"], "--soften-by 1.5: give a fraction"),
     (["--rig", "HARDWARE", "--soften-at", "5"], "need a simulated rig"),
     (["--rig", "HARDWARE", "--fault", "force_unplug@7"], "need a simulated rig"),
@@ -199,8 +198,9 @@ def test_bad_faults_are_usage_errors(fault, message, capsys) -> None:
     ("force_unplug@7", "watchdog", 3),
     ("camera_freeze@7", "camera_failure", 3),
     ("camera_freeze@7:0.2", "target_compression", 0),  # shorter than the camera's watchdog
-    ("bus_silence@7:0.5", "dynamixel_failure", 3),
+    ("bus_silence@7:1", "dynamixel_failure", 3),
     ("servo_power_loss@7", "dynamixel_failure", 3),  # unpowered servos do not answer
+    ("bus_unplug@7", "dynamixel_failure", 3),  # the adapter's port is gone
 ])
 def test_faults_on_the_fast_rig_end_as_they_would_on_hardware(fault, stop, code,
                                                                tmp_path) -> None:

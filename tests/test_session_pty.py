@@ -1,9 +1,10 @@
 """The real-time simulated rig: `stiffgrip emulate rig` as a process of its own, which the
 session reaches only through its rig config (ptys, camera streams), as it reaches hardware.
 
-Three real-time sessions, each as a user runs it: the README's main-job command end to end;
-one whose force board is pulled mid-squeeze (`--fault force_unplug@7`); and one against a rig
-started from another "shell", whose own process is stalled for 150 ms mid-squeeze.
+Real-time sessions, each as a user runs it: the README's main-job command end to end; one
+whose force board is pulled mid-squeeze (`--fault force_unplug@7`); one whose Dynamixel
+adapter is (`--fault bus_unplug@7`); and one against a rig started from another "shell", whose
+own process is stalled for 150 ms mid-squeeze.
 """
 
 from __future__ import annotations
@@ -84,6 +85,21 @@ def test_a_pulled_force_board_stops_the_squeeze_opens_and_exits_non_zero(tmp_pat
     assert last["x_m"] <= 1e-3  # open
     assert "release" in [m.data["phase"] for m in log.topic(PHASE_TOPIC)]
     assert (tmp_path / "report.html").is_file()
+
+
+def test_a_pulled_dynamixel_adapter_is_a_safe_stop_with_every_file(tmp_path) -> None:
+    """The bus's pty goes away at 7 s, as a pulled U2D2 cable's port does: the session ends
+    as dynamixel_failure, exit 3, every file written, no traceback; it says the servos could
+    not be released."""
+    done = _session("--fault", "bus_unplug@7", out=tmp_path)
+    assert done.returncode == EXIT_FAULT, done.stderr
+    assert "Traceback" not in done.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["stop_reason"] == "dynamixel_failure", s["stop_detail"]
+    assert "PortLostError" in s["stop_detail"] and "switch their power off" in s["stop_detail"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "report.html", "session.mcap", "session.npz", "summary.json"]
+    assert not read_session_log(tmp_path / "session.mcap").truncated
 
 
 def test_a_stalled_session_process_is_no_false_stop_on_a_rig_from_another_shell(

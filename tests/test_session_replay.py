@@ -125,7 +125,7 @@ def test_cli_replay_and_its_errors(logged, tmp_path: Path, capsys) -> None:
     assert "bad --config" in error(str(path), "--config", str(tmp_path / "none.toml"))
     blocker = tmp_path / "a-file"
     blocker.write_text("")
-    assert "cannot write the run folder" in error(str(path), "--out", str(blocker / "run"))
+    assert "is not a writable folder" in error(str(path), "--out", str(blocker / "run"))
 
 
 def test_cli_export_writes_one_csv_per_topic(logged, tmp_path: Path, capsys) -> None:
@@ -151,13 +151,16 @@ def test_cli_export_writes_one_csv_per_topic(logged, tmp_path: Path, capsys) -> 
         assert main(["export", *argv]) == 2
         return capsys.readouterr().err
 
-    assert "does not exist" in error(str(tmp_path / "missing.mcap"), "--csv", str(out))
+    assert "does not exist" in error(str(tmp_path / "missing.mcap"), "--csv",
+                                     str(tmp_path / "csv-of-nothing"))
     text = tmp_path / "notes.txt"
     text.write_text("hello")
-    assert "not an MCAP file" in error(str(text), "--csv", str(out))
+    assert "not an MCAP file" in error(str(text), "--csv", str(tmp_path / "csv-of-notes"))
     blocker = tmp_path / "a-file"
     blocker.write_text("")
-    assert "cannot write CSV files" in error(str(path), "--csv", str(blocker / "csv"))
+    assert "is not a writable folder" in error(str(path), "--csv", str(blocker / "csv"))
+    # Nothing of the refused exports was left behind.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "csv", "notes.txt"]
 
 
 def test_replay_refuses_a_log_without_estimation_input(tmp_path: Path) -> None:

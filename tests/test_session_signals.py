@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from rig_processes import alive, rig_children, wait_gone
+from stiffgrip.run_folders import ABORTED_MARK
 from stiffgrip.session.log import ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC
 from stiffgrip.session.log_reader import read_session_log
 
@@ -109,7 +110,10 @@ def test_kill_9_mid_squeeze_leaves_the_log_readable_to_its_last_second(tmp_path)
     assert process.returncode == -signal.SIGKILL
     # Nothing of the session ran at exit, yet its rig stopped: its stdin pipe closed.
     assert len(rigs) == 1 and wait_gone(rigs[0], RIG_GONE_WITHIN_S) is not None
-    log = read_session_log(tmp_path / "session.mcap")
+    # The run never ended: its folder is still the partial one beside --out.
+    assert list(tmp_path.iterdir()) == []
+    partial, = tmp_path.parent.glob(f"{tmp_path.name}.partial-*")
+    log = read_session_log(partial / "session.mcap")
     assert log.truncated
     phases = [message.data["phase"] for message in log.topic(PHASE_TOPIC)]
     assert phases[-1] == "squeeze"
@@ -117,7 +121,7 @@ def test_kill_9_mid_squeeze_leaves_the_log_readable_to_its_last_second(tmp_path)
     # The rig's clock runs with the wall clock: the kill came ~killed_after_s into the squeeze.
     assert forces[-1].data["t_s"] >= squeeze_t_s + killed_after_s - 1.0
     assert log.topic(ESTIMATE_TOPIC) and log.recording().duration_s > 0
-    assert not (tmp_path / "summary.json").exists()
+    assert not (partial / "summary.json").exists()
 
 
 def test_a_second_ctrl_c_aborts_without_a_traceback(tmp_path) -> None:
@@ -126,3 +130,55 @@ def test_a_second_ctrl_c_aborts_without_a_traceback(tmp_path) -> None:
     assert code == 130
     assert "Traceback" not in stderr
     assert stderr.rstrip().endswith("interrupted")
+    # What it logged is kept in --out (it was free), marked aborted.
+    assert f"marked aborted, in {tmp_path}" in stderr
+    assert (tmp_path / ABORTED_MARK).is_file()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["aborted"] is True and summary["stop_reason"] is None
+    assert read_session_log(tmp_path / "session.mcap").topic(FORCE_TOPIC)
+
+
+def _fingerprint(folder: Path) -> dict[str, bytes]:
+    return {str(path.relative_to(folder)): path.read_bytes()
+            for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+def _earlier_run(tmp_path: Path) -> tuple[Path, dict[str, bytes]]:
+    """An earlier fast session's run folder, and what it holds."""
+    out = tmp_path / "p"
+    subprocess.run([*CLI, "session", "--fast", "--out", str(out)], check=True,
+                   capture_output=True, stdin=subprocess.DEVNULL)
+    return out, _fingerprint(out)
+
+
+def test_an_interrupted_start_over_an_earlier_run_leaves_it_whole(tmp_path) -> None:
+    """SIGINT 1.5 s in, while the simulated rig still starts, with --overwrite into an
+    earlier run's folder: nothing was run, and the earlier run is untouched."""
+    out, before = _earlier_run(tmp_path)
+    with subprocess.Popen([*CLI, "session", "--out", str(out), "--overwrite"],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          stdin=subprocess.DEVNULL) as process:
+        time.sleep(1.5)
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stdout + stderr
+    assert "Traceback" not in stderr and "nothing was run" in stderr
+    assert _fingerprint(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p"]
+
+
+def test_an_abort_mid_squeeze_over_an_earlier_run_goes_beside_it(tmp_path) -> None:
+    """Two SIGINTs 50 ms apart in the squeeze, with --overwrite into an earlier run's folder:
+    the earlier run is untouched and the aborted one is kept beside it, marked."""
+    out, before = _earlier_run(tmp_path)
+    # The real-time rig: its safe stop takes longer than the 50 ms between the signals (the
+    # fast rig's is over before the second comes, and then writes a whole run).
+    code, _stdout, stderr, _rigs = _signal_in_squeeze(
+        ["--overwrite"], out, [signal.SIGINT, signal.SIGINT], gap_s=0.05)
+    assert code == 130 and "Traceback" not in stderr
+    assert _fingerprint(out) == before
+    aborted, = tmp_path.glob("p.aborted-*")
+    assert f"marked aborted, in {aborted}" in stderr
+    assert (aborted / ABORTED_MARK).is_file()
+    assert json.loads((aborted / "summary.json").read_text())["aborted"] is True
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["p", aborted.name])

@@ -185,6 +185,8 @@ class _PausedStream(FrameSource):
 
     def _grab(self) -> RawFrame:
         k, self.index = self.index, self.index + 1
+        if k >= self.KEPT:
+            time.sleep(1 / 30)  # a camera's pace: a loaded machine's consumer keeps up
         arrival_s = 1e-3 * k if k < self.KEPT else 1e-3 * self.KEPT + (k - self.KEPT + 1) / 30
         image = np.zeros((8, 8, 3), np.uint8)
         image[0, 0, 0] = k

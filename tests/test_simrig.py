@@ -87,7 +87,7 @@ def test_its_first_line_is_a_rig_config_that_names_every_device(rig) -> None:
     assert path == rig["folder"] / "rig.toml"
     config = load_rig_config(path)
     assert Path(config.force_port).exists() and Path(config.bus.port).exists()
-    assert config.bus.latency_timer_ms == 20.0 and config.bus.retries == 5
+    assert config.bus.latency_timer_ms == 20.0 and config.bus.retries == 9
     assert set(config.cameras) == {"front", "stereo_left", "stereo_right"}
     for camera in config.cameras.values():
         assert str(camera.source).startswith("http://127.0.0.1:")

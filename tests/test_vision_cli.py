@@ -75,12 +75,14 @@ def test_vision_detect_as_a_subprocess(marker_images):
     assert "nope.png: no such file" in result.stderr
 
 
-def test_bad_threshold_option_is_a_cli_error(marker_images):
+def test_bad_threshold_option_is_a_usage_error(marker_images, capsys):
     folder, _ = marker_images
-    args = parse(vision.register, ["vision", "detect", str(folder / "marker.png"),
-                                   "--saturation-min", "400"])
-    with pytest.raises(CliError, match="saturation_min"):
-        args.handler(args)
+    with pytest.raises(SystemExit) as exited:
+        parse(vision.register, ["vision", "detect", str(folder / "marker.png"),
+                                "--saturation-min", "400"])
+    assert exited.value.code == 2
+    assert "argument --saturation-min: '400': give a whole number at least 0 and at most 255" \
+        in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ import re
 from pathlib import Path
 
 from ..estimation.config import ConfigError, EstimationConfig, config_from_dict
-from ..toml_files import tomllib
+from ..toml_files import read_text_file, tomllib
 
 SECTION = "gripper"
 KEY = "k_g_n_per_cm"
@@ -48,10 +48,7 @@ def write_k_g(path: str | Path, k_g_n_per_m: float, note: str = "") -> Estimatio
     path = Path(path)
     if not k_g_n_per_m > 0:
         raise ConfigError(f"k_g = {k_g_n_per_m} N/m: must be positive")
-    try:
-        text = path.read_text(encoding="utf-8") if path.exists() else ""
-    except OSError as error:
-        raise ConfigError(f"cannot read {path}: {error.strerror}") from None
+    text = read_text_file(path, ConfigError, "the config") if path.exists() else ""
     try:
         config_from_dict(tomllib.loads(text))
     except tomllib.TOMLDecodeError as error:

@@ -1,11 +1,15 @@
-"""Argument types the commands share: each turns a bad value into argparse's one-line usage
-error (exit status 2) instead of a traceback."""
+"""Argument types the commands share (`argument_types`: numbers with bounds, seeds), plus the
+CLI's own: each turns a bad value into argparse's one-line usage error (exit status 2).
+"""
 
 from __future__ import annotations
 
 import argparse
 
+from ..argument_types import number, seed
 from ..sim.rig_faults import Fault, FaultSpecError, parse_fault
+
+__all__ = ["fault", "number", "seed"]
 
 
 def fault(text: str) -> Fault:

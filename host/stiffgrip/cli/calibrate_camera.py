@@ -25,13 +25,15 @@ from ..vision import (
     calibrate_stereo,
     read_image_folder,
 )
+from . import arguments
 from .errors import CliError
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--board", required=True, metavar="COLSxROWS",
                         help="inner corners, e.g. 9x6")
-    parser.add_argument("--square", required=True, type=float, metavar="METRES",
+    parser.add_argument("--square", required=True, type=arguments.number(above=0, at_most=1),
+                        metavar="METRES",
                         help="square side in metres, e.g. 0.025")
     parser.add_argument("--out", required=True, metavar="FILE", help="output JSON file")
 
@@ -42,9 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     camera.add_argument("--images", required=True, metavar="DIR", help="folder of board images")
     _common(camera)
-    camera.add_argument("--min-views", type=int, default=10,
+    camera.add_argument("--min-views", type=arguments.number(int, at_least=1), default=10,
                         help="refuse with fewer good views (default 10)")
-    camera.add_argument("--max-view-error", type=float, default=1.0, metavar="PX",
+    camera.add_argument("--max-view-error", type=arguments.number(above=0), default=1.0,
+                        metavar="PX",
                         help="drop views reprojecting worse than this (default 1.0 px)")
     camera.set_defaults(handler=run_camera)
 
@@ -56,9 +59,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     stereo.add_argument("--intrinsics-left", required=True, metavar="FILE")
     stereo.add_argument("--intrinsics-right", required=True, metavar="FILE")
     _common(stereo)
-    stereo.add_argument("--min-pairs", type=int, default=5,
+    stereo.add_argument("--min-pairs", type=arguments.number(int, at_least=1), default=5,
                         help="refuse with fewer good pairs (default 5)")
-    stereo.add_argument("--max-pair-error", type=float, default=1.0, metavar="PX",
+    stereo.add_argument("--max-pair-error", type=arguments.number(above=0), default=1.0,
+                        metavar="PX",
                         help="drop pairs with a worse epipolar error (default 1.0 px)")
     stereo.set_defaults(handler=run_stereo)
 

@@ -40,6 +40,7 @@ from ..calibration.report import (
 from ..calibration.rigs import AnnouncingRig, PromptRig
 from ..calibration.store import store_calibration
 from ..link import Calibration, LinkError, open_link
+from . import arguments
 from .errors import CliError
 
 
@@ -51,14 +52,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--port", help="serial port of the force board, e.g. /dev/ttyACM0")
     where.add_argument("--sim", action="store_true",
                        help="a simulated board with a hidden, seeded sensor law")
-    parser.add_argument("--seed", type=int, default=0, help="--sim: the sensor law's seed")
+    parser.add_argument("--seed", type=arguments.seed, default=0,
+                        help="--sim: the sensor law's seed")
     parser.add_argument("--firmware", choices=("twin", "simavr"), default="twin",
                         help="--sim: the Python twin (default) or the firmware in simavr")
     parser.add_argument("--points", metavar="FILE", help="known loads (.csv or .toml)")
     parser.add_argument("--non-interactive", action="store_true",
                         help="no prompts: needs --points (with --port, each load is announced "
                              "and --place-time allowed)")
-    parser.add_argument("--place-time", type=float, default=5.0, metavar="S",
+    parser.add_argument("--place-time", type=arguments.number(at_least=0), default=5.0, metavar="S",
                         help="--non-interactive with --port: seconds to place each load")
     parser.add_argument("--verify", action="store_true",
                         help="check the board's calibration against the loads; write nothing")
@@ -68,10 +70,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "(default: a CRC-32 of --label)")
     parser.add_argument("--out", default=".", metavar="DIR",
                         help="where calibration.json, report.txt and calibration.png go")
-    parser.add_argument("--cycles", type=int, default=5, help="conditioning cycles (default 5)")
-    parser.add_argument("--samples", type=int, default=None,
+    parser.add_argument("--cycles", type=arguments.number(int, at_least=0), default=5,
+                        help="conditioning cycles (default 5)")
+    parser.add_argument("--samples", type=arguments.number(int, at_least=1), default=None,
                         help="samples averaged per load (default 256)")
-    parser.add_argument("--rate", type=int, default=None, metavar="HZ",
+    parser.add_argument("--rate", type=arguments.number(int, above=0), default=None, metavar="HZ",
                         help="sample rate during the procedure (default: the board's)")
     parser.add_argument("--quiet", action="store_true", help="no live progress lines")
     parser.set_defaults(handler=run)

@@ -33,10 +33,17 @@ from ..calibration.gripper_config import write_k_g
 from ..calibration.gripper_errors import GripperCalibrationError
 from ..calibration.gripper_fit import fit_gripper_compliance
 from ..calibration.gripper_report import write_report
-from ..estimation.config import ConfigError, EstimationConfig, load_config
+from ..estimation.config import (
+    DEFAULT_TRAVEL_MAX_M,
+    ConfigError,
+    EstimationConfig,
+    load_config,
+)
+from . import arguments
 from .errors import CliError
 
 CM = 0.01
+MAX_START_CM = DEFAULT_TRAVEL_MAX_M / CM  # the closed stop: no approach starts past it
 SIM_START_CM = 3.5  # the simulated block sits at 6 cm: 2.5 cm of approach for the camera
 
 
@@ -54,27 +61,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "gripper", help="the gripper's own compliance k_g, from squeezing a rigid block",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sim", action="store_true", help="run on the simulated rig")
-    parser.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
-    parser.add_argument("--true-k-g", type=float, default=5250.0, metavar="N_PER_M",
+    parser.add_argument("--seed", type=arguments.seed, default=0,
+                        help="simulation seed (default 0)")
+    parser.add_argument("--true-k-g", type=arguments.number(above=0), default=5250.0,
+                        metavar="N_PER_M",
                         help="the simulated gripper's hidden stiffness (default 5250 N/m)")
     parser.add_argument("--no-camera", action="store_true",
                         help="simulation: no front camera (encoder and force only)")
     parser.add_argument("--dynamixel-port", metavar="PORT", help="the servo bus, e.g. /dev/ttyUSB0")
     parser.add_argument("--force-port", metavar="PORT", help="the force board, e.g. /dev/ttyACM0")
-    parser.add_argument("--camera", type=int, metavar="INDEX",
+    parser.add_argument("--camera", type=arguments.number(int, at_least=0), metavar="INDEX",
                         help="the front webcam's index (optional; checks the block is rigid)")
     parser.add_argument("--config", required=True, type=Path, metavar="FILE",
                         help="the rig/estimation TOML to write k_g_n_per_cm into")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
                         help="folder for gripper_calibration.json and .png")
-    parser.add_argument("--max-force", type=float, default=15.0, metavar="N",
+    parser.add_argument("--max-force", type=arguments.number(above=0), default=15.0, metavar="N",
                         help="squeeze up to this force (default 15 N)")
-    parser.add_argument("--contact-force", type=float, default=0.3, metavar="N",
+    parser.add_argument("--contact-force", type=arguments.number(above=0), default=0.3, metavar="N",
                         help="contact threshold above the unloaded reading (default 0.3 N)")
-    parser.add_argument("--start-cm", type=float, metavar="CM",
+    parser.add_argument("--start-cm", type=arguments.number(at_least=0, at_most=MAX_START_CM),
+                        metavar="CM",
                         help="jaw travel to start the slow approach from (default: the open "
                              f"stop; {SIM_START_CM:g} with --sim)")
-    parser.add_argument("--torque-limit-percent", type=float, default=50.0, metavar="PCT",
+    parser.add_argument("--torque-limit-percent", type=arguments.number(above=0, at_most=100),
+                        default=50.0, metavar="PCT",
                         help="the servo's torque cap during the squeeze (default 50 %%)")
     parser.set_defaults(handler=run)
 

@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 
 from ..emulators.simavr import SimavrBoard, SimavrError, SimavrNotBuiltError
+from . import arguments
 from .errors import CliError
 from .serving import serve_until_stopped
 
@@ -33,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source = parser.add_mutually_exclusive_group()
     source.add_argument(
         "--voltage-mv",
-        type=float,
+        type=arguments.number(at_least=0, at_most=5000),
         default=None,
         metavar="V",
         help="constant voltage at ADC0, millivolts (0..5000 reads 0..1023)",

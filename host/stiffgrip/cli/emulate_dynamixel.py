@@ -14,6 +14,7 @@ import argparse
 from stiffgrip.devices.dynamixel.tables import AX_18A, MX_28
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
 
+from . import arguments
 from .errors import CliError
 from .serving import serve_until_stopped
 
@@ -34,7 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="servo IDs on the bus (default 1,2,3,4,5)")
     parser.add_argument("--mx28-ids", type=_ids, default=None,
                         help="which IDs are MX-28 (default: the last ID); the rest are AX-18A")
-    parser.add_argument("--baud", type=int, default=1_000_000, help="bus baud (default 1 Mbps)")
+    parser.add_argument("--baud", type=arguments.number(int, above=0), default=1_000_000,
+                        help="bus baud (default 1 Mbps)")
     parser.set_defaults(handler=run)
 
 

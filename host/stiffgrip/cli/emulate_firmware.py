@@ -16,6 +16,7 @@ from stiffgrip.emulators.firmware_twin import EEPROM_SIZE
 from stiffgrip.emulators.firmware_twin_pty import TwinPort, open_twin_port
 from stiffgrip.protocol.spec import SpecError
 
+from . import arguments
 from .errors import CliError
 from .serving import serve_until_stopped
 
@@ -25,10 +26,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "firmware", help="the Python twin of the force-board firmware, on a pty"
     )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--force-n", type=float, help="constant force on the sensor, newtons")
-    source.add_argument("--voltage-mv", type=float, help="constant voltage at ADC0, millivolts")
+    source.add_argument("--force-n", type=arguments.number(at_least=0),
+                        help="constant force on the sensor, newtons")
+    source.add_argument("--voltage-mv", type=arguments.number(at_least=0, at_most=5000),
+                        help="constant voltage at ADC0, millivolts")
     parser.add_argument("--eeprom", type=Path, help="EEPROM image to load and save on exit")
-    parser.add_argument("--baud", type=int, help="the baud the firmware is built for")
+    parser.add_argument("--baud", type=arguments.number(int, above=0),
+                        help="the baud the firmware is built for")
     parser.set_defaults(handler=run)
 
 

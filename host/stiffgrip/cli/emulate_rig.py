@@ -43,7 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "rig", help="the whole simulated rig as its own process (prints its rig config path)",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=arguments.seed, default=0,
                         help="the world's seed: its noise draws (default 0)")
     parser.add_argument("--firmware", choices=FIRMWARES, default="twin",
                         help="the force board: the Python firmware twin (default) or the "
@@ -51,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, metavar="DIR", default=None,
                         help="write the rig config and its files here and keep them (default: "
                              "a temporary folder, removed when the rig stops)")
-    parser.add_argument("--camera-delay-ms", type=float, default=DEFAULT_DELAY_S * 1000,
+    parser.add_argument("--camera-delay-ms", type=arguments.number(at_least=0),
+                        default=DEFAULT_DELAY_S * 1000,
                         metavar="MS", help="a frame's delay from exposure to delivery "
                         f"(default {DEFAULT_DELAY_S * 1000:g} ms, a USB webcam's)")
     parser.add_argument("--no-cameras", action="store_true",
@@ -61,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="rehearse a failure, seconds on this rig's clock (repeatable): "
                              "force_unplug, bus_silence (with :DURATION), camera_freeze, "
                              "servo_power_loss")
-    parser.add_argument("--soften-at", type=float, default=None, metavar="S",
+    parser.add_argument("--soften-at", type=arguments.number(at_least=0), default=None, metavar="S",
                         help="the object softens (damage) at S seconds on this rig's clock")
     parser.add_argument("--soften-by", type=float, default=0.3, metavar="FRACTION",
                         help="how much softer it gets (default 0.3: 30%%)")
@@ -75,8 +76,6 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--camera-delay-ms {args.camera_delay_ms:g}: give 0 to 1000 ms")
     if args.soften_at is not None and not (0 < args.soften_by < 1 and args.soften_at >= 0):
         raise CliError("--soften-at S (0 or more) --soften-by F (between 0 and 1)")
-    if args.seed < 0:
-        raise CliError(f"--seed {args.seed}: give 0 or more")
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     folder = args.out or Path(tempfile.mkdtemp(prefix="stiffgrip-rig-"))
     options = RigOptions(SimRigParams(seed=args.seed, vision=not args.no_cameras),

@@ -5,7 +5,9 @@
 Each CSV has log_time_ns (the rig's clock, ns) and the message's fields, nested ones
 flattened ("values.target_m", "joint_rad.0"). Camera images (when logged) become one JPEG per
 frame in a folder beside their CSV. A log cut short exports what it holds
-(host/docs/recording.md).
+(host/docs/recording.md). --csv follows the run-folder policy (host/docs/cli.md): a folder
+that holds files is refused unless --overwrite, which replaces it whole, and the files appear
+there only once all are written.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..run_folders import RunFolderError, StagedFolder
 from ..session.log_export import export_csv
 from ..session.log_reader import SessionLogError, read_session_log
 from .errors import CliError
@@ -24,20 +27,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("file", metavar="FILE", help="the session's MCAP log")
     parser.add_argument("--csv", metavar="DIR", required=True,
-                        help="the folder for the CSV files (created if needed)")
+                        help="a new folder for the CSV files")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace a --csv folder that holds files, whole")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        contents = read_session_log(args.file)
-    except SessionLogError as error:
-        raise CliError(f"{error}; give the session.mcap a session wrote") from None
-    try:
-        written = export_csv(contents, args.csv)
-    except OSError as error:
-        raise CliError(f"cannot write CSV files to {args.csv}: {error.strerror or error}; "
-                       "choose another folder with --csv") from None
+        # The log itself is protected: a --csv that holds it would be replaced with it.
+        staged = StagedFolder(args.csv, overwrite=args.overwrite, protect=[args.file],
+                              option="--csv")
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
+    with staged:
+        try:
+            contents = read_session_log(args.file)
+        except SessionLogError as error:
+            raise CliError(f"{error}; give the session.mcap a session wrote") from None
+        try:
+            written = export_csv(contents, staged.path)
+            staged.commit()
+        except (OSError, RunFolderError) as error:
+            raise CliError(f"cannot write CSV files to {args.csv}: "
+                           f"{getattr(error, 'strerror', None) or error}; choose another "
+                           "folder with --csv") from None
     if contents.truncated:
         print(f"stiffgrip export: the log is cut short ({contents.detail})", file=sys.stderr)
     for topic, count in sorted(contents.undecoded.items()):

@@ -7,6 +7,9 @@
 With --json, stdout carries one line per sample
 {"t_mcu_us": ..., "t_host_s": ..., "raw_counts": ..., "force_n": ...} and a final line
 {"stats": {...}}. Ctrl-C ends the run cleanly, with the final statistics.
+
+When the board's port goes away (a pulled cable), stderr says so at once and the link tries
+to reconnect; it says when the board is back. A run that ends without the board exits 1.
 """
 
 from __future__ import annotations
@@ -29,10 +32,12 @@ from ..link import (
     open_link,
 )
 from ..protocol import version_text
+from . import arguments
 from .errors import CliError
 
 STATUS_PERIOD_S = 0.25
 READ_WAIT_S = 0.05
+EXIT_BOARD_LOST = 1
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,11 +50,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--port", required=True, help="serial device (/dev/ttyACM0) or sim:firmware, sim:simavr"
     )
-    parser.add_argument("--baud", type=int, default=1_000_000, help="UART baud (default 1000000)")
-    parser.add_argument("--rate", type=int, help="set the sample rate first, in Hz")
+    parser.add_argument("--baud", type=arguments.number(int, above=0), default=1_000_000,
+                        help="UART baud (default 1000000)")
+    parser.add_argument("--rate", type=arguments.number(int, above=0),
+                        help="set the sample rate first, in Hz")
     parser.add_argument("--json", action="store_true", help="one JSON line per sample")
-    parser.add_argument("--count", type=int, help="stop after this many samples")
-    parser.add_argument("--seconds", type=float, help="stop after this many seconds")
+    parser.add_argument("--count", type=arguments.number(int, at_least=0),
+                        help="stop after this many samples")
+    parser.add_argument("--seconds", type=arguments.number(at_least=0),
+                        help="stop after this many seconds")
     parser.set_defaults(handler=run)
 
 
@@ -60,10 +69,11 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--seconds must be 0 or more")
     link = _open(args.port, args.baud)
     out = sys.stdout
+    lost_s: float | None = None
     try:
         _prepare(link, args.rate)
         link.start()
-        _monitor(link, out, args)
+        lost_s = _monitor(link, out, args)
     except KeyboardInterrupt:
         pass  # Ctrl-C is how an open-ended monitor ends: report and exit cleanly
     except BrokenPipeError:
@@ -74,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         link.close()
     _final_report(link, out, args.json)
+    if lost_s is not None:
+        raise CliError(f"the board's port {args.port} went away {lost_s:.1f} s before the end "
+                       "and did not come back; check its USB cable", EXIT_BOARD_LOST)
     return 0
 
 
@@ -113,8 +126,11 @@ def _prepare(link: ForceLink, rate_hz: int | None) -> None:
         ) from None
 
 
-def _monitor(link: ForceLink, out: TextIO, args: argparse.Namespace) -> None:
+def _monitor(link: ForceLink, out: TextIO, args: argparse.Namespace) -> float | None:
+    """Read and show until the count or the time is reached; returns how long ago (s) the
+    board's port went away, if it is gone at the end (None: the board is there)."""
     started_s = time.monotonic()
+    lost_at_s: float | None = None
     deadline_s = None if args.seconds is None else started_s + args.seconds
     remaining = args.count
     next_status_s = started_s
@@ -123,6 +139,15 @@ def _monitor(link: ForceLink, out: TextIO, args: argparse.Namespace) -> None:
         now_s = time.monotonic()
         if deadline_s is not None and now_s >= deadline_s:
             break
+        connected = link.connected
+        if not connected and lost_at_s is None:
+            lost_at_s = now_s
+            print(f"stiffgrip monitor: the board's port {args.port} is gone; trying to "
+                  "reconnect", file=sys.stderr, flush=True)
+        elif connected and lost_at_s is not None:
+            print(f"stiffgrip monitor: the board is back after {now_s - lost_at_s:.1f} s",
+                  file=sys.stderr, flush=True)
+            lost_at_s = None
         wait_s = (
             READ_WAIT_S if deadline_s is None else max(0.0, min(READ_WAIT_S, deadline_s - now_s))
         )
@@ -136,7 +161,8 @@ def _monitor(link: ForceLink, out: TextIO, args: argparse.Namespace) -> None:
                 out.flush()
         if not args.json and time.monotonic() >= next_status_s:
             next_status_s += STATUS_PERIOD_S
-            _status_line(link, latest, out)
+            _status_line(link, latest, out, lost=lost_at_s is not None)
+    return None if lost_at_s is None else time.monotonic() - lost_at_s
 
 
 def _sample_line(sample: ForceSample) -> str:
@@ -153,10 +179,12 @@ def _sample_line(sample: ForceSample) -> str:
     )
 
 
-def _status_line(link: ForceLink, latest: ForceSample | None, out: TextIO) -> None:
+def _status_line(link: ForceLink, latest: ForceSample | None, out: TextIO,
+                 lost: bool = False) -> None:
     stats = link.stats
     status = stats.status or {}
-    rate = "--" if stats.sample_rate_hz is None else f"{stats.sample_rate_hz:7.1f}"
+    rate = ("--" if stats.sample_rate_hz is None or lost
+            else f"{stats.sample_rate_hz:7.1f}")
     if latest is None:
         force = "--"
     elif latest.force_n is None:
@@ -167,7 +195,7 @@ def _status_line(link: ForceLink, latest: ForceSample | None, out: TextIO) -> No
     text = (
         f"rate {rate} Hz | lost {stats.lost_samples} samples, {stats.lost_frames} frames | "
         f"drops board {device_drops} host {stats.queue_overflows} | force {force} | "
-        f"link {_health(link)}"
+        f"link {'LOST (reconnecting)' if lost else _health(link)}"
     )
     if out.isatty():
         out.write("\r\x1b[K" + text)

@@ -7,7 +7,9 @@
 With the log's settings the coefficients are the session's, bit for bit. --config takes an
 estimation TOML (host/docs/estimation.md) that replaces the estimator's settings; the fit,
 change-detector and contact settings stay the log's. The run folder gets summary.json,
-session.npz, the replay's own session.mcap and report.html (host/docs/recording.md).
+session.npz, the replay's own session.mcap and report.html (host/docs/recording.md). It
+follows the run-folder policy (host/docs/cli.md): an --out that holds files is refused unless
+--overwrite, and the log's own folder (or one in it, or around it) always is.
 """
 
 from __future__ import annotations
@@ -15,9 +17,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 from ..estimation.config import ConfigError, load_config
+from ..run_folders import RunFolderError, fresh_folder
 from ..session.log_reader import SessionLogError
 from ..session.replay import ReplayError, replay_session_log
 from .errors import CliError
@@ -31,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", metavar="DIR",
                         help="write the run folder here (default: a new timestamped folder "
                              "under runs/)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an --out that holds an earlier run, whole (never the "
+                             "log's own folder)")
     parser.add_argument("--config", metavar="FILE",
                         help="an estimation TOML to replay with instead of the log's settings")
     parser.set_defaults(handler=run)
@@ -44,9 +49,12 @@ def run(args: argparse.Namespace) -> int:
         except ConfigError as error:
             raise CliError(f"bad --config: {error} (the keys are in host/docs/estimation.md)"
                            ) from None
-    out = args.out or str(Path("runs") / time.strftime("replay-%Y%m%d-%H%M%S"))
+    out = args.out or str(fresh_folder("runs", time.strftime("replay-%Y%m%d-%H%M%S")))
     try:
-        outcome = replay_session_log(args.file, out, estimation, args.config)
+        outcome = replay_session_log(args.file, out, estimation, args.config,
+                                     overwrite=args.overwrite)
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
     except (SessionLogError, ReplayError) as error:
         raise CliError(f"{error}; give the session.mcap a session wrote") from None
     except OSError as error:

@@ -16,6 +16,11 @@ on (a device missing, the health check, locate or approach failed); 2 for bad us
 143 after SIGINT or SIGTERM. Ctrl-C or SIGTERM asks the session to stop safely: the squeeze
 ends, the gripper opens and the summary and recording are written. A second signal aborts at
 once (torque off). A signal while the rig is still starting ends the run with nothing written.
+
+--out follows the run-folder policy (host/docs/cli.md): one that holds files is refused
+unless --overwrite; the run is written beside it as <out>.partial-<random> and renamed into
+place when it ends; a run aborted before it had a result is kept marked (ABORTED.txt), in
+<out> if that was free, else beside it as <out>.aborted-<time>.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import dataclasses
 import math
 import os
 import signal
+import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -33,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from ..emulators.simavr import SimavrError
+from ..run_folders import RunFolderError, StagedFolder, fresh_folder
 from ..session.config import SessionConfig, session_pipeline_config
 from ..session.fast import run_fast_session
 from ..session.hardware_rig import HardwareRig
@@ -116,7 +123,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the run folder: session.mcap (every raw stream), summary.json, "
                              "report.html and session.npz (default: a new timestamped folder "
                              "under runs/)")
-    parser.add_argument("--soften-at", type=float, metavar="S", default=None,
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an --out that holds an earlier run, whole, when this "
+                             "one ends (without it such an --out is refused)")
+    parser.add_argument("--soften-at", type=arguments.number(at_least=0), metavar="S", default=None,
                         help="simulated rigs: the object softens (damage) at S seconds on "
                              "the rig's clock (the squeeze begins about 5 s in; 6 s with --fast)")
     parser.add_argument("--soften-by", type=float, metavar="FRACTION", default=0.3,
@@ -125,7 +135,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="serve a live page on 127.0.0.1 (on PORT; default a free one)")
     parser.add_argument("--images", action="store_true",
                         help="record the cameras' frames (JPEG) in session.mcap too")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=arguments.seed, default=0,
                         help="the simulation's seed (default 0; simulated rigs only)")
     parser.add_argument("--fault", type=arguments.fault, action="append", default=[],
                         metavar="NAME@SECONDS[:DURATION]",
@@ -148,31 +158,44 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.soften_by) and 0 < args.soften_by < 1):
         raise CliError(f"--soften-by {args.soften_by}: give a fraction between 0 and 1 "
                        "(0.3: 30% softer)")
-    if args.seed < 0:
-        raise CliError(f"--seed {args.seed}: give 0 or more")
     if args.out is None:
-        args.out = str(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
+        args.out = str(fresh_folder("runs", time.strftime("%Y%m%d-%H%M%S")))
+    try:
+        staged = StagedFolder(args.out, overwrite=args.overwrite)
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
     stop = SignalStop()
     view = _open_view(args.view)
     observers: list[SessionObserver] = [] if view is None else [view]
     try:
-        with stop.installed():
-            summary = (_run_fast(args, stop, observers) if args.fast
-                       else _run_on_rig(args, stop, observers))
+        with staged, stop.installed():
+            summary = (_run_fast(args, staged, stop, observers) if args.fast
+                       else _run_on_rig(args, staged, stop, observers))
     except _InterruptedBeforeStart as interrupted:
-        raise CliError(f"{interrupted.signal_name} before the grasp began: nothing was run",
-                       interrupted.exit_code) from None
+        raise CliError(f"{interrupted.signal_name} before the grasp began: nothing was run"
+                       f"{_kept(staged)}", interrupted.exit_code) from None
+    except KeyboardInterrupt:
+        if staged.location != staged.path:
+            print(f"stiffgrip session: aborted{_kept(staged)}", file=sys.stderr)
+        raise
     except RigConfigError as error:
         raise CliError(str(error)) from None
     except (SessionError, SimavrError) as error:
-        raise CliError(str(error), EXIT_FAILED) from None
+        raise CliError(f"{error}{_kept(staged)}", EXIT_FAILED) from None
     finally:
         if view is not None:
             view.close()
-    _print_result(summary, args.out, simulated_clock=args.fast)
+    _print_result(summary, staged.location, simulated_clock=args.fast)
     if stop.exit_code:
         return stop.exit_code
     return EXIT_FAULT if summary["stop_reason"] in FAULT_STOPS else 0
+
+
+def _kept(staged: StagedFolder) -> str:
+    """Where an aborted run's folder went (nothing, if it was dropped before it began)."""
+    if not staged.done or staged.location == staged.path:
+        return ""
+    return f"; what it logged is kept, marked aborted, in {staged.location}"
 
 
 def _sim_params(args: argparse.Namespace) -> SimRigParams:
@@ -197,7 +220,7 @@ def _open_view(port: int | None) -> SessionView | None:
     return view
 
 
-def _run_fast(args: argparse.Namespace, stop: SignalStop,
+def _run_fast(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
               observers: list[SessionObserver]) -> dict[str, Any]:
     printer = ProgressPrinter()
 
@@ -205,14 +228,14 @@ def _run_fast(args: argparse.Namespace, stop: SignalStop,
         # The rig exists only inside run_fast_session: its counters are bound as it starts.
         printer.link_stats, printer.servo_stats = rig.force.stats, rig.servo_stats
 
-    session = run_fast_session(args.seed, out_dir=args.out, on_phase=on_phase,
+    session = run_fast_session(args.seed, out_dir=staged, on_phase=on_phase,
                                params=_sim_params(args),
                                observers=[printer, *observers], on_start=stop.attach,
                                images=args.images, faults=args.fault)
     return session.summary
 
 
-def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
+def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
                 observers: list[SessionObserver]) -> dict[str, Any]:
     """A rig config's rig: the hardware, or the simulated rig's process (started here for
     the default session); both through `HardwareRig`, the hardware code path."""
@@ -242,7 +265,7 @@ def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
         try:
             printer = ProgressPrinter(link_stats=rig.force.stats, servo_stats=rig.servo_stats)
             run = run_session(rig, session_config, observers=[printer, *observers],
-                              out_dir=args.out, on_start=stop.attach, extra=extra,
+                              out_dir=staged, on_start=stop.attach, extra=extra,
                               images=args.images,
                               scoring=None if channel is None else channel.scoring)
         except KeyboardInterrupt:
@@ -251,7 +274,7 @@ def _run_on_rig(args: argparse.Namespace, stop: SignalStop,
     return run.summary
 
 
-def _print_result(s: dict[str, Any], out: str, simulated_clock: bool) -> None:
+def _print_result(s: dict[str, Any], out: Path, simulated_clock: bool) -> None:
     coefficients = s["coefficients_cm_n"]
     curve = ("no fit" if coefficients is None else
              "F = " + " ".join(f"{c:+.4g}" for c in coefficients) + " (x^3..x^0, x in cm, N)")

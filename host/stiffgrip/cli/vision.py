@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 
 from ..vision import DetectorConfig, RedBlobDetector, annotate
+from . import arguments
 from .errors import CliError
 
 
@@ -32,11 +33,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     detect.add_argument("images", nargs="+", metavar="IMAGE", help="image files")
     detect.add_argument("--json", action="store_true", help="one JSON line per image")
     detect.add_argument("--annotate", metavar="DIR", help="write an annotated copy of each image")
-    detect.add_argument("--saturation-min", type=int, default=DetectorConfig.saturation_min,
+    detect.add_argument("--saturation-min", type=arguments.number(int, at_least=0, at_most=255),
+                        default=DetectorConfig.saturation_min,
                         help="lowest HSV saturation counted as red (0-255)")
-    detect.add_argument("--value-min", type=int, default=DetectorConfig.value_min,
+    detect.add_argument("--value-min", type=arguments.number(int, at_least=0, at_most=255),
+                        default=DetectorConfig.value_min,
                         help="lowest HSV value counted as red (0-255)")
-    detect.add_argument("--min-area", type=int, default=DetectorConfig.min_area_px,
+    detect.add_argument("--min-area", type=arguments.number(int, at_least=1),
+                        default=DetectorConfig.min_area_px,
                         help="smallest blob in pixels")
     detect.set_defaults(handler=run_detect)
 

@@ -15,6 +15,8 @@ matplotlib.use("Agg")  # no display on CI or lab servers; set before pyplot is i
 
 import matplotlib.pyplot as plt
 
+from ..argument_types import number, seed
+
 
 def prepare_output_dir(out_dir: Path) -> Path:
     """Create the folder (and parents); refuse a path that is a file."""
@@ -55,8 +57,9 @@ def add_experiment_arguments(
     parser: argparse.ArgumentParser, name: str, runs: int, runs_help: str
 ) -> None:
     """The options every Monte-Carlo experiment takes: --runs, --seed, --out, --config."""
-    parser.add_argument("--runs", type=int, default=runs, help=f"{runs_help} (default {runs})")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--runs", type=number(int, at_least=1), default=runs,
+                        help=f"{runs_help} (default {runs})")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     parser.add_argument("--out", type=Path, default=Path("out") / name,
                         help=f"output folder (default out/{name})")
     parser.add_argument("--config", type=Path, help="estimation config TOML (default: the rig's)")

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from stiffgrip.argument_types import number, seed
 from stiffgrip.cli.errors import CliError
 from stiffgrip.clock import SimulatedClock
 from stiffgrip.devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
@@ -162,8 +163,8 @@ def _plot(results: list[dict[str, Any]], config: PbvsConfig, path: Path) -> None
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(NAME, help="PBVS reach from random poses to random targets")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--seed", type=seed, default=0)
+    parser.add_argument("--trials", type=number(int, at_least=1), default=100)
     parser.add_argument("--backend", choices=BACKENDS, default="emulator")
     parser.set_defaults(handler=_handle)
 

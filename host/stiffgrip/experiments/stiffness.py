@@ -33,6 +33,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from stiffgrip.argument_types import seed
 from stiffgrip.estimation.change import (
     SOFTER,
     ChangeDetectorConfig,
@@ -342,7 +343,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         NAME, help="on-line stiffness fit of a simulated sponge (Figs. 8-9) and damage detection",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default {DEFAULT_OUT})")
     parser.set_defaults(handler=_main)

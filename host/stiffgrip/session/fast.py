@@ -5,6 +5,7 @@ The same seed gives the same summary, bit for bit, apart from `wall_time_s`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..run_folders import StagedFolder
 from ..sim.rig_faults import Fault
 from .config import SessionConfig
 from .machine import GraspSession, SessionResult
@@ -28,16 +30,18 @@ class FastSession:
     summary: dict[str, Any]
     result: SessionResult
     rig: SimRig
+    out_dir: Path | None = None  # where its run folder is, if it wrote one
 
 
 def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
-                     out_dir: str | Path | None = None,
+                     out_dir: str | Path | StagedFolder | None = None,
                      on_phase: Callable[[str, SimRig], object] | None = None,
                      params: SimRigParams | None = None,
                      observers: list[SessionObserver] | None = None,
                      on_start: Callable[[GraspSession], object] | None = None,
                      images: bool = False, faults: Sequence[Fault] = ()) -> FastSession:
-    """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given.
+    """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given (the
+    run-folder policy: `runner.run_session`).
 
     on_phase(name, rig) is called as each phase begins (a test can inject a fault there);
     on_start(session) once before it runs (a signal handler's hook); faults: scheduled on
@@ -45,8 +49,13 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
     `wall_time_s` counts the rig's set-up too; `simulated_time_s` is the rig's clock at the end.
     """
     params = dataclasses.replace(params or SimRigParams(), seed=seed)
+    if out_dir is not None and not isinstance(out_dir, StagedFolder):
+        out_dir = StagedFolder(out_dir)  # checked before the rig is built
     started = time.perf_counter()
-    with SimRig(params) as rig:
+    with contextlib.ExitStack() as cleanup:
+        if out_dir is not None:
+            cleanup.enter_context(out_dir)  # dropped if the rig fails before the session
+        rig = cleanup.enter_context(SimRig(params))
         for fault in faults:
             rig.inject(fault)
         def phase(name: str) -> None:
@@ -61,4 +70,4 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                           scoring=lambda: Scoring(rig.truth, params.sponge.law),
                           extra={"seed": seed},
                           images=images, amend_summary=amend)
-    return FastSession(run.summary, run.result, rig)
+    return FastSession(run.summary, run.result, rig, run.out_dir)

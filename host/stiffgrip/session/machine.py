@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from ..devices.dynamixel.errors import DynamixelError
+from ..devices.dynamixel.errors import DynamixelError, PortLostError
 from ..estimation.pipeline import StiffnessPipeline
 from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
 from ..kinematics import UnreachableTargetError, forward
@@ -431,6 +431,11 @@ class GraspSession:
         """Open; if that fails, torque off everything. Returns "" or what went wrong."""
         try:
             self._open()
+        except PortLostError:
+            # Nothing reaches the servos any more, not even a torque off: they hold their
+            # last goal until their power goes. Say so plainly.
+            return ("release impossible, the bus's port is gone: the servos hold their last "
+                    "goal; switch their power off")
         except Exception as error:
             # Opening failed: nothing left but to let the servos go limp. The session still
             # ends normally so that what was recorded reaches the summary and the recording.

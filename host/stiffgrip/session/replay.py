@@ -15,6 +15,7 @@ replayed events), `session.mcap` (the replay's own log, written as it runs) and 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ from ..estimation.config import EstimationConfig
 from ..estimation.pipeline import PipelineConfig
 from ..estimation.recording import Recording, ReplayResult, replay
 from ..estimation.rls import EstimateNotReadyError
+from ..run_folders import StagedFolder
 from .config import session_pipeline_config
 from .log import (
     ESTIMATE_TOPIC,
@@ -134,42 +136,54 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any], result: ReplayRe
 
 def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
                        estimation: EstimationConfig | None = None,
-                       estimation_file: str | Path | None = None) -> ReplayOutcome:
+                       estimation_file: str | Path | None = None, *,
+                       overwrite: bool = False) -> ReplayOutcome:
     """Replay the log at path (module docstring); write the run folder when out_dir is given.
 
     estimation: other estimator settings; estimation_file: the TOML they came from (noted in
-    the summary).
+    the summary). The run folder follows the run-folder policy (`run_folders`): an out_dir
+    that holds files is refused unless overwrite, and one that is, holds or lies in the log's
+    own folder always is; it is put in place only when the replay is done.
 
-    Raises `log_reader.SessionLogError` (missing, not MCAP, bad settings in it), `ReplayError`
+    Raises `run_folders.RunFolderError` (out_dir refused, checked first),
+    `log_reader.SessionLogError` (missing, not MCAP, bad settings in it), `ReplayError`
     (no estimation input) or OSError (out_dir cannot be written).
     """
     started = time.perf_counter()
-    log = read_session_log(path, topics=REPLAY_TOPICS)
-    recording = log.recording()
-    if len(recording) == 0:
-        what = "a session log" if log.is_session_log else "an MCAP file but not a session log"
-        raise ReplayError(f"{log.path} is {what} with no estimation input ({INPUT_TOPIC} is "
-                          "empty or missing): nothing to replay"
-                          + (f" (the file is cut short: {log.detail})" if log.truncated else ""))
-    pipeline_config, source = replay_settings(log, estimation)
-    out = None if out_dir is None else Path(out_dir)
-    if out is None:
-        result = replay(recording, pipeline_config)
-    else:
-        # The replay's own session.mcap, written as it runs: the events it fed and the
-        # estimates they gave, so its folder is a run folder like a session's (and replays
-        # again to the same curve).
-        with open_session_log(out / LOG_NAME, {"replay_of": str(Path(path).resolve()),
-                                               "settings": source},
-                              pipeline_config=pipeline_config) as replay_log:
-            result = replay(recording, pipeline_config, observer=replay_log)
-    summary = replay_summary(log, result, pipeline_config, source)
-    summary["estimation_file"] = None if estimation_file is None else str(estimation_file)
-    summary["replay_wall_time_s"] = time.perf_counter() - started
-    if out is not None:
-        write_session(out, summary, recording)
-        # The limit as replay_summary read it from the logged settings, if it is a number.
-        limit = summary["force_limit_n"]
-        write_replay_report(out, summary, result, recording,
-                            float(limit) if isinstance(limit, int | float) else None)
+    staged = (None if out_dir is None else
+              StagedFolder(out_dir, overwrite=overwrite, protect=[Path(path).parent]))
+    with contextlib.ExitStack() as cleanup:
+        if staged is not None:
+            cleanup.enter_context(staged)  # dropped unless the replay gets to its end
+        log = read_session_log(path, topics=REPLAY_TOPICS)
+        recording = log.recording()
+        if len(recording) == 0:
+            what = ("a session log" if log.is_session_log
+                    else "an MCAP file but not a session log")
+            raise ReplayError(f"{log.path} is {what} with no estimation input ({INPUT_TOPIC} "
+                              "is empty or missing): nothing to replay"
+                              + (f" (the file is cut short: {log.detail})"
+                                 if log.truncated else ""))
+        pipeline_config, source = replay_settings(log, estimation)
+        if staged is None:
+            result = replay(recording, pipeline_config)
+        else:
+            # The replay's own session.mcap, written as it runs: the events it fed and the
+            # estimates they gave, so its folder is a run folder like a session's (and
+            # replays again to the same curve).
+            with open_session_log(staged.path / LOG_NAME,
+                                  {"replay_of": str(Path(path).resolve()), "settings": source},
+                                  pipeline_config=pipeline_config) as replay_log:
+                result = replay(recording, pipeline_config, observer=replay_log)
+        summary = replay_summary(log, result, pipeline_config, source)
+        summary["estimation_file"] = None if estimation_file is None else str(estimation_file)
+        summary["replay_wall_time_s"] = time.perf_counter() - started
+        out = None
+        if staged is not None:
+            write_session(staged.path, summary, recording)
+            # The limit as replay_summary read it from the logged settings, if it is a number.
+            limit = summary["force_limit_n"]
+            write_replay_report(staged.path, summary, result, recording,
+                                float(limit) if isinstance(limit, int | float) else None)
+            out = staged.commit()
     return ReplayOutcome(summary, result, log, out)

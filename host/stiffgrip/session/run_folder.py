@@ -2,46 +2,72 @@
 `summary.json`, `report.html` (self-contained, with plots) and `session.npz` (the estimation's
 input alone, for `estimation.recording.replay`).
 
-The log is opened before the session starts and flushed at least once a second, so a session
-killed outright still leaves a readable `session.mcap`; the rest is written when it ends.
+The folder follows the run-folder policy (`run_folders`, host/docs/cli.md): the run is written
+into `<out>.partial-<random>` and renamed to `<out>` when it ends; an `<out>` that holds files is
+refused unless overwrite. The log is opened before the session starts and flushed at least once a
+second, so a session killed outright still leaves a readable `session.mcap` in its partial
+folder; the rest is written when it ends. A session that ends without a result (a failed health
+check, a second signal) is kept marked aborted: `ABORTED.txt`, and a summary.json that says
+`"aborted": true`.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 from ..estimation.stiffness import StiffnessCurve
+from ..run_folders import StagedFolder
 from ..sim.grasp_world import TruthLog
 from .config import SessionConfig
 from .log import LOG_NAME, SessionLog, open_session_log
 from .machine import SessionResult
-from .output import write_session
+from .output import RECORDING_NAME, SUMMARY_NAME, write_session
 from .report import REPORT_NAME, report_data_from_result, write_report
 
 
 class RunFolder:
-    """The run folder at out_dir (created when the log opens). metadata: what the log's header
-    says of the run (seed, rig, ...); images: record the cameras' JPEG frames too."""
+    """The run folder for out (a path, checked now: `run_folders.RunFolderError`; or a
+    `StagedFolder` the caller made). metadata: what the log's header says of the run (seed,
+    rig, ...); images: record the cameras' JPEG frames too. `location` is where the run is."""
 
-    def __init__(self, out_dir: str | Path, config: SessionConfig,
+    def __init__(self, out: str | Path | StagedFolder, config: SessionConfig,
                  metadata: dict[str, Any] | None = None, images: bool = False) -> None:
-        self.path = Path(out_dir)
+        self.staged = out if isinstance(out, StagedFolder) else StagedFolder(out)
         self.log: SessionLog = open_session_log(
-            self.path / LOG_NAME, {key: str(value) for key, value in (metadata or {}).items()},
+            self.staged.path / LOG_NAME,
+            {key: str(value) for key, value in (metadata or {}).items()},
             session_config=config, images=images)
+
+    @property
+    def location(self) -> Path:
+        return self.staged.location
 
     def finish(self, summary: dict[str, Any], result: SessionResult, *,
                truth: TruthLog | None = None,
                true_law: StiffnessCurve | None = None) -> dict[str, Path]:
-        """Close the log and write the summary, the estimation input and the report."""
+        """Close the log, write the summary, the estimation input and the report, and put
+        the run in place; returns the files' final paths."""
         self.log.close()
-        summary_path, recording_path = write_session(self.path, summary, result.feed.recording())
-        report_path = write_report(self.path / REPORT_NAME, report_data_from_result(
+        path = self.staged.path
+        write_session(path, summary, result.feed.recording())
+        write_report(path / REPORT_NAME, report_data_from_result(
             result, summary, truth=truth, true_law=true_law))
-        return {"log": self.path / LOG_NAME, "summary": summary_path,
-                "recording": recording_path, "report": report_path}
+        final = self.staged.commit()
+        return {"log": final / LOG_NAME, "summary": final / SUMMARY_NAME,
+                "recording": final / RECORDING_NAME, "report": final / REPORT_NAME}
 
-    def abandon(self) -> None:
-        """The session did not run to a result (it raised): close the log as it stands."""
+    def discard(self) -> None:
+        """The session never began: close the log and drop the folder."""
         self.log.close()
+        self.staged.discard()
+
+    def abandon(self, reason: str) -> Path:
+        """The session did not run to a result (why: reason): close the log as it stands,
+        write a summary that says aborted, and keep the folder marked so."""
+        self.log.close()
+        summary = {"aborted": True, "abort_reason": reason, "stop_reason": None}
+        (self.staged.path / SUMMARY_NAME).write_text(
+            json.dumps(summary, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        return self.staged.abort(reason)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..run_folders import StagedFolder
 from .config import SessionConfig
 from .devices import Rig
 from .machine import GraspSession, SessionResult
@@ -29,11 +30,12 @@ class SessionRun:
     summary: dict[str, Any]
     result: SessionResult
     rig: Rig
+    out_dir: Path | None = None  # where its run folder is, if it wrote one
 
 
 def run_session(rig: Rig, config: SessionConfig | None = None,
                 observers: list[SessionObserver] | None = None,
-                out_dir: str | Path | None = None, *,
+                out_dir: str | Path | StagedFolder | None = None, *,
                 on_phase: Callable[[str], object] | None = None,
                 on_start: Callable[[GraspSession], object] | None = None,
                 scoring: Callable[[], Scoring | None] | None = None,
@@ -41,7 +43,8 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
                 amend_summary: Callable[[dict[str, Any]], object] | None = None) -> SessionRun:
     """Run one `GraspSession` on rig and summarise it; with out_dir, write its run folder
     (`run_folder.RunFolder`: session.mcap from the start, then summary.json, report.html and
-    session.npz).
+    session.npz; the run-folder policy of `run_folders`: an out_dir that holds files is
+    refused, RunFolderError, unless it is a `StagedFolder` made with overwrite).
 
     on_phase(name): as each phase begins; on_start(session): once, before it runs (to hand
     a signal handler its `request_stop`). scoring() (a simulation's), asked once the grasp is
@@ -49,7 +52,8 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
     extra: more summary entries (also the log's header); images: record the cameras' JPEG
     frames in the log; amend_summary(summary): a last change before it is written. Adds
     `session_time_s` (s, on the rig's clock) and `wall_time_s` (s) of the session itself.
-    SessionError (the health check, the approach) propagates, the log closed as it stands.
+    SessionError (the health check, the approach) propagates, the run folder kept marked
+    aborted (`RunFolder.abandon`).
     """
     config = config or SessionConfig()
     wall_started = time.perf_counter()
@@ -60,10 +64,17 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
     try:
         if on_start is not None:
             on_start(session)
-        result = session.run()
     except BaseException:
         if folder is not None:
-            folder.abandon()
+            folder.discard()  # stopped before the grasp began: nothing was run
+        raise
+    try:
+        result = session.run()
+    except BaseException as error:
+        if folder is not None:
+            folder.abandon("stopped at once by a second signal"
+                           if isinstance(error, KeyboardInterrupt)
+                           else f"{type(error).__name__}: {error}")
         raise
     score = None if scoring is None else scoring()
     truth = None if score is None else score.truth
@@ -79,4 +90,4 @@ def run_session(rig: Rig, config: SessionConfig | None = None,
         amend_summary(summary)
     if folder is not None:
         folder.finish(summary, result, truth=truth, true_law=true_law)
-    return SessionRun(summary, result, rig)
+    return SessionRun(summary, result, rig, None if folder is None else folder.location)

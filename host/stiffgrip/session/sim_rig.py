@@ -44,7 +44,14 @@ from ..kinematics import ArmGeometry
 from ..link import TransportClosed
 from ..sim.grasp_world import SimRigParams, SimWorld
 from ..sim.inprocess_rig import open_force_board, open_servo_chain
-from ..sim.rig_faults import BUS_SILENCE, CAMERA_FREEZE, FORCE_UNPLUG, SERVO_POWER_LOSS, Fault
+from ..sim.rig_faults import (
+    BUS_SILENCE,
+    BUS_UNPLUG,
+    CAMERA_FREEZE,
+    FORCE_UNPLUG,
+    SERVO_POWER_LOSS,
+    Fault,
+)
 from .cameras import SimCamera, sim_front_camera
 from .device_health import ChainRigReports
 from .link_force import LinkForceSensor
@@ -197,6 +204,8 @@ class SimRig(ChainRigReports):
                 self._front().freeze(fault.at_s, fault.duration_s)
         elif fault.name == SERVO_POWER_LOSS:
             self.clock.at(fault.at_s, lambda: self.bus_core.power_loss(fault.power_off_s))
+        elif fault.name == BUS_UNPLUG:
+            self.clock.at(fault.at_s, self.chain.bus.port.unplug)
 
     def _front(self) -> SimCamera:
         if self.camera is None:

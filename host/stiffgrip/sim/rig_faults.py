@@ -2,6 +2,7 @@
 
     force_unplug@7              the force board's USB cable is pulled at 7 s (for good)
     bus_silence@6.5:0.4         no servo answers for 0.4 s from 6.5 s (a loose bus cable)
+    bus_unplug@7                the Dynamixel adapter's USB cable is pulled at 7 s (for good)
     camera_freeze@8[:D]         the front camera stops delivering frames (for D s; default:
                                 for good)
     servo_power_loss@9[:D]      the servos lose power for D s (default 0.5 s) and come back
@@ -19,9 +20,10 @@ from dataclasses import dataclass
 
 FORCE_UNPLUG = "force_unplug"
 BUS_SILENCE = "bus_silence"
+BUS_UNPLUG = "bus_unplug"
 CAMERA_FREEZE = "camera_freeze"
 SERVO_POWER_LOSS = "servo_power_loss"
-FAULT_NAMES = (FORCE_UNPLUG, BUS_SILENCE, CAMERA_FREEZE, SERVO_POWER_LOSS)
+FAULT_NAMES = (FORCE_UNPLUG, BUS_SILENCE, BUS_UNPLUG, CAMERA_FREEZE, SERVO_POWER_LOSS)
 DEFAULT_POWER_LOSS_S = 0.5
 
 
@@ -51,8 +53,8 @@ class Fault:
                                  "number of seconds")
         if self.name == BUS_SILENCE and duration is None:
             raise FaultSpecError("bus_silence needs a duration: e.g. bus_silence@6.5:0.4")
-        if self.name == FORCE_UNPLUG and duration is not None:
-            raise FaultSpecError("force_unplug is for good: write force_unplug@SECONDS, no "
+        if self.name in (FORCE_UNPLUG, BUS_UNPLUG) and duration is not None:
+            raise FaultSpecError(f"{self.name} is for good: write {self.name}@SECONDS, no "
                                  "duration")
 
     @property

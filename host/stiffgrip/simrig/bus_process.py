@@ -19,7 +19,7 @@ processes:
 - the push on the shaft is computed here from this process's copy of the world
   (`sim.grasp_world.SimWorld`, a function of angle and time), which alone decides when the
   object goes between the jaws and publishes that too; damage reaches both copies.
-Faults (silence, power loss) and damage arrive on the pipe to the parent; the child stops
+Faults (silence, power loss, unplug) and damage arrive on the pipe to the parent; the child stops
 when told to, or when that pipe closes (the parent died).
 """
 
@@ -134,6 +134,9 @@ class BusProcess:
     def silence(self, silent: bool) -> None:
         self._child.send(("silence", silent))
 
+    def unplug(self) -> None:
+        self._child.send(("unplug",))
+
     def power_loss(self, duration_s: float) -> None:
         self._child.send(("power_loss", duration_s))
 
@@ -195,6 +198,9 @@ def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
         conn.send(("error", f"{type(error).__name__}: {error}"))
         return
     def handle(kind: str, rest: list[Any]) -> None:
+        if kind == "unplug":
+            bridge.close()  # the pty goes: the driver's port fails as a pulled adapter's
+            return
         with bridge.lock:
             if kind == "silence":
                 core.faults = BusFaults(drop_rate=1.0) if rest[0] else BusFaults()

@@ -22,6 +22,7 @@ from ..sim.grasp_world import SimWorld
 from ..sim.rig_cameras import FRONT
 from ..sim.rig_faults import (
     BUS_SILENCE,
+    BUS_UNPLUG,
     CAMERA_FREEZE,
     FORCE_UNPLUG,
     SERVO_POWER_LOSS,
@@ -64,6 +65,8 @@ class RigControl:
             self.scheduler.at(at_s, fault.text(), lambda: devices.silence_bus(True))
             self.scheduler.at(at_s + fault.duration_s, f"{fault.text()} ends",
                               lambda: devices.silence_bus(False))
+        elif fault.name == BUS_UNPLUG:
+            self.scheduler.at(at_s, fault.text(), devices.unplug_bus)
         elif fault.name == CAMERA_FREEZE:
             cameras = self.cameras
             if cameras is None:

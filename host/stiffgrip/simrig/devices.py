@@ -140,6 +140,10 @@ class RigDevices:
         if self.simavr is not None:
             self.simavr.close()
 
+    def unplug_bus(self) -> None:
+        """The Dynamixel adapter goes away from now on (the bus's pty closes)."""
+        self.bus.unplug()
+
     def silence_bus(self, silent: bool) -> None:
         """While silent, no servo's status packet reaches the host (a loose bus cable)."""
         self.bus.silence(silent)

@@ -43,11 +43,12 @@ from .server import RigServer
 
 # The bus emulator is a process that shares the machine's CPUs with the session and, on a
 # laptop, whatever else runs, and every byte crosses the kernel's pty: beside two busy
-# processes both were seen to hold a reply back for 50 to 100 ms now and then. The driver
-# therefore waits 2 x 20 + 2 = 42 ms for a reply and tries 6 times (250 ms in all) before it
-# calls the bus failed. A real adapter keeps its own 1 ms latency and 3 retries.
+# processes both were seen to hold a reply back for 50 to 340 ms now and then (the kernel's
+# pty worker starved: host/docs/rigs.md). The driver therefore waits 2 x 20 + 2 = 42 ms for a
+# reply and tries 10 times (420 ms in all) before it calls the bus failed. A real adapter
+# keeps its own 1 ms latency and 3 retries.
 PTY_BUS_LATENCY_MS = 20.0
-PTY_BUS_RETRIES = 5
+PTY_BUS_RETRIES = 9
 JAW_FEED_PERIOD_S = 0.005  # the cameras learn the jaw's place this often (a frame: 33 ms)
 TRUTH_WINDOW_S = 300.0  # the side channel's truth covers the last five minutes
 

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..toml_files import read_json_object
 from .camera_model import CameraIntrinsics
 from .errors import CalibrationError
 from .geometry import RigidTransform
@@ -237,9 +238,10 @@ class StereoCalibration:
 
     @classmethod
     def load(cls, path: str | Path) -> StereoCalibration:
+        data = read_json_object(Path(path), CalibrationError, "the stereo calibration")
         try:
-            return cls.from_dict(json.loads(Path(path).read_text()))
-        except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+            return cls.from_dict(data)
+        except (KeyError, TypeError, ValueError) as error:
             raise CalibrationError(f"cannot read stereo calibration {path}: {error}") from None
 
 

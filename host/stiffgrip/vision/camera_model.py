@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..toml_files import read_json_object
 from .errors import CalibrationError
 from .geometry import RigidTransform
 
@@ -141,11 +142,13 @@ class CameraIntrinsics:
 
     @classmethod
     def load(cls, path: str | Path) -> CameraIntrinsics:
+        data = read_json_object(Path(path), CalibrationError, "the intrinsics file")
         try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as error:
-            raise CalibrationError(f"cannot read intrinsics file {path}: {error}") from None
-        try:
-            return cls.from_dict(data)
+            intrinsics = cls.from_dict(data)
         except (KeyError, TypeError, ValueError) as error:
             raise CalibrationError(f"intrinsics file {path} is malformed: {error}") from None
+        if not (np.all(np.isfinite(intrinsics.camera_matrix))
+                and np.all(np.isfinite(intrinsics.dist_coeffs))):
+            raise CalibrationError(f"intrinsics file {path} is malformed: its camera_matrix or "
+                                   "dist_coeffs holds a value that is not a finite number")
+        return intrinsics

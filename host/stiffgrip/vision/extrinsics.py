@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..toml_files import read_json_object
 from .errors import CalibrationError, DegenerateGeometry
 from .geometry import RigidTransform
 
@@ -89,8 +90,8 @@ def save_extrinsics(path: str | Path, fit: RigidFit) -> None:
 
 
 def load_extrinsics(path: str | Path) -> RigidTransform:
+    data = read_json_object(Path(path), CalibrationError, "the rig extrinsics")
     try:
-        data = json.loads(Path(path).read_text())
         if data.get("format") != EXTRINSICS_FORMAT:
             raise ValueError(f"format is {data.get('format')!r}, expected {EXTRINSICS_FORMAT!r}")
         return RigidTransform.from_dict(data["base_from_left"])

@@ -14,6 +14,7 @@ from .errors import (
     DynamixelConfigError,
     DynamixelError,
     OverloadError,
+    PortLostError,
     PowerLossError,
     ServoStatusError,
     ServoTimeoutError,
@@ -21,6 +22,6 @@ from .errors import (
 from .gripper import Gripper
 
 __all__ = ["BusConfig", "BusStats", "CommunicationError", "DynamixelArm", "DynamixelBus",
-           "DynamixelConfigError", "DynamixelError", "Gripper", "OverloadError",
+           "DynamixelConfigError", "DynamixelError", "Gripper", "OverloadError", "PortLostError",
            "PowerLossError", "ServoChain", "ServoConfig", "ServoState", "ServoStatusError",
            "ServoTimeoutError", "load_bus_config"]

@@ -23,9 +23,15 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
+try:
+    import termios
+except ImportError:  # pragma: no cover - not POSIX
+    termios = None  # type: ignore[assignment]
+
 from .errors import (
     CommunicationError,
     CorruptReplyError,
+    PortLostError,
     PortOpenError,
     ServoTimeoutError,
     status_error,
@@ -33,7 +39,13 @@ from .errors import (
 from .port import LowLatencyPortHandler
 from .tables import ErrorBit
 
+# What pyserial raises once the port has vanished: OSError (SerialException is one) from a
+# read or write, termios.error (POSIX) from the flush before each packet.
+PORT_GONE: tuple[type[BaseException], ...] = (OSError,)
+if termios is not None:
+    PORT_GONE += (termios.error,)
 PROTOCOL_VERSION = 1.0
+STATUS_PACKET_BYTES = 6  # a status packet without parameters
 
 
 @dataclass
@@ -47,6 +59,7 @@ class BusStats:
     checksum_errors_reported: int = 0
     failures: int = 0
     sync_writes: int = 0
+    late_replies_dropped: int = 0  # reads of stray bytes after a wrong reply
     per_servo_failures: dict[int, int] = field(default_factory=dict)
 
 
@@ -140,11 +153,31 @@ class DynamixelBus:
         group = GroupSyncWrite(self.port, self.packet_handler, address, length)
         for servo_id, value in values.items():
             group.addParam(servo_id, list(value.to_bytes(length, "little")))
-        result = group.txPacket()
+        try:
+            result = group.txPacket()
+        except PORT_GONE as gone:
+            raise self._port_lost(gone) from None
         self.stats.sync_writes += 1
         if result != COMM_SUCCESS:
             raise CommunicationError("broadcast", "sync write", 1,
                                      self.packet_handler.getTxRxResult(result))
+
+    def _port_lost(self, error: BaseException) -> PortLostError:
+        self.port.is_using = False  # the SDK leaves it set when a packet raised
+        self.stats.failures += 1
+        return PortLostError(self.port.getPortName(), error)
+
+    def _drop_late_replies(self) -> None:
+        """After a wrong reply: read and drop whatever comes until the line has been quiet
+        for a status packet's reply timeout. The SDK clears the port before each packet, but
+        a reply that was merely late (a busy machine, a slow adapter) can arrive after that
+        and be taken as the answer to the next packet; one of another length then fails that
+        one too, and the next, one behind each time."""
+        self.port.setPacketTimeout(STATUS_PACKET_BYTES)
+        while not self.port.isPacketTimeout():
+            if self.port.readPort(64):
+                self.port.setPacketTimeout(STATUS_PACKET_BYTES)
+                self.stats.late_replies_dropped += 1
 
     def _transact(self, servo_id: int, what: str, attempt) -> tuple[object, int]:
         reason = ""
@@ -153,7 +186,15 @@ class DynamixelBus:
             self.stats.transactions += 1
             if tries:
                 self.stats.retries += 1
-            data, result, error = attempt()
+            try:
+                data, result, error = attempt()
+            except PORT_GONE as gone:
+                raise self._port_lost(gone) from None
+            except IndexError:
+                # The SDK indexes a reply's parameters without checking its length: a late
+                # reply to an earlier, timed-out packet (shorter than this one's) that came
+                # in after the port was cleared fails inside it. It is a corrupt reply.
+                data, result, error = None, COMM_RX_CORRUPT, 0
             if result == COMM_SUCCESS and error & ErrorBit.CHECKSUM:
                 # The servo saw our packet corrupted and did nothing: send it again.
                 self.stats.checksum_errors_reported += 1
@@ -169,6 +210,10 @@ class DynamixelBus:
             else:
                 timeouts_only = False
             reason = self.packet_handler.getTxRxResult(result)
+            if result != COMM_RX_TIMEOUT:
+                # A retry after a timeout sends the same packet, so a late reply to the
+                # first is a right answer to it; a wrong reply means the line is one behind.
+                self._drop_late_replies()
         self.stats.failures += 1
         self.stats.per_servo_failures[servo_id] = self.stats.per_servo_failures.get(servo_id,
                                                                                     0) + 1

@@ -22,6 +22,15 @@ class PortOpenError(DynamixelError):
     """The serial port could not be opened or set to the baud."""
 
 
+class PortLostError(DynamixelError):
+    """The port went away while open (a pulled USB cable, an emulator that stopped)."""
+
+    def __init__(self, port: str, error: BaseException) -> None:
+        super().__init__(f"the Dynamixel port {port} is gone ({error}); check the adapter's "
+                         "USB cable, then start again")
+        self.port = port
+
+
 class ModelMismatchError(DynamixelError):
     """A servo answered a ping with a model number other than the one configured."""
 

@@ -9,6 +9,7 @@ so a read costs what the wire would and a missing reply times out in a handful o
 
 from __future__ import annotations
 
+import errno
 from dataclasses import dataclass
 
 from stiffgrip.clock import Clock, SimulatedClock
@@ -31,6 +32,16 @@ class InProcessPortHandler(LowLatencyPortHandler):
         self.clock = clock or SimulatedClock()
         self.idle_step_s = idle_step_s
         self._pending = bytearray()
+        self._unplugged = False
+
+    def unplug(self) -> None:
+        """The adapter goes away: from now on every read, write and flush fails as a
+        vanished serial port's do (OSError EIO)."""
+        self._unplugged = True
+
+    def _check_plugged(self) -> None:
+        if self._unplugged:
+            raise OSError(errno.EIO, f"{self.port_name}: the adapter was unplugged")
 
     def openPort(self) -> bool:
         return self.setBaudRate(self.baudrate)
@@ -44,6 +55,7 @@ class InProcessPortHandler(LowLatencyPortHandler):
         return True
 
     def clearPort(self) -> None:
+        self._check_plugged()
         self._pump()
         self._pending.clear()
 
@@ -52,6 +64,7 @@ class InProcessPortHandler(LowLatencyPortHandler):
         return len(self._pending)
 
     def readPort(self, length: int) -> bytes:
+        self._check_plugged()
         if not self._pending:
             due = self.core.next_output_time_s()
             now = self.clock.now()
@@ -64,6 +77,7 @@ class InProcessPortHandler(LowLatencyPortHandler):
         return data
 
     def writePort(self, packet: list[int] | bytes) -> int:
+        self._check_plugged()
         self._pump()
         data = bytes(packet)
         self.core.receive(data)
