@@ -78,7 +78,7 @@ class SessionConfig:
     force_limit_n: float = 15.0
     torque_limit: float = 0.5
     watchdog_s: float = 0.05
-    watchdog_grace_s: float = 0.1
+    watchdog_grace_s: float = 0.25
     camera_timeout_s: float = 0.5
     hold_s: float = 0.5
     fuse_camera: bool = True
