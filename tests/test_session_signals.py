@@ -152,15 +152,19 @@ def _earlier_run(tmp_path: Path) -> tuple[Path, dict[str, bytes]]:
 
 
 def test_an_interrupted_start_over_an_earlier_run_leaves_it_whole(tmp_path) -> None:
-    """SIGINT 1.5 s in, while the simulated rig still starts, with --overwrite into an
+    """SIGINT while the simulated rig still starts (the issue's "1.5 s in"; here as soon as
+    the session says it starts the rig, which takes seconds), with --overwrite into an
     earlier run's folder: nothing was run, and the earlier run is untouched."""
     out, before = _earlier_run(tmp_path)
     with subprocess.Popen([*CLI, "session", "--out", str(out), "--overwrite"],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                           stdin=subprocess.DEVNULL) as process:
-        time.sleep(1.5)
+        assert process.stdout is not None
+        first = process.stdout.readline()
+        assert "the simulated rig in real time" in first
         process.send_signal(signal.SIGINT)
-        stdout, stderr = process.communicate(timeout=60)
+        rest, stderr = process.communicate(timeout=60)
+        stdout = first + rest
     assert process.returncode == 130, stdout + stderr
     assert "Traceback" not in stderr and "nothing was run" in stderr
     assert _fingerprint(out) == before
