@@ -7,6 +7,7 @@ handshake, its decoder and accounting, and the firmware's sampler, calibration a
 from __future__ import annotations
 
 import tempfile
+import time
 from itertools import pairwise
 from pathlib import Path
 
@@ -58,11 +59,21 @@ def test_handshake_and_two_seconds_at_1_khz_lose_nothing(link: ForceLink) -> Non
     assert stats.status["samples_dropped_tx"] == 0
 
 
+def _until_counts(link: ForceLink, counts: int, guard_s: float = 10.0) -> None:
+    """Read until a sample within a count of `counts` arrives: what was converted and sent
+    before the input changed is still on its way, for as long as a loaded machine holds it
+    (guard_s only stops a hang)."""
+    deadline = time.monotonic() + guard_s
+    while time.monotonic() < deadline:
+        if any(abs(s.raw_counts - counts) <= 1 for s in link.read_samples(timeout_s=0.05)):
+            return
+    raise AssertionError(f"no sample near {counts} counts within {guard_s:g} s")
+
+
 def test_injected_voltage_gives_expected_counts(board, link: ForceLink) -> None:
     for millivolts in (600, 2000, 4100):
         board.set_voltage_mv(millivolts)
-        link.read_samples(timeout_s=0.05)
-        link.read_samples()  # the conversion in flight may still hold the old input
+        _until_counts(link, adc_counts(millivolts))
         samples = link.read_samples(timeout_s=0.2)
         assert samples
         assert {abs(s.raw_counts - adc_counts(millivolts)) for s in samples} <= {0, 1}
