@@ -99,15 +99,24 @@ def test_its_first_line_is_a_rig_config_that_names_every_device(rig) -> None:
     assert config.simulation_url.startswith("http://127.0.0.1:")
 
 
+PING_5 = bytes([0xFF, 0xFF, 5, 2, 1, 0xF7])  # Protocol 1.0 PING to ID 5
+STATUS_5 = bytes([0xFF, 0xFF, 5, 2, 0, 0xF8])  # its status packet: no error
+
+
 def test_its_servos_answer_a_packet_sent_the_moment_the_port_opens(rig) -> None:
+    """No connect race: a ping written the moment the port opens is answered. How soon is
+    not this test's matter (a loaded machine's kernel can hold a pty's bytes back for
+    hundreds of ms): it waits up to GUARD_S, which only stops a hang."""
     config = load_rig_config(rig["first_line"])
-    handler = PacketHandler(1.0)
     for _ in range(20):
         port = LowLatencyPortHandler(config.bus.port, config.bus.latency_timer_ms)
         assert port.openPort() and port.setBaudRate(config.bus.baud)
-        _, result, _ = handler.ping(port, 5)
+        port.writePort(PING_5)
+        reply, deadline = b"", time.monotonic() + GUARD_S
+        while len(reply) < len(STATUS_5) and time.monotonic() < deadline:
+            reply += port.readPort(len(STATUS_5) - len(reply))
         port.closePort()
-        assert result == COMM_SUCCESS
+        assert reply == STATUS_5
 
 
 def test_its_front_camera_streams_the_marker_at_30_fps_by_url(rig) -> None:
