@@ -75,7 +75,8 @@ def test_models_stay_finite_beyond_the_singularity() -> None:
 
 
 def test_the_rigs_numbers() -> None:
-    # DESIGN.md section 5: one count 1.534e-3 rad, its uniform sigma 4.43e-4 rad.
+    # The MX-28's 4096 counts per turn: one count 2 pi / 4096 = 1.534e-3 rad, its uniform
+    # quantisation sigma 1.534e-3 / sqrt(12) = 4.43e-4 rad.
     assert CONFIG.encoder.count_rad == pytest.approx(1.534e-3, rel=1e-3)
     assert CONFIG.encoder.sigma_rad == pytest.approx(4.43e-4, rel=1e-3)
     # 60 deg across 640 px: f = 554.3 px; at 30 cm, 1847.5 px/m; the travel spans 185 px.

@@ -16,7 +16,7 @@ from stiffgrip.estimation.stiffness import (
 
 
 def test_eq7_in_metres_is_the_design_guides_law() -> None:
-    # DESIGN.md section 3: y = 2.17263e7 x^3 + 1.92486e5 x^2 + 576.81 x + 0.1519 with x in m.
+    # The paper's eq. 7 with x in m: y = 2.17263e7 x^3 + 1.92486e5 x^2 + 576.81 x + 0.1519.
     np.testing.assert_allclose(PAPER_EQ7.coefficients_si, (2.17263e7, 1.92486e5, 576.81, 0.1519),
                                rtol=1e-12)
     np.testing.assert_allclose(PAPER_EQ7.coefficients_cm_n, (21.7263, 19.2486, 5.7681, 0.1519),

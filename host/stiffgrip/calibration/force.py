@@ -7,7 +7,7 @@
         result = calibrate(link, rig, plan, CalibrationOptions(label="jaw-left"))
         stored = store_calibration(link, result.record(), result.previous)
 
-Steps (DESIGN.md 5, "FlexiForce (Tekscan)"):
+Steps (host/docs/calibration.md, "The procedure", after Tekscan's FlexiForce practice):
 1. condition: load to ~110 % of the heaviest load and unload, 5 times, checked from the
    readings (the sensor must respond, and the later peaks must repeat);
 2. tare: the settled reading with no load (measured by the host: TARE would write the old
@@ -49,7 +49,7 @@ class CalibrationOptions:
     """How a calibration runs.
 
     conditioning_cycles / conditioning_factor: loadings before calibrating, and their size
-        relative to the heaviest known load (DESIGN.md: 4-5 times, 110 %).
+        relative to the heaviest known load (FlexiForce practice: 4-5 times, 110 %).
     conditioning_repeat_rel: the last peaks must agree within this fraction of their mean.
     min_response_counts: the least a load must move the reading, counts.
     settle / conditioning_settle: settling rules for the points and the conditioning peaks.

@@ -1,10 +1,11 @@
 """A calibration bench in simulation: a board whose FlexiForce follows a hidden, randomised law.
 
 `HiddenLaw.from_seed(seed)` draws the sensor (sensitivity, unloaded conductance, noise, creep per
-log-time decade, unloading hysteresis, a non-linearity within DESIGN.md's 3 %); the procedure
-never sees it. `SimulatedRig` is the technician: when the procedure asks for a load it puts
-that force on the simulated sensor. `run_simulated` calibrates, stores, then checks the board's
-streamed force on held-out loads and compares the reported hysteresis with the law's.
+log-time decade, unloading hysteresis, a non-linearity within the FlexiForce's 3 % of full
+scale); the procedure never sees it. `SimulatedRig` is the technician: when the procedure
+asks for a load it puts that force on the simulated sensor. `run_simulated` calibrates,
+stores, then checks the board's streamed force on held-out loads and compares the reported
+hysteresis with the law's.
 
 Backends: "twin" (the Python firmware twin in-process on a simulated clock: deterministic and
 fast; noise, drift and hysteresis evolve sample by sample) and "simavr" (the real firmware ELF;

@@ -4,7 +4,7 @@
     NIS  = y^T S^-1 y with the prior S = H P^- H^T + R: chi-squared with n_z dof.
 
 For this model (F = 1, additive Gaussian noise) the posterior Cramer-Rao bound's information
-J obeys (DESIGN.md section 5)
+J obeys (Tichavsky's recursion for the posterior Cramer-Rao bound, specialised to one state)
 
     J_k = (J_{k-1}^-1 + Q)^-1 + (f/d)^2 / R_cam + H_enc^2 / R_enc,    J_{-1} = 1 / P_0,
 

@@ -27,7 +27,8 @@ from scipy.optimize import brentq
 from ..estimation.config import EstimationConfig
 from ..estimation.models import angle_to_jaw, jaw_to_angle, jaw_to_pixel
 
-# The paper's eq. 7 in SI (DESIGN.md section 3): F = c3 s^3 + c2 s^2 + c1 s + c0, s in m, F in N.
+# The paper's eq. 7, its fit converted from cm to m: F = c3 s^3 + c2 s^2 + c1 s + c0, s in m,
+# F in N.
 PAPER_SOFT_BLOCK = (0.1519, 576.81, 1.92486e5, 2.17263e7)  # c0 (N), c1 (N/m), c2, c3
 
 
