@@ -126,23 +126,33 @@ def test_host_burst_is_fed_without_loss(built: Path) -> None:
     assert stats["sim_time_s"] >= len(burst) * 10e-6
 
 
+def advance_simulation(sim: SimavrBoard, seconds: float) -> None:
+    """Wait until the simulated AVR has run `seconds` (s) more: a starved simulator may have run
+    none of a wall-clock wait."""
+    until_s = sim.stats()["sim_time_s"] + seconds
+    deadline = time.monotonic() + 30.0
+    while sim.stats()["sim_time_s"] < until_s:
+        assert time.monotonic() < deadline, "the simulator stopped advancing"
+        time.sleep(0.005)
+
+
 def test_adc_injection(built: Path, tmp_path: Path) -> None:
     with board(voltage_mv=2500) as sim, open_port(sim.path) as port:
-        time.sleep(0.01)  # a few 1 kHz conversions after the reset
+        advance_simulation(sim, 0.01)  # a few 1 kHz conversions after the reset
         counts = int(ask(port, b"a").split()[1])
         assert counts == simavr_counts(2500) == 511
         assert abs(counts - 2500 * 1024 // AVCC_MV) <= 1  # the datasheet says 512
         sim.set_voltage_mv(1000)
-        time.sleep(0.01)
+        advance_simulation(sim, 0.01)
         assert int(ask(port, b"a").split()[1]) == simavr_counts(1000)
         sim.set_voltage_mv(6000)  # above AVCC: clipped
-        time.sleep(0.01)
+        advance_simulation(sim, 0.01)
         assert int(ask(port, b"a").split()[1]) == 1023
 
     wave = tmp_path / "wave.txt"
     wave.write_text("# t_s  mV\n0 1000\n0.25 4000   # step up\n")
     with board(waveform=wave) as sim, open_port(sim.path) as port:
-        time.sleep(0.01)
+        advance_simulation(sim, 0.01)
         assert int(ask(port, b"a").split()[1]) == simavr_counts(1000)
         while sim.stats()["sim_time_s"] < 0.26:
             time.sleep(0.02)
