@@ -1,5 +1,5 @@
 """Busy processes beside a benchmark: what a laptop with a browser and a build open does to
-the real-time rig. Each is a `while True: pass` of its own, one CPU's worth of demand."""
+the real-time rig. Each is a busy loop of its own, one CPU's worth of demand."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ import subprocess
 import sys
 from collections.abc import Iterator
 
-BUSY_LOOP = "while True:\n    pass\n"
+# The loop ends when its parent does: a benchmark killed outright (SIGTERM, kill -9) runs no
+# clean-up, and a busy loop left behind would load every later measurement.
+BUSY_LOOP = "import os\nparent = os.getppid()\nwhile os.getppid() == parent:\n    pass\n"
 
 
 @contextlib.contextmanager

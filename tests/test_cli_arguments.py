@@ -99,7 +99,7 @@ def test_a_binary_file_as_any_config_is_named_in_one_line(binary_file, tmp_path,
     estimation_rig.write_text('[force]\nport = "sim:firmware"\n[dynamixel]\nport = '
                               f'"sim:dynamixel"\n[estimation]\nfile = "{binary_file}"\n')
     commands = [
-        ["replay", str(tmp_path / "missing.mcap"), "--config", str(binary_file)],
+        ["replay", str(binary_file), "--config", str(binary_file)],  # the config is read first
         ["session", "--rig", str(binary_file)],
         ["session", "--rig", str(rig)],
         ["session", "--rig", str(estimation_rig)],

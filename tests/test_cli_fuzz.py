@@ -142,6 +142,15 @@ def test_damaged_input_files_give_success_or_a_one_line_error(good, tmp_path, da
         ["vision", "detect", str(damaged)],
         ["replay", good_log, "--out", str(good)],
         ["export", good_log, "--csv", str(good), "--overwrite"],
+        ["experiment", "fusion", "--runs", "2", "--config", str(damaged), "--out",
+         str(folder / "f")],
+        ["calibrate", "force", "--sim", "--non-interactive", "--quiet", "--points",
+         str(damaged), "--out", str(folder / "cal")],
+        ["calibrate", "camera", "--images", str(folder), "--board", "9x6", "--square",
+         "0.025", "--out", str(folder / "left.json")],
+        ["calibrate", "stereo", "--left", str(folder), "--right", str(folder),
+         "--intrinsics-left", str(damaged), "--intrinsics-right", str(damaged), "--board",
+         "9x6", "--square", "0.025", "--out", str(folder / "stereo.json")],
     ]))
     code, stderr = _run(command)
     _assert_clean(code, stderr, command)

@@ -85,6 +85,12 @@ max_encoder_slope_rad_per_cm = 5.0
     ("[filter]\ngate_probability = 1.0\n", ["filter.gate_probability = 1.0", "< 1.0"]),
     ("[filter]\ngating = 1\n", ["filter.gating = 1", "true or false"]),
     ("gripper = 3\n", ["[gripper] must be a table"]),
+    # values a float squares to infinity in the filters: refused here, not an OverflowError there
+    ("[camera]\nsigma_px = 1e308\n", ["camera.sigma_px = 1e+308", "at most 640"]),
+    ("[camera]\np0_px = -1e200\n", ["camera.p0_px = -1e+200", "at most 1e+100"]),
+    ("[filter]\nparticles = 1e20\n", ["filter.particles = 1e+20", "integer"]),
+    ("[filter]\nparticles = 100000000000\n", ["filter.particles = 100000000000",
+                                                "from 10 to 10000000"]),
 ])
 def test_bad_input_names_key_value_and_what_is_allowed(tmp_path: Path, text: str,
                                                        fragments: list[str]) -> None:

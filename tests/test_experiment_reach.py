@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
+from stiffgrip.cli.main import build_parser
 from stiffgrip.experiments import reach
 
 
@@ -19,12 +19,11 @@ def test_reach_over_the_emulated_bus(tmp_path):
 
 
 def test_cli_is_deterministic_for_a_seed(tmp_path):
-    parser = argparse.ArgumentParser()
-    reach.register(parser.add_subparsers())
+    parser = build_parser()
     outputs = []
     for run in ("a", "b"):
-        args = parser.parse_args(["reach", "--out", str(tmp_path / run), "--seed", "3",
-                                  "--trials", "4"])
+        args = parser.parse_args(["experiment", "reach", "--out", str(tmp_path / run),
+                                  "--seed", "3", "--trials", "4"])
         assert args.handler(args) == 0
         outputs.append((tmp_path / run / "reach.json").read_bytes())
     assert outputs[0] == outputs[1]

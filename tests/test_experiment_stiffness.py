@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import pytest
 
+from stiffgrip.cli.main import build_parser
 from stiffgrip.experiments import stiffness
 
 SEED = 3
@@ -46,11 +46,10 @@ def test_same_seed_gives_identical_json(first_run: Path, tmp_path: Path) -> None
 
 
 def test_the_parser_registers_seed_and_out() -> None:
-    parser = argparse.ArgumentParser()
-    stiffness.register(parser.add_subparsers(dest="experiment"))
-    args = parser.parse_args(["stiffness", "--seed", "5", "--out", "somewhere"])
+    parser = build_parser()
+    args = parser.parse_args(["experiment", "stiffness", "--seed", "5", "--out", "somewhere"])
     assert args.seed == 5 and args.out == Path("somewhere") and callable(args.handler)
-    assert parser.parse_args(["stiffness"]).out == Path("out/stiffness")
+    assert parser.parse_args(["experiment", "stiffness"]).out is None  # out/stiffness, or -2 ...
 
 
 def test_bad_experiment_configuration_is_refused() -> None:

@@ -9,21 +9,18 @@ from pathlib import Path
 
 import pytest
 
+from stiffgrip.cli.main import build_parser
 from stiffgrip.experiments import fusion, sweep
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="stiffgrip experiment")
-    group = parser.add_subparsers(dest="experiment", required=True)
-    fusion.register(group)
-    sweep.register(group)
-    return parser
+def _parse(*argv: str) -> argparse.Namespace:
+    return build_parser().parse_args(["experiment", *argv])
 
 
 @pytest.fixture(scope="module")
 def fusion_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("fusion")
-    args = _parser().parse_args(["fusion", "--runs", "200", "--seed", "3", "--out", str(out)])
+    args = _parse("fusion", "--runs", "200", "--seed", "3", "--out", str(out))
     assert args.handler(args) == 0
     assert (out / "fusion.png").stat().st_size > 0
     return json.loads((out / "fusion.json").read_text())
@@ -32,7 +29,7 @@ def fusion_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
 @pytest.fixture(scope="module")
 def sweep_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("sweep")
-    args = _parser().parse_args(["sweep", "--runs", "8", "--seed", "3", "--out", str(out)])
+    args = _parse("sweep", "--runs", "8", "--seed", "3", "--out", str(out))
     assert args.handler(args) == 0
     assert (out / "sweep.png").stat().st_size > 0
     return json.loads((out / "sweep.json").read_text())
@@ -73,18 +70,17 @@ def test_same_seed_same_json(tmp_path: Path) -> None:
 
 
 def test_parser_defaults_and_errors(tmp_path: Path) -> None:
-    parser = _parser()
-    args = parser.parse_args(["fusion"])
-    assert (args.runs, args.seed, args.out, args.config) == (200, 0, Path("out/fusion"), None)
-    args = parser.parse_args(["sweep"])
-    assert (args.runs, args.seed, args.out) == (50, 0, Path("out/sweep"))
+    args = _parse("fusion")
+    assert (args.runs, args.seed, args.out, args.config) == (200, 0, None, None)
+    args = _parse("sweep")
+    assert (args.runs, args.seed, args.out) == (50, 0, None)
     from stiffgrip.cli.errors import CliError
 
     bad = tmp_path / "bad.toml"
     bad.write_text("[gripper]\na_cm = -1\n")
-    args = parser.parse_args(["sweep", "--config", str(bad), "--out", str(tmp_path / "o")])
+    args = _parse("sweep", "--config", str(bad), "--out", str(tmp_path / "o"))
     with pytest.raises(CliError, match=r"gripper\.a_cm"):
         args.handler(args)
-    args = parser.parse_args(["fusion", "--runs", "1", "--out", str(tmp_path / "o")])
+    args = _parse("fusion", "--runs", "1", "--out", str(tmp_path / "o"))
     with pytest.raises(CliError, match="runs"):
         args.handler(args)

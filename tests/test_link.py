@@ -469,7 +469,8 @@ def test_monitor_json_end_to_end_on_the_simulated_firmware() -> None:
     assert stats["samples_received"] >= 200
 
 
-def test_monitor_ends_cleanly_on_ctrl_c_with_the_final_stats() -> None:
+@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
+def test_monitor_ends_cleanly_on_ctrl_c_with_the_final_stats(signal_name: str) -> None:
     import signal
     import time
 
@@ -486,7 +487,7 @@ def test_monitor_ends_cleanly_on_ctrl_c_with_the_final_stats() -> None:
     first = process.stdout.readline()  # streaming has begun
     assert "t_mcu_us" in first
     time.sleep(0.2)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(getattr(signal, signal_name))
     out, err = process.communicate(timeout=30)
     assert process.returncode == 0, err
     assert "Traceback" not in err

@@ -5,6 +5,7 @@ replay of it."""
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import pytest
@@ -14,8 +15,10 @@ from stiffgrip.run_folders import (
     ABORTED_MARK,
     RunFolderError,
     StagedFolder,
+    check_out_file,
     check_out_folder,
     fresh_folder,
+    write_file_whole,
 )
 from stiffgrip.session.fast import FastSession, run_fast_session
 
@@ -159,3 +162,25 @@ def test_export_into_a_used_folder_is_refused_and_overwrite_leaves_no_stale_csv(
     assert _fingerprint(out) == exported
     assert main(["export", log, "--csv", str(good[0]), "--overwrite"]) == 2
     assert "folder of its input" in capsys.readouterr().err
+
+
+def test_a_one_file_result_is_checked_first_and_written_whole(tmp_path: Path) -> None:
+    earlier = tmp_path / "left.json"
+    earlier.write_text("earlier")
+    with pytest.raises(RunFolderError, match="exists"):
+        check_out_file(earlier)
+    assert check_out_file(earlier, overwrite=True) == earlier
+    with pytest.raises(RunFolderError, match="is a folder"):
+        check_out_file(tmp_path)
+    with pytest.raises(RunFolderError, match="not a writable folder"):
+        check_out_file(earlier / "x.json")
+
+    def fails_halfway(path: Path) -> None:
+        path.write_text("half")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_file_whole(earlier, fails_halfway)
+    assert earlier.read_text() == "earlier" and os.listdir(tmp_path) == ["left.json"]
+    write_file_whole(earlier, lambda path: path.write_text("new"))
+    assert earlier.read_text() == "new" and os.listdir(tmp_path) == ["left.json"]

@@ -17,12 +17,15 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from log_checks import topics_without_messages
 from stiffgrip.estimation.pipeline import StiffnessPipeline
 from stiffgrip.estimation.recording import CAMERA, ENCODER, FORCE
+from stiffgrip.kinematics import JOINT_NAMES
 from stiffgrip.session.config import SessionConfig
 from stiffgrip.session.devices import ForceReading
 from stiffgrip.session.fast import FastSession, run_fast_session
 from stiffgrip.session.log import (
+    ARM_TOPIC,
     ESTIMATE_TOPIC,
     FORCE_TOPIC,
     GRIPPER_TOPIC,
@@ -101,6 +104,19 @@ def test_every_stream_is_recorded(logged) -> None:
     assert sum(log.message_counts.values()) == sum(len(m) for m in contents.messages.values())
 
 
+def test_every_declared_topic_carries_its_stream(logged) -> None:
+    path, _session, _counting, _log = logged
+    assert topics_without_messages(path) == []
+    # /arm follows the arm through home, approach and retreat: it ends at home
+    arm = read_session_log(path).topic(ARM_TOPIC)
+    config = SessionConfig()
+    assert len(arm) > 10 and arm[0].data["joint_names"] == list(JOINT_NAMES)
+    assert np.allclose(arm[-1].data["joint_rad"], config.home_joint_rad,
+                       atol=config.home_tolerance_rad)
+    times = [m.data["t_s"] for m in arm]
+    assert times == sorted(times)
+
+
 def test_standard_mcap_reader_opens_it_with_json_schemas(logged) -> None:
     path, _session, _counting, log = logged
     with path.open("rb") as file:
@@ -147,7 +163,7 @@ def test_a_file_cut_anywhere_reads_back_its_complete_chunks(logged, tmp_path: Pa
     full = read_session_log(path)
     data = path.read_bytes()
     rng = np.random.default_rng(7)
-    cuts = sorted({0, 3, 8, 9, 100, *rng.integers(9, len(data) - 1, 10).tolist(),
+    cuts = sorted({3, 8, 9, 100, *rng.integers(9, len(data) - 1, 10).tolist(),
                    len(data) - 1})
     previous = -1
     for cut in cuts:
@@ -155,6 +171,7 @@ def test_a_file_cut_anywhere_reads_back_its_complete_chunks(logged, tmp_path: Pa
         piece.write_bytes(data[:cut])
         contents = read_session_log(piece)
         assert contents.truncated and contents.detail, cut
+        assert contents.good_bytes <= cut and f"of {cut:,}" in contents.damage_report()
         total = 0
         for topic, messages in contents.messages.items():
             assert messages == full.topic(topic)[:len(messages)], (cut, topic)
@@ -162,6 +179,27 @@ def test_a_file_cut_anywhere_reads_back_its_complete_chunks(logged, tmp_path: Pa
         assert total >= previous  # a longer prefix never reads fewer messages
         previous = total
     assert previous == sum(len(m) for m in full.messages.values())  # cut in the end magic
+    empty = tmp_path / "cut-0.mcap"
+    empty.write_bytes(b"")
+    with pytest.raises(SessionLogError, match="is empty"):
+        read_session_log(empty)
+
+
+def test_zeros_after_the_magic_are_damage_found_at_once(logged, tmp_path: Path) -> None:
+    """A sparse or wiped file: mcap's reader alone would skip its zeros 9 bytes at a time."""
+    path, _session, _counting, _log = logged
+    data = path.read_bytes()
+    full = read_session_log(path)
+    for keep in (8, len(data) // 2):
+        sparse = tmp_path / f"sparse-{keep}.mcap"
+        with sparse.open("wb") as file:
+            file.write(data[:keep])
+            file.truncate(300 * 2**20)  # 300 MB, a hole of zeros: no disk used
+        contents = read_session_log(sparse)
+        assert contents.truncated and "opcode 0x00" in contents.detail
+        assert f"at byte {contents.good_bytes:,} of {300 * 2**20:,}" in contents.damage_report()
+        for topic, messages in contents.messages.items():
+            assert messages == full.topic(topic)[:len(messages)], (keep, topic)
 
 
 def test_flushes_on_time_so_the_open_file_is_readable(tmp_path: Path) -> None:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from log_checks import topics_without_messages
 from rig_processes import alive, rig_children, wait_for_rig_child, wait_gone
 from stiffgrip.session.log import GRIPPER_TOPIC, PHASE_TOPIC
 from stiffgrip.session.log_reader import read_session_log
@@ -55,6 +56,7 @@ def test_main_job_command_runs_the_real_time_session_end_to_end(tmp_path) -> Non
     replayed = replay_session_log(tmp_path / "session.mcap")
     assert not replayed.log.truncated
     assert replayed.summary["coefficients_cm_n"] == s["coefficients_cm_n"]
+    assert topics_without_messages(tmp_path / "session.mcap") == []  # /arm included
     assert s["stop_reason"] == "target_compression"
     assert s["r2"] >= 0.98
     assert s["compression_rmse_m"] < 0.3e-3

@@ -17,8 +17,8 @@ from stiffgrip.session.devices import ForceReading
 from stiffgrip.session.fast import FastSession, run_fast_session
 from stiffgrip.session.log import open_session_log
 from stiffgrip.session.log_export import csv_name
-from stiffgrip.session.log_reader import read_session_log
-from stiffgrip.session.replay import ReplayError, replay_session_log
+from stiffgrip.session.log_reader import SessionLogError, read_session_log
+from stiffgrip.session.replay import replay_session_log
 
 OTHER_SETTINGS = "[filter]\ncompensate_compliance = false\n[process]\nsigma_cm = 0.02\n"
 
@@ -167,5 +167,5 @@ def test_replay_refuses_a_log_without_estimation_input(tmp_path: Path) -> None:
     path = tmp_path / "idle.mcap"
     with open_session_log(path) as log:
         log.phase(0.0, "health")
-    with pytest.raises(ReplayError, match="no estimation input"):
+    with pytest.raises(SessionLogError, match="no estimation input"):
         replay_session_log(path)

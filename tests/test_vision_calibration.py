@@ -105,7 +105,19 @@ def test_too_few_good_views_are_refused_with_reasons():
     message = str(caught.value)
     assert "only 6 of 11" in message and "need at least 10" in message
     assert "empty0.png: board 9x6 not found" in message
-    assert "broken.png: unreadable image file" in message
+    assert "broken.png: unreadable or cut-short image file" in message
+
+
+def test_one_odd_sized_view_is_rejected_even_when_it_comes_first():
+    rng = np.random.default_rng(13)
+    left, _ = stereo_cameras(EFFECTS)
+    views = board_views(left, 11, rng)
+    big = cv2.resize(views[0][1], (1280, 960))
+    result = calibrate_intrinsics([("aaa-big.png", big), *views], BOARD, min_views=10)
+    assert result.intrinsics.image_size_px == (640, 480)
+    assert result.intrinsics.extra["views_used"] >= 10
+    assert [r.name for r in result.rejected][:1] == ["aaa-big.png"]
+    assert "(1280, 960) differs from the 11 other views' (640, 480)" in result.rejected[0].reason
 
 
 def test_intrinsics_file_round_trip(rig, tmp_path):

@@ -16,6 +16,8 @@ part or mixed with a new run's files.
 - An aborted run (stopped before it had a result) is marked: `ABORTED.txt` says why. It
   takes `--out` only if `--out` was free; otherwise it goes beside it as
   `<name>.aborted-<time>` and the earlier run stays untouched.
+- A command whose result is one file (`calibrate camera --out left.json`) follows the same
+  rules for it: `check_out_file` before any work, `write_file_whole` at the end.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import os
 import secrets
 import shutil
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 ABORTED_MARK = "ABORTED.txt"
@@ -55,13 +57,19 @@ def check_out_folder(out: str | Path, *, overwrite: bool = False,
     if final.is_dir() and any(final.iterdir()) and not overwrite:
         raise RunFolderError(f"{option} {final} already holds files (an earlier run?); give "
                              "a new folder, or --overwrite to replace it whole")
+    _check_creatable(final, resolved, option)
+    return final
+
+
+def _check_creatable(given: Path, resolved: Path, option: str) -> None:
+    """RunFolderError unless the nearest existing folder on the way to `resolved` is one we
+    may write in."""
     existing = resolved
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise RunFolderError(f"cannot create {option} {final}: {existing} is not a writable "
+        raise RunFolderError(f"cannot create {option} {given}: {existing} is not a writable "
                              "folder; choose another place")
-    return final
 
 
 def fresh_folder(parent: str | Path, stem: str) -> Path:
@@ -163,3 +171,31 @@ class StagedFolder:
         if self._done:
             raise RuntimeError("this run folder was already committed, aborted or discarded")
         self._done = True
+
+
+def check_out_file(out: str | Path, *, overwrite: bool = False, option: str = "--out") -> Path:
+    """The file `out`, checked for a new result before any work: RunFolderError if it is a
+    folder, exists (unless overwrite) or cannot be created."""
+    path = Path(out)
+    if path.is_dir():
+        raise RunFolderError(f"{option} {path} is a folder; give a file name")
+    if path.exists() and not overwrite:
+        raise RunFolderError(f"{option} {path} exists (an earlier result?); give a new name, "
+                             "or --overwrite to replace it")
+    _check_creatable(path, path.resolve().parent, option)
+    return path
+
+
+def write_file_whole(out: str | Path, save: Callable[[Path], object]) -> Path:
+    """Call `save(path)` on a partial file beside `out`, then rename it to `out`: the name
+    never holds half a file, and an earlier one is replaced only by a whole new one."""
+    final = Path(out)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    partial = final.with_name(f"{final.name}.partial-{secrets.token_hex(4)}{final.suffix}")
+    try:
+        save(partial)
+        os.replace(partial, final)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            partial.unlink()
+    return final

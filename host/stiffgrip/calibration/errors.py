@@ -43,3 +43,7 @@ class StoreFailed(CalibrationError):
 
 class BoardLost(CalibrationError):
     """The link to the board went away mid-procedure."""
+
+
+class NoOperator(CalibrationError):
+    """A guided run's prompt found its input closed (EOF): nobody is there to place loads."""

@@ -134,6 +134,11 @@ def _read_toml(text: str, source: str) -> LoadPlan:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise PointsFileError(f"{source}: not valid TOML ({error})") from None
+    unknown = sorted(set(document) - {"unit", "loads"})
+    if unknown:
+        raise PointsFileError(f"{source}: unknown key {unknown[0]!r}; a points TOML holds only "
+                              'unit = "g" or "N" and loads = [...] (see '
+                              "host/docs/calibration.md)")
     unit, loads = document.get("unit"), document.get("loads")
     if not isinstance(unit, str) or not isinstance(loads, list):
         raise PointsFileError(

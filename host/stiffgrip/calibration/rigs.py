@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from .errors import NoOperator
 from .loads import KnownLoad
 
 
@@ -25,7 +26,13 @@ class PromptRig:
         if stage == "done":
             print("Done: remove every load.")
             return
-        self.ask(f"{instruction(load, stage)}, then press Enter: ")
+        prompt = f"{instruction(load, stage)}, then press Enter: "
+        try:
+            self.ask(prompt)
+        except EOFError:
+            raise NoOperator(f"the input closed at \"{prompt.strip()}\"; a guided run needs "
+                             "someone at the keyboard (or use --non-interactive with "
+                             "--points FILE)") from None
 
 
 class AnnouncingRig:

@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
+from ..run_folders import RunFolderError, check_out_file, write_file_whole
 from ..vision import (
     BoardSpec,
     CalibrationError,
@@ -35,7 +37,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--square", required=True, type=arguments.number(above=0, at_most=1),
                         metavar="METRES",
                         help="square side in metres, e.g. 0.025")
-    parser.add_argument("--out", required=True, metavar="FILE", help="output JSON file")
+    parser.add_argument("--out", required=True, metavar="FILE",
+                        help="output JSON file (a new one, or --overwrite)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out (written whole, at the end)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -74,16 +79,24 @@ def _board(args: argparse.Namespace) -> BoardSpec:
         raise CliError(str(error)) from None
 
 
-def _write(path: str, save) -> None:
+def _check_out(args: argparse.Namespace) -> None:
     try:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        save(path)
+        check_out_file(args.out, overwrite=args.overwrite)
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
+
+
+def _write(path: str, save: Callable[[Path], object]) -> None:
+    try:
+        write_file_whole(path, save)
     except OSError as error:
-        raise CliError(f"cannot write {path}: {error}") from None
+        raise CliError(f"cannot write {path}: {error.strerror or error}; choose another "
+                       "--out") from None
 
 
 def run_camera(args: argparse.Namespace) -> int:
     board = _board(args)
+    _check_out(args)
     try:
         views = read_image_folder(args.images)
         if not views:
@@ -108,6 +121,7 @@ def run_camera(args: argparse.Namespace) -> int:
 
 def run_stereo(args: argparse.Namespace) -> int:
     board = _board(args)
+    _check_out(args)
     try:
         left = CameraIntrinsics.load(args.intrinsics_left)
         right = CameraIntrinsics.load(args.intrinsics_right)

@@ -22,11 +22,12 @@ from __future__ import annotations
 import argparse
 import itertools
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..calibration.errors import CalibrationError, PointsFileError
+from ..calibration.errors import CalibrationError, NoOperator, PointsFileError
 from ..calibration.force import CalibrationOptions, CalibrationResult, calibrate, verify
 from ..calibration.loads import LoadPlan, plan_from_values, read_points
 from ..calibration.readings import Progress
@@ -40,8 +41,9 @@ from ..calibration.report import (
 from ..calibration.rigs import AnnouncingRig, PromptRig
 from ..calibration.store import store_calibration
 from ..link import Calibration, LinkError, open_link
+from ..run_folders import RunFolderError, StagedFolder, fresh_folder
 from . import arguments
-from .errors import CliError
+from .errors import EXIT_REFUSED, CliError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -68,8 +70,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--serial", type=lambda t: int(t, 0), default=None,
                         help="the sensor's serial number, stored in EEPROM "
                              "(default: a CRC-32 of --label)")
-    parser.add_argument("--out", default=".", metavar="DIR",
-                        help="where calibration.json, report.txt and calibration.png go")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="the run folder for calibration.json, report.txt and "
+                             "calibration.png, or verify.json (default: a new "
+                             "runs/force-<time>); see host/docs/cli.md, \"Run folders\"")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an --out that holds an earlier run, whole")
     parser.add_argument("--cycles", type=arguments.number(int, at_least=0), default=5,
                         help="conditioning cycles (default 5)")
     parser.add_argument("--samples", type=arguments.number(int, at_least=1), default=None,
@@ -105,7 +111,12 @@ def _plan(args: argparse.Namespace) -> LoadPlan | None:
                               "host/docs/calibration.md)")
     if args.sim:
         return None
-    answer = input("Known loads in grams, separated by spaces (e.g. 200 500 1000 2000): ")
+    try:
+        answer = input("Known loads in grams, separated by spaces (e.g. 200 500 1000 2000): ")
+    except EOFError:
+        raise NoOperator("the input closed before the known loads were typed; a guided run "
+                         "needs someone at the keyboard (or use --non-interactive with "
+                         "--points FILE)") from None
     try:
         values = [float(v) for v in answer.replace(",", " ").split()]
     except ValueError:
@@ -121,29 +132,51 @@ def _options(args: argparse.Namespace) -> CalibrationOptions:
     return options
 
 
-def _write_outputs(out: Path, result: CalibrationResult, stored: Calibration | None,
-                   extra: dict[str, Any] | None = None) -> None:
-    out.mkdir(parents=True, exist_ok=True)
+def _write_outputs(staged: StagedFolder, result: CalibrationResult,
+                   stored: Calibration | None, extra: dict[str, Any] | None = None) -> None:
+    out = staged.path
     report = text_report(result, stored)
     (out / "report.txt").write_text(report, encoding="utf-8")
     write_json(out / "calibration.json", calibration_document(result, stored, extra))
     plot(result, out / "calibration.png")
+    final = _commit(staged)
     print(report, end="")
-    print(f"wrote {out / 'calibration.json'}, {out / 'report.txt'}, {out / 'calibration.png'}")
+    print(f"wrote {final / 'calibration.json'}, {final / 'report.txt'}, "
+          f"{final / 'calibration.png'}")
+
+
+def _commit(staged: StagedFolder) -> Path:
+    try:
+        return staged.commit()
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        if args.sim:
-            return _run_sim(args)
-        return _run_port(args)
+        plan = _plan(args)  # the input first: a bad points file is named before --out
     except CalibrationError as error:
         raise CliError(f"{error}") from None
+    out = args.out or fresh_folder("runs", time.strftime("force-%Y%m%d-%H%M%S"))
+    try:
+        # checked before the procedure: a folder found unusable only at the end would lose
+        # the whole run's readings
+        staged = StagedFolder(out, overwrite=args.overwrite)
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
+    with staged:  # a run that stops early leaves no folder behind
+        try:
+            if args.sim:
+                return _run_sim(args, plan, staged)
+            assert plan is not None  # _plan asks for the loads when there is a real board
+            return _run_port(args, plan, staged)
+        except (PointsFileError, NoOperator) as error:
+            raise CliError(f"{error}") from None
+        except CalibrationError as error:  # the procedure ran and refused: see EXIT_REFUSED
+            raise CliError(f"{error}", EXIT_REFUSED) from None
 
 
-def _run_port(args: argparse.Namespace) -> int:
-    plan = _plan(args)
-    assert plan is not None
+def _run_port(args: argparse.Namespace, plan: LoadPlan, staged: StagedFolder) -> int:
     rig = AnnouncingRig(args.place_time) if args.non_interactive else PromptRig()
     progress = _progress(args.quiet)
     try:
@@ -154,20 +187,19 @@ def _run_port(args: argparse.Namespace) -> int:
         link.start()
         if args.verify:
             points = verify(link, rig, plan, progress=progress)
-            return _report_verify(args, points, plan)
+            return _report_verify(staged, points, plan)
         result = calibrate(link, rig, plan, _options(args), progress)
         stored = store_calibration(link, result.record(), result.previous)
-    _write_outputs(Path(args.out), result, stored)
+    _write_outputs(staged, result, stored)
     return 0
 
 
-def _report_verify(args: argparse.Namespace, points: list, plan: LoadPlan) -> int:
+def _report_verify(staged: StagedFolder, points: list, plan: LoadPlan) -> int:
     text, document = verify_report(points, plan.full_scale_n)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "verify.json", document)
+    write_json(staged.path / "verify.json", document)
+    final = _commit(staged)
     print(text, end="")
-    print(f"wrote {out / 'verify.json'}")
+    print(f"wrote {final / 'verify.json'}")
     return 0
 
 
@@ -178,10 +210,9 @@ def _held_out_for(plan: LoadPlan) -> LoadPlan:
     return plan_from_values(midpoints or [plan.full_scale_n / 2], "N", "held-out midpoints")
 
 
-def _run_sim(args: argparse.Namespace) -> int:
+def _run_sim(args: argparse.Namespace, plan: LoadPlan | None, staged: StagedFolder) -> int:
     from ..calibration import simulated
 
-    plan = _plan(args)
     progress = _progress(args.quiet)
     options = replace(_options(args), sample_rate_hz=None, label=args.label or "sim")
     if args.verify:
@@ -192,7 +223,7 @@ def _run_sim(args: argparse.Namespace) -> int:
         plan = plan or simulated.default_plan()
         with board.link:
             points = verify(board.link, board.rig, plan, progress=progress)
-        return _report_verify(args, points, plan)
+        return _report_verify(staged, points, plan)
     held_out = _held_out_for(plan) if plan is not None else None
     if args.firmware == "simavr":
         try:
@@ -203,7 +234,7 @@ def _run_sim(args: argparse.Namespace) -> int:
     else:
         result, summary = simulated.run_simulated(args.seed, "twin", options, progress, plan,
                                                   held_out)
-    _write_outputs(Path(args.out), result, None, {"simulation": summary, **{
+    _write_outputs(staged, result, None, {"simulation": summary, **{
         k: summary[k] for k in ("max_error_n", "max_error_rel_fs", "hysteresis_rel_fs",
                                 "true_hysteresis_rel_fs")}})
     print(f"simulated seed {args.seed}: held-out max error {summary['max_error_n']:.4f} N "

@@ -39,8 +39,9 @@ from ..estimation.config import (
     EstimationConfig,
     load_config,
 )
+from ..run_folders import RunFolderError, StagedFolder
 from . import arguments
-from .errors import CliError
+from .errors import EXIT_REFUSED, CliError
 
 CM = 0.01
 MAX_START_CM = DEFAULT_TRAVEL_MAX_M / CM  # the closed stop: no approach starts past it
@@ -75,7 +76,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--config", required=True, type=Path, metavar="FILE",
                         help="the rig/estimation TOML to write k_g_n_per_cm into")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
-                        help="folder for gripper_calibration.json and .png")
+                        help="the run folder for gripper_calibration.json and .png "
+                             "(host/docs/cli.md, \"Run folders\")")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an --out that holds an earlier run, whole")
     parser.add_argument("--max-force", type=arguments.number(above=0), default=15.0, metavar="N",
                         help="squeeze up to this force (default 15 N)")
     parser.add_argument("--contact-force", type=arguments.number(above=0), default=0.3, metavar="N",
@@ -157,28 +161,43 @@ def _hardware_rig(args: argparse.Namespace, config: EstimationConfig) -> Iterato
                 close()
 
 
+def _commit(staged: StagedFolder) -> Path:
+    try:
+        return staged.commit()
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     if args.sim and (args.dynamixel_port or args.force_port or args.camera is not None):
         raise CliError("--sim runs the simulated rig: leave out the ports and --camera")
-    if args.out.exists() and not args.out.is_dir():
-        raise CliError(f"--out {args.out} is a file; give a folder")
     config = _geometry(args.config)
     settings = _settings(args)
+    try:
+        staged = StagedFolder(args.out, overwrite=args.overwrite)
+    except RunFolderError as error:
+        raise CliError(str(error)) from None
     rig_factory = _sim_rig if args.sim else _hardware_rig
-    try:
-        with rig_factory(args, config) as rig:
-            record = run_squeeze(rig.servo, rig.force, rig.camera, settings, rig.sleep,
-                                 config.encoder)
-            truth = rig.truth
-    except GripperCalibrationError as error:
-        raise CliError(f"refused: {error}", exit_code=3) from None
-    try:
-        fit = fit_gripper_compliance(record)
-    except GripperCalibrationError as error:
-        json_path, _ = write_report(args.out, record, None, refusal=str(error), extra=truth)
-        raise CliError(f"refused: {error} (the measurements are in {json_path})",
-                       exit_code=3) from None
-    json_path, png_path = write_report(args.out, record, fit, extra=truth)
+    with staged:  # a squeeze that stops early leaves no folder behind
+        try:
+            with rig_factory(args, config) as rig:
+                record = run_squeeze(rig.servo, rig.force, rig.camera, settings, rig.sleep,
+                                     config.encoder)
+                truth = rig.truth
+        except GripperCalibrationError as error:
+            raise CliError(f"refused: {error}", exit_code=EXIT_REFUSED) from None
+        try:
+            fit = fit_gripper_compliance(record)
+        except GripperCalibrationError as error:
+            # the measurements are kept: they say why the fit was refused
+            written, _ = write_report(staged.path, record, None, refusal=str(error),
+                                      extra=truth)
+            json_path = _commit(staged) / written.name
+            raise CliError(f"refused: {error} (the measurements are in {json_path})",
+                           exit_code=EXIT_REFUSED) from None
+        written, written_png = write_report(staged.path, record, fit, extra=truth)
+        folder = _commit(staged)
+    json_path, png_path = folder / written.name, folder / written_png.name
     note = (f"stiffgrip calibrate gripper: +-{fit.k_g_sigma_n_per_m / 100:.2g} N/cm, "
             f"R^2 {fit.r_squared:.4f}, {fit.points_used} points to {fit.forces_n.max():.1f} N")
     try:

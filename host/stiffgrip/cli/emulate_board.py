@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..emulators.simavr import SimavrBoard, SimavrError, SimavrNotBuiltError
 from . import arguments
-from .errors import CliError
+from .errors import EXIT_STOPPED_BY_ITSELF, CliError
 from .serving import serve_until_stopped
 
 
@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "--eeprom",
-        type=Path,
+        type=arguments.saved_file,
         default=None,
         metavar="FILE",
         help="EEPROM image kept across runs (loaded at start, saved on every change)",
@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
         if not signalled:
             raise CliError(
                 f"the simulation stopped by itself ({(board.final_stats or {}).get('exit')}); "
-                "the firmware ended its run (cli; sleep) or crashed, see the messages above"
+                "the firmware ended its run (cli; sleep) or crashed, see the messages above",
+                EXIT_STOPPED_BY_ITSELF,
             )
     finally:
         board.close()

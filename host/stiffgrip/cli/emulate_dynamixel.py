@@ -15,7 +15,7 @@ from stiffgrip.devices.dynamixel.tables import AX_18A, MX_28
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
 
 from . import arguments
-from .errors import CliError
+from .errors import EXIT_STOPPED_BY_ITSELF, CliError
 from .serving import serve_until_stopped
 
 
@@ -62,5 +62,6 @@ def run(args: argparse.Namespace) -> int:
             failure = error.__cause__ or error
     if failure is not None:
         raise CliError(f"the Dynamixel emulator failed: {failure!r}; this is a bug in the "
-                       "emulator, please report it with the command line you used")
+                       "emulator, please report it with the command line you used",
+                       EXIT_STOPPED_BY_ITSELF)
     return 0

@@ -17,7 +17,7 @@ from stiffgrip.emulators.firmware_twin_pty import TwinPort, open_twin_port
 from stiffgrip.protocol.spec import SpecError
 
 from . import arguments
-from .errors import CliError
+from .errors import EXIT_STOPPED_BY_ITSELF, CliError
 from .serving import serve_until_stopped
 
 
@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="constant force on the sensor, newtons")
     source.add_argument("--voltage-mv", type=arguments.number(at_least=0, at_most=5000),
                         help="constant voltage at ADC0, millivolts")
-    parser.add_argument("--eeprom", type=Path, help="EEPROM image to load and save on exit")
+    parser.add_argument("--eeprom", type=arguments.saved_file,
+                        help="EEPROM image to load and save on exit")
     parser.add_argument("--baud", type=arguments.number(int, above=0),
                         help="the baud the firmware is built for")
     parser.set_defaults(handler=run)
@@ -79,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
             save_eeprom(args.eeprom, port.twin.eeprom)
     if failure is not None:
         raise CliError(f"the firmware twin failed: {failure!r}; this is a bug in the twin, "
-                       "please report it with the command line you used")
+                       "please report it with the command line you used",
+                       EXIT_STOPPED_BY_ITSELF)
     return 0
 
 

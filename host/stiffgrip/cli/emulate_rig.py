@@ -29,7 +29,7 @@ from ..simrig.child_process import RigChildError
 from ..simrig.devices import FIRMWARES
 from ..simrig.rig import RigOptions, SimulatedRig
 from . import arguments
-from .errors import CliError
+from .errors import EXIT_STOPPED_BY_ITSELF, CliError
 from .serving import serve_until_stopped
 
 # The GIL is handed on after this long (Python's default 5 ms): the bus emulator's thread,
@@ -89,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
         rig = SimulatedRig(options, folder)
     except (SimavrError, RigChildError, OSError, ValueError) as error:
         _remove(folder, keep=args.out is not None)
-        raise CliError(f"the simulated rig did not start: {error}", 1) from None
+        raise CliError(f"the simulated rig did not start: {error}",
+                       EXIT_STOPPED_BY_ITSELF) from None
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
@@ -115,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         _close_within_deadline(rig)
         _remove(folder, keep=args.out is not None)
     if failure is not None:
-        raise CliError(f"the simulated rig stopped: {failure}", 1)
+        raise CliError(f"the simulated rig stopped: {failure}", EXIT_STOPPED_BY_ITSELF)
     return 0
 
 

@@ -4,8 +4,10 @@
 
 Each CSV has log_time_ns (the rig's clock, ns) and the message's fields, nested ones
 flattened ("values.target_m", "joint_rad.0"). Camera images (when logged) become one JPEG per
-frame in a folder beside their CSV. A log cut short exports what it holds
-(host/docs/recording.md). --csv follows the run-folder policy (host/docs/cli.md): a folder
+frame in a folder beside their CSV. A log cut short or damaged exports what it holds, says
+where the damage is and what was recovered, and exits 1 (host/docs/recording.md); a file that
+is not a session log, or holds no messages, is refused (exit 2) with no folder written. --csv
+follows the run-folder policy (host/docs/cli.md): a folder
 that holds files is refused unless --overwrite, which replaces it whole, and the files appear
 there only once all are written.
 """
@@ -17,8 +19,13 @@ import sys
 
 from ..run_folders import RunFolderError, StagedFolder
 from ..session.log_export import export_csv
-from ..session.log_reader import SessionLogError, read_session_log
-from .errors import CliError
+from ..session.log_reader import (
+    SessionLogError,
+    check_log_file,
+    read_session_log,
+    require_usable,
+)
+from .errors import EXIT_DAMAGED_LOG, CliError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,6 +42,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
+        check_log_file(args.file)  # a wrong input is named before a word about the output
+    except SessionLogError as error:
+        raise CliError(str(error)) from None
+    try:
         # The log itself is protected: a --csv that holds it would be replaced with it.
         staged = StagedFolder(args.csv, overwrite=args.overwrite, protect=[args.file],
                               option="--csv")
@@ -43,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     with staged:
         try:
             contents = read_session_log(args.file)
+            require_usable(contents, purpose="nothing to export")
         except SessionLogError as error:
             raise CliError(f"{error}; give the session.mcap a session wrote") from None
         try:
@@ -52,10 +64,13 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"cannot write CSV files to {args.csv}: "
                            f"{getattr(error, 'strerror', None) or error}; choose another "
                            "folder with --csv") from None
-    if contents.truncated:
-        print(f"stiffgrip export: the log is cut short ({contents.detail})", file=sys.stderr)
     for topic, count in sorted(contents.undecoded.items()):
         print(f"stiffgrip export: skipped {topic} ({count} messages, not JSON)", file=sys.stderr)
     rows = sum(len(contents.topic(topic)) for topic in written)
     print(f"wrote {len(written)} CSV files ({rows} rows) to {args.csv}")
+    if contents.truncated:
+        print(f"stiffgrip export: {contents.damage_report()}; the CSV files hold that part "
+              "only", file=sys.stderr)
+        return EXIT_DAMAGED_LOG
     return 0
+

@@ -6,7 +6,8 @@
 
 With --json, stdout carries one line per sample
 {"t_mcu_us": ..., "t_host_s": ..., "raw_counts": ..., "force_n": ...} and a final line
-{"stats": {...}}. Ctrl-C ends the run cleanly, with the final statistics.
+{"stats": {...}}. Ctrl-C (or SIGTERM) ends the run cleanly, with the final statistics; a
+second one aborts at once.
 
 When the board's port goes away (a pulled cable), stderr says so at once and the link tries
 to reconnect; it says when the board is back. A run that ends without the board exits 1.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 import time
 from typing import Any, TextIO
 
@@ -34,6 +36,7 @@ from ..link import (
 from ..protocol import version_text
 from . import arguments
 from .errors import CliError
+from .serving import stop_on_signals
 
 STATUS_PERIOD_S = 0.25
 READ_WAIT_S = 0.05
@@ -73,14 +76,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         _prepare(link, args.rate)
         link.start()
-        lost_s = _monitor(link, out, args)
+        with stop_on_signals() as stop:  # Ctrl-C is how an open-ended monitor ends
+            lost_s = _monitor(link, out, args, stop)
     except KeyboardInterrupt:
-        pass  # Ctrl-C is how an open-ended monitor ends: report and exit cleanly
+        pass  # a second Ctrl-C, or one before the monitoring began: report and exit
     except BrokenPipeError:
         return 0  # the reader of our output went away (| head): nothing left to tell
     except LinkError as error:
         _final_report(link, out, args.json)
-        raise CliError(f"the link failed: {error}") from None
+        raise CliError(f"the link failed: {error}; check the board and its cable",
+                       EXIT_BOARD_LOST) from None
     finally:
         link.close()
     _final_report(link, out, args.json)
@@ -126,16 +131,17 @@ def _prepare(link: ForceLink, rate_hz: int | None) -> None:
         ) from None
 
 
-def _monitor(link: ForceLink, out: TextIO, args: argparse.Namespace) -> float | None:
-    """Read and show until the count or the time is reached; returns how long ago (s) the
-    board's port went away, if it is gone at the end (None: the board is there)."""
+def _monitor(link: ForceLink, out: TextIO, args: argparse.Namespace,
+             stop: threading.Event) -> float | None:
+    """Read and show until the count or the time is reached, or `stop` is set; returns how
+    long ago (s) the board's port went away, if it is gone at the end (None: it is there)."""
     started_s = time.monotonic()
     lost_at_s: float | None = None
     deadline_s = None if args.seconds is None else started_s + args.seconds
     remaining = args.count
     next_status_s = started_s
     latest: ForceSample | None = None
-    while remaining != 0:
+    while remaining != 0 and not stop.is_set():
         now_s = time.monotonic()
         if deadline_s is not None and now_s >= deadline_s:
             break

@@ -20,9 +20,9 @@ import time
 
 from ..estimation.config import ConfigError, load_config
 from ..run_folders import RunFolderError, fresh_folder
-from ..session.log_reader import SessionLogError
+from ..session.log_reader import SessionLogError, check_log_file
 from ..session.replay import ReplayError, replay_session_log
-from .errors import CliError
+from .errors import EXIT_DAMAGED_LOG, CliError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,6 +42,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        check_log_file(args.file)  # a wrong input is named before a word about the output
+    except SessionLogError as error:
+        raise CliError(str(error)) from None
     estimation = None
     if args.config is not None:
         try:
@@ -61,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"cannot write the run folder {out}: {error.strerror or error}; choose "
                        "another --out") from None
     s = outcome.summary
-    if s["log_truncated"]:
-        print(f"stiffgrip replay: the log is cut short ({s['log_detail']})", file=sys.stderr)
     coefficients = s["coefficients_cm_n"]
     curve = ("no fit" if coefficients is None else
              "F = " + " ".join(f"{c:+.4g}" for c in coefficients) + " (x^3..x^0, x in cm, N)")
@@ -74,4 +76,8 @@ def run(args: argparse.Namespace) -> int:
           f"{settings}: {curve}; fit R2 "
           f"{'n/a' if r2 is None else f'{r2:.4f}'}; {match[s['matches_session']]}; "
           f"written to {out}")
+    if s["log_truncated"]:
+        print(f"stiffgrip replay: {s['log_detail']}; the replay covers that part only",
+              file=sys.stderr)
+        return EXIT_DAMAGED_LOG
     return 0

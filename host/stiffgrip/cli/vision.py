@@ -5,8 +5,9 @@
 
 With --json, stdout carries one line per image:
 {"image": path, "found": bool, "u": px, "v": px, "confidence": c, "area_px": n}
-(u and v are null when nothing was found). Unreadable files are reported on stderr and make
-the exit code 1; the other images are still processed.
+(u and v are null when nothing was found), plus "damaged": why, for a file cut short.
+Unreadable and damaged files are reported on stderr and make the exit code 1; the other
+images are still processed.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 import cv2
 
 from ..vision import DetectorConfig, RedBlobDetector, annotate
+from ..vision.image_files import read_image
 from . import arguments
 from .errors import CliError
 
@@ -60,15 +62,19 @@ def run_detect(args: argparse.Namespace) -> int:
     detector = RedBlobDetector(config)
     failures = 0
     for path in args.images:
-        image = cv2.imread(path, cv2.IMREAD_COLOR)
+        image, damage = read_image(path)
         if image is None:
             failures += 1
-            reason = "no such file" if not Path(path).exists() else "not a readable image"
-            print(f"stiffgrip vision detect: cannot read {path}: {reason}", file=sys.stderr)
+            print(f"stiffgrip vision detect: cannot read {path}: {damage}", file=sys.stderr)
             continue
+        if damage:
+            failures += 1  # a result on part of a picture: shown, but not a clean run
+            print(f"stiffgrip vision detect: {path} is damaged ({damage}); the detection "
+                  "below ran on the part that decoded", file=sys.stderr)
         detection = detector.detect(image)
         if args.json:
-            print(json.dumps({"image": path, **detection.to_json()}), flush=True)
+            print(json.dumps({"image": path, **detection.to_json(),
+                              **({"damaged": damage} if damage else {})}), flush=True)
         elif detection.found:
             print(f"{path}: u={detection.u_px:.2f} v={detection.v_px:.2f} px, "
                   f"confidence {detection.confidence:.2f}, area {detection.area_px} px")

@@ -53,6 +53,12 @@ DEFAULT_P0_PX = (DEFAULT_WIDTH_PX / 2
                  - DEFAULT_F_OVER_D * (DEFAULT_TRAVEL_MIN_M + DEFAULT_TRAVEL_MAX_M) / 2)
 
 FILTER_KINDS = ("ekf", "pf")
+# Bounds on what a TOML may say. The filters square their noises and multiply gains, so a
+# value past 1e100 would overflow a float; nothing physical on this rig comes near it.
+LARGEST_MAGNITUDE = 1e100
+LARGEST_INTEGER = 2**63 - 1
+LARGEST_IMAGE_PX = 100_000
+MOST_PARTICLES = 10_000_000  # 80 MB per state array: more is a typo, not a filter
 ENCODER_LIKELIHOODS = ("gaussian", "quantised")
 
 
@@ -224,8 +230,10 @@ class _Table:
         return self.data.get(key)
 
     def number(self, key: str, default: float | None, *, minimum: float | None = None,
-               above: float | None = None, below: float | None = None) -> float | None:
-        """A finite float; `minimum` is inclusive, `above`/`below` exclusive."""
+               above: float | None = None, below: float | None = None,
+               maximum: float = LARGEST_MAGNITUDE) -> float | None:
+        """A finite float; `minimum` and `maximum` are inclusive, `above`/`below` exclusive.
+        Nothing may exceed LARGEST_MAGNITUDE in size: the filters square these values."""
         value = self._raw(key)
         if value is None:
             return default
@@ -241,14 +249,19 @@ class _Table:
             raise ConfigError(f"{where}: must be > {above}")
         if below is not None and value >= below:
             raise ConfigError(f"{where}: must be < {below}")
+        if abs(value) > maximum:
+            raise ConfigError(f"{where}: must be at most {maximum:g} in size")
         return value
 
-    def integer(self, key: str, default: int, *, minimum: int) -> int:
+    def integer(self, key: str, default: int, *, minimum: int,
+                maximum: int = LARGEST_INTEGER) -> int:
         value = self._raw(key)
         if value is None:
             return default
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise ConfigError(f"{self.name}.{key} = {value!r}: must be an integer >= {minimum}")
+        if (isinstance(value, bool) or not isinstance(value, int) or value < minimum
+                or value > maximum):
+            raise ConfigError(f"{self.name}.{key} = {value!r}: must be an integer from "
+                              f"{minimum} to {maximum}")
         return value
 
     def boolean(self, key: str, default: bool) -> bool:
@@ -305,8 +318,8 @@ def _encoder(table: _Table) -> EncoderConfig:
 
 
 def _camera(table: _Table, gripper: GripperConfig) -> CameraConfig:
-    width = table.integer("width_px", DEFAULT_WIDTH_PX, minimum=1)
-    height = table.integer("height_px", DEFAULT_HEIGHT_PX, minimum=1)
+    width = table.integer("width_px", DEFAULT_WIDTH_PX, minimum=1, maximum=LARGEST_IMAGE_PX)
+    height = table.integer("height_px", DEFAULT_HEIGHT_PX, minimum=1, maximum=LARGEST_IMAGE_PX)
     fov_deg = table.number("horizontal_fov_deg", math.degrees(DEFAULT_HFOV_RAD), above=0.0,
                            below=180.0)
     distance_cm = table.number("distance_cm", DEFAULT_DISTANCE_M / CM, above=0.0)
@@ -316,7 +329,8 @@ def _camera(table: _Table, gripper: GripperConfig) -> CameraConfig:
     f_over_d = f_over_d_cm / CM
     midpoint = (gripper.travel_min_m + gripper.travel_max_m) / 2
     p0 = table.number("p0_px", width / 2 - f_over_d * midpoint)
-    sigma = table.number("sigma_px", CameraConfig.sigma_px, above=0.0)
+    # a noise wider than the image says nothing of where the marker is
+    sigma = table.number("sigma_px", CameraConfig.sigma_px, above=0.0, maximum=width)
     rate = table.number("rate_hz", CameraConfig.rate_hz, above=0.0)
     return CameraConfig(width_px=width, height_px=height,
                         horizontal_fov_rad=math.radians(fov_deg), distance_m=distance_cm * CM,
@@ -352,7 +366,8 @@ def _filter(table: _Table) -> FilterConfig:
                                          above=0.0, below=0.5),
         max_encoder_slope_rad_per_m=table.number(
             "max_encoder_slope_rad_per_cm", base.max_encoder_slope_rad_per_m * CM, above=0.0) / CM,
-        particles=table.integer("particles", base.particles, minimum=10),
+        particles=table.integer("particles", base.particles, minimum=10,
+                                maximum=MOST_PARTICLES),
         encoder_likelihood=table.choice("encoder_likelihood", base.encoder_likelihood,
                                         ENCODER_LIKELIHOODS),
         seed=table.integer("seed", base.seed, minimum=0),

@@ -1,5 +1,6 @@
 """The paper's experiments, reproduced and extended: each writes `<name>.json` and PNG plots.
 
-Every experiment module exposes `register(subparsers)` (adding its `stiffgrip experiment <name>`
-parser) and a `run_<name>(...)` function returning the result dict, so notebooks can call it.
+Every experiment module exposes a `run_<name>(...)` function that returns the result dict and,
+given an out_dir, writes its files there, so notebooks can call it; `stiffgrip experiment
+<name>` (stiffgrip.cli.experiment) is a thin layer over it.
 """

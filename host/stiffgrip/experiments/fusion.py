@@ -12,7 +12,6 @@ chi-squared band. Writes fusion.json (metres) and fusion.png.
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 from typing import Any
@@ -25,8 +24,6 @@ from stiffgrip.estimation.consistency import mean_chi2_band, pcrb_variance
 from stiffgrip.estimation.ekf import CompressionEKF
 from stiffgrip.estimation.models import angle_to_jaw, encoder_slope
 from stiffgrip.experiments.output import (
-    add_experiment_arguments,
-    run_from_arguments,
     save_figure,
     write_result,
 )
@@ -129,19 +126,3 @@ def _plot(result: dict[str, Any], errors: dict[str, np.ndarray], path: Path) -> 
     rmse.legend()
     figure.tight_layout()
     save_figure(figure, path)
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("fusion", help="Fig. 6: image, encoder and fused errors "
-                                   "against the Cramer-Rao bound (Monte Carlo)")
-    add_experiment_arguments(parser, NAME, runs=200, runs_help="Monte-Carlo runs")
-    parser.set_defaults(handler=_handle)
-
-
-def _handle(args: argparse.Namespace) -> int:
-    result = run_from_arguments(args, run_fusion)
-    print(f"fusion: RMSE image {result['rmse_image_m'] * 1e3:.4f} mm, encoder "
-          f"{result['rmse_encoder_m'] * 1e3:.4f} mm, fused {result['rmse_fused_m'] * 1e3:.4f} mm, "
-          f"PCRB {result['pcrb_rmse_m'] * 1e3:.4f} mm; NEES {result['nees_mean']:.3f} in "
-          f"[{result['nees_band'][0]:.3f}, {result['nees_band'][1]:.3f}]; wrote {args.out}")
-    return 0

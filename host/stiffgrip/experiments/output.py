@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +12,6 @@ import matplotlib
 matplotlib.use("Agg")  # no display on CI or lab servers; set before pyplot is imported
 
 import matplotlib.pyplot as plt
-
-from ..argument_types import number, seed
 
 
 def prepare_output_dir(out_dir: Path) -> Path:
@@ -51,29 +47,3 @@ def save_figure(figure: plt.Figure, path: Path) -> Path:
     figure.savefig(path, dpi=110, metadata={"Software": None})
     plt.close(figure)
     return path
-
-
-def add_experiment_arguments(
-    parser: argparse.ArgumentParser, name: str, runs: int, runs_help: str
-) -> None:
-    """The options every Monte-Carlo experiment takes: --runs, --seed, --out, --config."""
-    parser.add_argument("--runs", type=number(int, at_least=1), default=runs,
-                        help=f"{runs_help} (default {runs})")
-    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("out") / name,
-                        help=f"output folder (default out/{name})")
-    parser.add_argument("--config", type=Path, help="estimation config TOML (default: the rig's)")
-
-
-def run_from_arguments(
-    args: argparse.Namespace, run: Callable[..., dict[str, Any]]
-) -> dict[str, Any]:
-    """Call `run(runs=, seed=, config=, out_dir=)` from parsed options; bad input -> CliError."""
-    from stiffgrip.cli.errors import CliError
-    from stiffgrip.estimation.config import ConfigError, load_config
-
-    try:
-        config = load_config(args.config) if args.config else None
-        return run(runs=args.runs, seed=args.seed, config=config, out_dir=args.out)
-    except (ConfigError, ValueError, NotADirectoryError) as error:
-        raise CliError(str(error)) from None

@@ -17,15 +17,12 @@ Writes reach.json (success_rate, median_iterations, max_final_error_m, ...) and 
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stiffgrip.argument_types import number, seed
-from stiffgrip.cli.errors import CliError
 from stiffgrip.clock import SimulatedClock
 from stiffgrip.devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from stiffgrip.devices.dynamixel.bus import DynamixelBus
@@ -158,25 +155,3 @@ def _plot(results: list[dict[str, Any]], config: PbvsConfig, path: Path) -> None
     ax_hist.set(xlabel="iterations to converge", ylabel="trials", title="iterations")
     figure.tight_layout()
     save_figure(figure, path)
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(NAME, help="PBVS reach from random poses to random targets")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--seed", type=seed, default=0)
-    parser.add_argument("--trials", type=number(int, at_least=1), default=100)
-    parser.add_argument("--backend", choices=BACKENDS, default="emulator")
-    parser.set_defaults(handler=_handle)
-
-
-def _handle(args: argparse.Namespace) -> int:
-    if args.trials < 1:
-        raise CliError(f"--trials {args.trials}: at least one trial")
-    try:
-        summary = run_reach(args.trials, args.seed, args.backend, args.out)
-    except NotADirectoryError as error:
-        raise CliError(str(error)) from None
-    print(f"reach: success {summary['success_rate']:.0%}, median "
-          f"{summary['median_iterations']:g} iterations, max final error "
-          f"{summary['max_final_error_m'] * 1000:.2f} mm -> {args.out / (NAME + '.json')}")
-    return 0

@@ -23,7 +23,6 @@ Output (`--out`, default out/stiffness): stiffness.json with `coefficients_cm_n`
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -33,7 +32,6 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from stiffgrip.argument_types import seed
 from stiffgrip.estimation.change import (
     SOFTER,
     ChangeDetectorConfig,
@@ -49,7 +47,6 @@ from stiffgrip.sim.squeeze_recording import SqueezeRates, simulate_squeeze_recor
 from .output import prepare_output_dir, save_figure, write_result
 
 NAME = "stiffness"
-DEFAULT_OUT = Path("out") / NAME
 SAMPLE_RATE_HZ = 100.0  # the encoder's read rate; the EKF, force and fit run at it
 
 
@@ -290,7 +287,7 @@ def plot_change(change: dict[str, Any], threshold: float) -> plt.Figure:
 
 
 # ---------------------------------------------------------------------------- entry points
-def run_stiffness(seed: int = 0, out_dir: Path | None = DEFAULT_OUT,
+def run_stiffness(seed: int = 0, out_dir: Path | None = None,
                   config: StiffnessExperimentConfig | None = None) -> dict[str, Any]:
     """Run both parts; write stiffness.json, fit.png and change.png to out_dir (None: don't)."""
     config = config or StiffnessExperimentConfig()
@@ -335,29 +332,3 @@ def run_stiffness(seed: int = 0, out_dir: Path | None = DEFAULT_OUT,
         save_figure(plot_fit(fit), out_dir / "fit.png")
         save_figure(plot_change(change, threshold), out_dir / "change.png")
     return result
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add `stiffness` to `stiffgrip experiment`."""
-    parser = subparsers.add_parser(
-        NAME, help="on-line stiffness fit of a simulated sponge (Figs. 8-9) and damage detection",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder (default {DEFAULT_OUT})")
-    parser.set_defaults(handler=_main)
-
-
-def _main(args: argparse.Namespace) -> int:
-    result = run_stiffness(seed=args.seed, out_dir=args.out)
-    print(f"coefficients [c3, c2, c1, c0] (N/cm^k): "
-          f"{', '.join(f'{c:.4f}' for c in result['coefficients_cm_n'])}")
-    print(f"R^2 {result['r2']:.4f}; max curve error {result['max_curve_error_n']:.3f} N "
-          f"({100 * result['max_curve_error_rel']:.2f} % of the range's force)")
-    delay = result["change_delay_s"]
-    print(f"30 % drop detected: {result['change_detected']}"
-          + (f" after {delay:.2f} s" if delay is not None else "")
-          + f"; false alarms: {result['false_alarms']}")
-    print(f"wrote {Path(args.out) / (NAME + '.json')}")
-    return 0

@@ -17,7 +17,6 @@ Writes sweep.json (metres) and sweep.png.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from pathlib import Path
 from typing import Any
@@ -28,8 +27,6 @@ from stiffgrip.estimation.baselines import encoder_only_m, image_only_m
 from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.estimators import make_jaw_estimator
 from stiffgrip.experiments.output import (
-    add_experiment_arguments,
-    run_from_arguments,
     save_figure,
     write_result,
 )
@@ -153,20 +150,3 @@ def _plot(result: dict[str, Any], errors: dict[str, np.ndarray], path: Path) -> 
     rmse.invert_xaxis()
     figure.tight_layout()
     save_figure(figure, path)
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("sweep", help="Fig. 7: the 10 cm sweep with quantisation, "
-                                   "camera offset and gripper bending, every variant")
-    add_experiment_arguments(parser, NAME, runs=50, runs_help="noise draws")
-    parser.set_defaults(handler=_handle)
-
-
-def _handle(args: argparse.Namespace) -> int:
-    result = run_from_arguments(args, run_sweep)
-    summary = ", ".join(f"{name} {result[f'rmse_{name}_m'] * 1e3:.3f}"
-                        for name in ("image", "encoder", "fused", *BEYOND_PAPER))
-    print(f"sweep: RMSE (mm) {summary}; best {result['best_variant']} at "
-          f"{result['best_variant_over_best_single_sensor']:.3f} x the best single sensor; "
-          f"wrote {args.out}")
-    return 0

@@ -8,8 +8,10 @@
 
 The file is read record by record from the start (mcap's `StreamReader`), never through the
 summary at its end, so a file cut anywhere reads the same way: every message of every complete
-chunk (each checked against its CRC), then `truncated` with what stopped the reading. A file
-that does not begin with MCAP's magic is refused with `SessionLogError`.
+chunk (each checked against its CRC), then `truncated` with what stopped the reading and the
+byte where the good part ends (`damage_report()`). A file that does not begin with MCAP's magic
+is refused with `SessionLogError`; so is a folder or an empty file (`check_log_file`, cheap,
+for a command to call before anything else).
 """
 
 from __future__ import annotations
@@ -44,6 +46,10 @@ from .log import (
 )
 
 MAGIC = MCAP0_MAGIC  # the 8 bytes every MCAP file begins with
+RECORD_HEADER_BYTES = 9  # opcode (1) and length (8, little-endian) before every record
+# MCAP's opcodes: 0x01-0x0F are defined, 0x80-0xFF are private records a reader skips; the
+# rest (0x00 above all: the zeros of a sparse or wiped file) cannot begin a record.
+_VALID_OPCODES = frozenset(range(0x01, 0x10)) | frozenset(range(0x80, 0x100))
 # What a cut or damaged record raises inside mcap's reader (a short read, a bad length, a chunk
 # that does not decompress or fails its CRC, text that is not UTF-8).
 _UNREADABLE = (McapError, EOFError, struct.error, ValueError, zstandard.ZstdError)
@@ -79,6 +85,22 @@ class SessionLogContents:
     chunks: int = 0
     truncated: bool = False
     detail: str = ""
+    size_bytes: int = 0
+    good_bytes: int = 0  # the file's first good_bytes hold whole records, all read
+
+    @property
+    def message_count(self) -> int:
+        return sum(len(messages) for messages in self.messages.values())
+
+    def damage_report(self) -> str:
+        """One line for a log cut short or damaged: where (byte), why, and what was
+        recovered; "" for a whole log."""
+        if not self.truncated:
+            return ""
+        return (f"{self.path} is cut short or damaged at byte {self.good_bytes:,} of "
+                f"{self.size_bytes:,} ({self.detail}); recovered {self.message_count} "
+                f"messages on {len(self.messages)} topics from the {self.chunks} complete "
+                "chunk(s) before it")
 
     def topic(self, name: str) -> list[LoggedMessage]:
         """The messages of one topic ([] when there are none)."""
@@ -155,9 +177,7 @@ def read_session_log(path: str | Path, topics: Iterable[str] | None = None) -> S
 
     topics: decode only these (None: all); the others are skipped, which is quicker.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise SessionLogError(f"no session log at {path}: the file does not exist")
+    path = check_log_file(path)
     wanted = None if topics is None else set(topics)
     contents = SessionLogContents(path)
     try:
@@ -165,26 +185,95 @@ def read_session_log(path: str | Path, topics: Iterable[str] | None = None) -> S
     except OSError as error:
         raise SessionLogError(f"cannot open {path}: {error.strerror}") from None
     with stream:
+        contents.size_bytes = path.stat().st_size
         head = stream.read(len(MAGIC))
         if head != MAGIC:
             if MAGIC.startswith(head):
                 contents.truncated = True
-                contents.detail = f"the file ends after {len(head)} bytes, inside MCAP's magic"
+                contents.detail = "the file ends inside MCAP's magic"
                 return contents
             raise SessionLogError(f"{path} is not an MCAP file (it does not begin with MCAP's "
                                   "magic bytes)")
+        framed_bytes, framing_problem = _framed_bytes(stream, contents.size_bytes)
         stream.seek(0)
-        _read_records(StreamReader(stream, emit_chunks=True, validate_crcs=True), contents,
-                      wanted)
+        bounded = _BoundedReader(stream, framed_bytes)
+        _read_records(StreamReader(bounded, emit_chunks=True, validate_crcs=True), bounded,
+                      contents, wanted)
+        if framing_problem and contents.truncated:
+            contents.detail = framing_problem
     return contents
 
 
-def _read_records(reader: StreamReader, contents: SessionLogContents,
+def check_log_file(path: str | Path) -> Path:
+    """The path, if it can be a log: SessionLogError (what to give instead) for a missing
+    path, a folder or an empty file. Cheap: a command checks its input first."""
+    path = Path(path)
+    if path.is_dir():
+        raise SessionLogError(f"{path} is a folder; give the session.mcap inside it")
+    if not path.is_file():
+        raise SessionLogError(f"no session log at {path}: the file does not exist; check the "
+                              "path")
+    if path.stat().st_size == 0:
+        raise SessionLogError(f"{path} is empty (0 bytes): a session killed before it logged "
+                              "anything, or a failed copy; give the session.mcap a session "
+                              "wrote")
+    return path
+
+
+def require_usable(contents: SessionLogContents, topic: str | None = None, *,
+                   stream: str = "", purpose: str) -> None:
+    """What every reader of a log (export, replay) calls usable: a session log (its metadata
+    says so) holding messages, on `topic` (the `stream` a reader needs) when given;
+    SessionLogError saying which it is not, `purpose` the consequence ("nothing to replay"),
+    and the damage, if any."""
+    damage = f" ({contents.damage_report()})" if contents.truncated else ""
+    if not contents.is_session_log:
+        raise SessionLogError(f"{contents.path} is not a session log (it lacks a session's "
+                              f"metadata): {purpose}{damage}")
+    if topic is not None and not contents.topic(topic):
+        raise SessionLogError(f"{contents.path} is a session log with no {stream or 'messages'} "
+                              f"({topic} is empty or missing): {purpose}{damage}")
+    if contents.message_count == 0:
+        raise SessionLogError(f"{contents.path} is a session log with no messages: "
+                              f"{purpose}{damage}")
+
+
+def _framed_bytes(stream: typing.BinaryIO, size: int) -> tuple[int, str]:
+    """How many bytes from the start hold records whose opcodes are MCAP's, and why the rest
+    does not ("" if it all does). mcap's reader skips a record of an unknown opcode without a
+    word, 9 bytes at a time, so a file of zeros after its magic would keep it busy for
+    minutes; the framing is walked here first, by seeking from header to header."""
+    position = len(MAGIC)
+    while position + RECORD_HEADER_BYTES <= size:
+        stream.seek(position)
+        header = stream.read(RECORD_HEADER_BYTES)
+        opcode = header[0]
+        if opcode not in _VALID_OPCODES:
+            return position, f"no MCAP record begins there (opcode 0x{opcode:02x})"
+        position += RECORD_HEADER_BYTES + int.from_bytes(header[1:], "little")
+    return size, ""
+
+
+class _BoundedReader:
+    """The first `limit` bytes of a binary file, and how far the reading has got (bytes)."""
+
+    def __init__(self, stream: typing.BinaryIO, limit: int) -> None:
+        self.stream, self.limit, self.position = stream, limit, 0
+
+    def read(self, size: int = -1) -> bytes:
+        remaining = self.limit - self.position
+        data = self.stream.read(remaining if size < 0 else min(size, remaining))
+        self.position += len(data)
+        return data
+
+
+def _read_records(reader: StreamReader, bounded: _BoundedReader, contents: SessionLogContents,
                   wanted: set[str] | None) -> None:
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
     records = reader.records
     footer = False
+    contents.good_bytes = len(MAGIC)
     while True:
         try:
             record = next(records)
@@ -194,12 +283,10 @@ def _read_records(reader: StreamReader, contents: SessionLogContents,
             break
         except _UNREADABLE as error:
             contents.truncated = True
-            where = ("after its footer, in the closing magic" if footer else
-                     f"after {contents.chunks} complete chunk(s)")
-            contents.detail = (f"the file is cut short or damaged {where} "
-                               f"({type(error).__name__}: {str(error) or 'end of file'}); "
-                               "everything before that was read")
+            contents.detail = ("in the closing magic, after the footer" if footer else
+                               f"{type(error).__name__}: {str(error) or 'end of file'}")
             return
+        contents.good_bytes = bounded.position
         if isinstance(record, Chunk):
             contents.chunks += 1
         for item in inner:
@@ -219,6 +306,7 @@ def _read_records(reader: StreamReader, contents: SessionLogContents,
     if not footer:  # the reader stops only at a footer; be explicit all the same
         contents.truncated = True
         contents.detail = "the file has no footer"
+    contents.good_bytes = bounded.position
 
 
 def _add_message(message: Message, channels: dict[int, Channel], contents: SessionLogContents,

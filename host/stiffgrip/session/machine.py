@@ -50,7 +50,7 @@ from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
 from ..kinematics import UnreachableTargetError, forward
 from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
-from .devices import DeviceHealth, ForceReading, Rig
+from .devices import ArmDevice, Clock, DeviceHealth, ForceReading, Rig
 from .feed import EventFeed
 from .locate import LocatedTarget, LocateError
 from .observer import SessionObserver, SessionObservers
@@ -112,6 +112,24 @@ class SessionResult:
     release_command_t_s: float | None = None
 
 
+class _ObservedArm:
+    """The rig's arm, each joint reading also given to the observers (the log's /arm): the
+    arm's path through home, approach and retreat is part of the record."""
+
+    def __init__(self, arm: ArmDevice, clock: Clock, observers: SessionObservers) -> None:
+        self._arm, self._clock, self._observers = arm, clock, observers
+
+    def read_joint_angles(self) -> np.ndarray:
+        """The joint angles (rad, JOINT_NAMES order)."""
+        theta = self._arm.read_joint_angles()
+        self._observers.arm(self._clock.now(), theta)
+        return theta
+
+    def command_joint_angles(self, theta: np.ndarray) -> None:
+        """Command the joints (rad, JOINT_NAMES order)."""
+        self._arm.command_joint_angles(theta)
+
+
 class GraspSession:
     """One grasp on `rig`. `on_phase(name)` is called as each phase begins."""
 
@@ -122,6 +140,7 @@ class GraspSession:
         self.config = config or SessionConfig()
         self.on_phase = on_phase or (lambda _name: None)
         self.observers = SessionObservers(observers)
+        self.arm = _ObservedArm(rig.arm, rig.clock, self.observers)
         self.pipeline = StiffnessPipeline(self.config.pipeline)
         self.feed = EventFeed(self.pipeline,
                               lambda update: self.observers.update(update, self.pipeline),
@@ -240,7 +259,7 @@ class GraspSession:
         be ahead of it). Best effort: the bus may be what failed."""
         # Nothing more to do if this fails too: the release torques off if it must.
         with contextlib.suppress(Exception):
-            self.rig.arm.command_joint_angles(self.rig.arm.read_joint_angles())
+            self.arm.command_joint_angles(self.arm.read_joint_angles())
 
     # ------------------------------------------------------------------ phases
     def _enter(self, phase: str | None) -> None:
@@ -289,7 +308,7 @@ class GraspSession:
         return report
 
     def _home(self) -> None:
-        arm, home = self.rig.arm, np.asarray(self.config.home_joint_rad, dtype=float)
+        arm, home = self.arm, np.asarray(self.config.home_joint_rad, dtype=float)
         arm.command_joint_angles(home)
         deadline = self.rig.clock.now() + self.config.home_timeout_s
         while True:
@@ -326,7 +345,7 @@ class GraspSession:
     def _servo_to(self, goal_m: np.ndarray) -> tuple[bool, float, int]:
         """PBVS (eq. 1) of the grasp point to goal_m (m, base frame): converged, the final
         error (m) and the steps taken; ServoingError if it diverged."""
-        servo = PositionBasedServo(self.rig.arm, self.rig.arm_geometry, self.config.pbvs,
+        servo = PositionBasedServo(self.arm, self.rig.arm_geometry, self.config.pbvs,
                                    self.rig.clock, self._sleep)
         outcome = servo.run(goal_m)
         return outcome.converged, outcome.final_error_m, outcome.iterations
@@ -344,14 +363,14 @@ class GraspSession:
             raise SessionError(f"the approach did not converge in {steps} steps "
                                f"({error_m * 1000:.1f} mm short of the target)")
         self.approach_error_m = error_m
-        self.grasp_point_m = forward(self.rig.arm.read_joint_angles(), self.rig.arm_geometry)
+        self.grasp_point_m = forward(self.arm.read_joint_angles(), self.rig.arm_geometry)
 
     def _retreat(self) -> str:
         """Lift the grasp point by retreat_lift_m, then home. Returns "" or what went wrong
         (the grasp is over: a retreat that fails is reported, not raised)."""
         try:
             if self.config.retreat_lift_m > 0:
-                here = forward(self.rig.arm.read_joint_angles(), self.rig.arm_geometry)
+                here = forward(self.arm.read_joint_angles(), self.rig.arm_geometry)
                 lifted = here + np.array([0.0, 0.0, self.config.retreat_lift_m])
                 converged, error_m, _ = self._servo_to(lifted)
                 if not converged:

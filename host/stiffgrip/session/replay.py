@@ -40,7 +40,7 @@ from .log import (
     json_ready,
     open_session_log,
 )
-from .log_reader import SessionLogContents, read_session_log
+from .log_reader import SessionLogContents, check_log_file, read_session_log, require_usable
 from .output import write_session
 from .report import REPORT_NAME, report_data_from_replay, write_report
 
@@ -48,7 +48,8 @@ REPLAY_TOPICS = (INPUT_TOPIC, STOP_TOPIC, ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOP
 
 
 class ReplayError(ValueError):
-    """The log cannot be replayed (no estimation input in it); the message says why."""
+    """The log's estimation input cannot be replayed; the message says why. (A file that is
+    no usable log at all is a `log_reader.SessionLogError`.)"""
 
 
 @dataclass
@@ -90,7 +91,7 @@ def replay_summary(log: SessionLogContents, result: ReplayResult, pipeline_confi
     summary: dict[str, Any] = {
         "source_file": str(log.path),
         "log_truncated": log.truncated,
-        "log_detail": log.detail,
+        "log_detail": log.damage_report(),
         "settings_source": settings_source,
         "pipeline_config": json_ready(pipeline_config),
         "coefficients_cm_n": None,
@@ -150,20 +151,17 @@ def replay_session_log(path: str | Path, out_dir: str | Path | None = None,
     (no estimation input) or OSError (out_dir cannot be written).
     """
     started = time.perf_counter()
+    check_log_file(path)  # a wrong input is named before a word about the output
     staged = (None if out_dir is None else
               StagedFolder(out_dir, overwrite=overwrite, protect=[Path(path).parent]))
     with contextlib.ExitStack() as cleanup:
         if staged is not None:
             cleanup.enter_context(staged)  # dropped unless the replay gets to its end
         log = read_session_log(path, topics=REPLAY_TOPICS)
+        require_usable(log, INPUT_TOPIC, stream="estimation input", purpose="nothing to replay")
         recording = log.recording()
         if len(recording) == 0:
-            what = ("a session log" if log.is_session_log
-                    else "an MCAP file but not a session log")
-            raise ReplayError(f"{log.path} is {what} with no estimation input ({INPUT_TOPIC} "
-                              "is empty or missing): nothing to replay"
-                              + (f" (the file is cut short: {log.detail})"
-                                 if log.truncated else ""))
+            raise ReplayError(f"{log.path}: {INPUT_TOPIC} holds no events: nothing to replay")
         pipeline_config, source = replay_settings(log, estimation)
         if staged is None:
             result = replay(recording, pipeline_config)

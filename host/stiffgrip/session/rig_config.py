@@ -223,8 +223,8 @@ def _bus(path: Path, data: Any) -> BusConfig:
         if isinstance(servo_id, bool) or not isinstance(servo_id, int):
             raise table.error(f"dynamixel.servo_ids.{name} = {servo_id!r} has the wrong type: "
                               "expected an integer ID, e.g. 5")
-    servos = tuple(dataclasses.replace(s, id=ids.get(s.name, s.id)) for s in servos)
     try:
+        servos = tuple(dataclasses.replace(s, id=ids.get(s.name, s.id)) for s in servos)
         return dataclasses.replace(base, servos=servos, **settings)
     except DynamixelConfigError as error:
         raise table.error(f"[dynamixel]: {error}") from None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,7 @@ from ..toml_files import read_json_object
 from .camera_model import CameraIntrinsics
 from .errors import CalibrationError
 from .geometry import RigidTransform
+from .image_files import read_image
 
 STEREO_FORMAT = "stiffgrip-stereo-calibration"
 FORMAT_VERSION = 1
@@ -89,7 +91,12 @@ def read_image_folder(folder: str | Path) -> list[ImageView]:
     if not path.is_dir():
         raise CalibrationError(f"{folder} is not a folder of images")
     files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    return [(p.name, cv2.imread(str(p), cv2.IMREAD_COLOR)) for p in files]
+    views = []
+    for file in files:
+        image, damage = read_image(file)
+        # a cut file's grey rows would pass for a board the detector partly missed
+        views.append((file.name, None if damage else image))
+    return views
 
 
 def find_board_corners(
@@ -134,15 +141,18 @@ def calibrate_intrinsics(
     """
     rejected: list[RejectedView] = []
     names, corners = [], []
-    size: tuple[int, int] | None = None
+    # The size most views share is the camera's: one odd file (first or not) is the one
+    # rejected, not the many good ones.
+    sizes = Counter((image.shape[1], image.shape[0]) for _, image in views if image is not None)
+    size = sizes.most_common(1)[0][0] if sizes else None
     for name, image in views:
         if image is None:
-            rejected.append(RejectedView(name, "unreadable image file"))
+            rejected.append(RejectedView(name, "unreadable or cut-short image file"))
             continue
         this_size = (image.shape[1], image.shape[0])
-        size = size or this_size
         if this_size != size:
-            rejected.append(RejectedView(name, f"image size {this_size} differs from {size}"))
+            rejected.append(RejectedView(name, f"image size {this_size} differs from the "
+                                               f"{sizes[size]} other views' {size}"))
             continue
         found = find_board_corners(image, board)
         if found is None:
