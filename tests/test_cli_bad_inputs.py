@@ -238,3 +238,16 @@ def test_half_a_jpeg_is_reported_damaged_not_just_not_found(tmp_path, capsys) ->
     assert lines[0]["found"] and "damaged" not in lines[0]
     assert lines[1]["damaged"] == "the JPEG is cut short (no end-of-image marker)"
     assert f"{half} is damaged" in err
+
+
+def test_ctrl_c_while_the_commands_load_is_a_line_not_a_traceback(monkeypatch,
+                                                                  capsys) -> None:
+    """The first second of every command loads numpy and OpenCV; a Ctrl-C lands there."""
+    import importlib
+
+    def interrupted(name: str):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib, "import_module", interrupted)
+    assert main(["session", "--fast"]) == 130
+    assert capsys.readouterr().err == "stiffgrip: interrupted while starting\n"

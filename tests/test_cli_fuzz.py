@@ -41,8 +41,10 @@ NUMBER_OPTIONS = [
     (["calibrate", "gripper", "--sim", "--config", "c.toml", "--out", "o"],
      ["--seed", "--true-k-g", "--camera", "--max-force", "--contact-force", "--start-cm",
       "--torque-limit-percent"]),
-    (["calibrate", "camera", "--board", "9x6", "--out", "x.json", "--images", "d"],
-     ["--square", "--min-views", "--max-view-error"]),
+    # a fuzzed option comes last, so it overrides the template's good value (argparse keeps
+    # the last)
+    (["calibrate", "camera", "--board", "9x6", "--square", "0.02", "--out", "x.json",
+      "--images", "d"], ["--square", "--min-views", "--max-view-error"]),
     (["calibrate", "stereo", "--board", "9x6", "--square", "0.02", "--out", "x.json",
       "--left", "l", "--right", "r", "--intrinsics-left", "a", "--intrinsics-right", "b"],
      ["--min-pairs", "--max-pair-error"]),
@@ -54,6 +56,7 @@ NUMBER_OPTIONS = [
     (["experiment", "stiffness"], ["--seed"]),
     (["experiment", "reach", "--out", "o"], ["--seed", "--trials"]),
     (["experiment", "fusion"], ["--runs", "--seed"]),
+    (["experiment", "sweep"], ["--runs", "--seed"]),
     (["vision", "detect", "x.jpg"], ["--saturation-min", "--value-min", "--min-area"]),
 ]
 NUMBER_CASES = [(template, option) for template, options in NUMBER_OPTIONS

@@ -7,25 +7,14 @@ parser and sets `handler`; the handler returns the exit code.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 
-from . import (
-    calibrate,
-    doctor,
-    emulate,
-    experiment,
-    export,
-    flash,
-    monitor,
-    replay,
-    session,
-    vision,
-)
 from .errors import CliError
 
-SUBCOMMAND_MODULES = (monitor, emulate, flash, experiment, vision, calibrate, session, replay,
-                      export, doctor)
+SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "calibrate",
+                    "session", "replay", "export", "doctor")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,13 +23,19 @@ def build_parser() -> argparse.ArgumentParser:
         description="On-line stiffness estimation for a vision-guided robot gripper.",
     )
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for module in SUBCOMMAND_MODULES:
-        module.register(subparsers)
+    # Imported here, not at the top: they load numpy, OpenCV and the rest, which takes a
+    # second, and a Ctrl-C in that second is then main's "interrupted", not a traceback.
+    for name in SUBCOMMAND_NAMES:
+        importlib.import_module(f"{__package__}.{name}").register(subparsers)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("stiffgrip: interrupted while starting", file=sys.stderr)
+        return 130
     args = parser.parse_args(argv)
     try:
         return int(args.handler(args) or 0)
