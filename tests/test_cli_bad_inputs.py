@@ -196,6 +196,20 @@ def test_export_and_replay_refuse_what_is_no_usable_log(good, tmp_path, capsys) 
     assert not (tmp_path / "e").exists() and not (tmp_path / "r").exists()
 
 
+def test_a_log_with_no_messages_is_refused_by_both(tmp_path, capsys) -> None:
+    """The stub a session killed before its first message leaves: metadata, nothing more."""
+    from stiffgrip.session.log import open_session_log
+
+    (tmp_path / "logs").mkdir()
+    stub = tmp_path / "logs" / "session.mcap"
+    open_session_log(stub, {"seed": 0}).close()
+    message = _one_line_error(["export", str(stub), "--csv", str(tmp_path / "e")], capsys)
+    assert "is a session log with no messages: nothing to export" in message
+    message = _one_line_error(["replay", str(stub), "--out", str(tmp_path / "r")], capsys)
+    assert "no estimation input" in message and "nothing to replay" in message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["logs"]
+
+
 def test_a_cut_log_exports_what_it_holds_says_where_and_exits_1(good, tmp_path,
                                                                 capsys) -> None:
     data = (good / "session.mcap").read_bytes()

@@ -1,6 +1,6 @@
 """Fuzzing the command line (hypothesis): generated arguments and damaged input files give
-success or a one-line message with a non-zero exit, never a traceback, and never change a good
-earlier run folder.
+success or a one-line message with a non-zero exit, never a traceback or a hang (HANG_S), and
+never change a good earlier run folder.
 
 Short here; `bench/cli_fuzz.py` runs the same tests with many more examples
 (STIFFGRIP_FUZZ_EXAMPLES).
@@ -12,6 +12,8 @@ import contextlib
 import hashlib
 import io
 import os
+import signal
+import sys
 import tempfile
 from pathlib import Path
 
@@ -68,14 +70,32 @@ def _fingerprint(folder: Path) -> dict[str, str]:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+HANG_S = 120  # an example that runs longer than this is a hang, not a slow command
+
+
+class Hang(Exception):
+    pass
+
+
+def _on_alarm(_signum: int, _frame: object) -> None:
+    raise Hang(f"the command ran past {HANG_S} s")
+
+
 def _run(argv: list[str]) -> tuple[int, str]:
-    """main(argv) with stdout and stderr captured; its exit status (argparse's included)."""
+    """main(argv) with stdout and stderr captured; its exit status (argparse's included).
+    Hang if it runs past HANG_S."""
     err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            code = main(argv)
-        except SystemExit as exited:
-            code = exited.code if isinstance(exited.code, int) else 1
+    previous = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.alarm(HANG_S)
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                code = main(argv)
+            except SystemExit as exited:
+                code = exited.code if isinstance(exited.code, int) else 1
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
     return code, err.getvalue()
 
 
@@ -158,3 +178,9 @@ def test_damaged_input_files_give_success_or_a_one_line_error(good, tmp_path, da
     code, stderr = _run(command)
     _assert_clean(code, stderr, command)
     assert _fingerprint(good) == before
+
+
+def test_the_hang_bound_stops_a_command_that_never_ends(monkeypatch) -> None:
+    monkeypatch.setattr(sys.modules[__name__], "HANG_S", 1)
+    with pytest.raises(Hang):
+        _run(["monitor", "--port", "sim:firmware"])  # open-ended: runs until Ctrl-C
