@@ -28,7 +28,7 @@ from stiffgrip.session.report import (
     ReportData,
     render_report,
     report_data_from_replay,
-    report_data_from_session,
+    report_data_from_result,
     summary_rows,
     write_report,
 )
@@ -85,10 +85,16 @@ def fast(logged: tuple[FastSession, Path]) -> FastSession:
     return logged[0]
 
 
+def _report_data(fast: FastSession) -> ReportData:
+    """A finished fast session's report data, scored against its simulated sponge."""
+    return report_data_from_result(fast.result, fast.summary, truth=fast.rig.truth,
+                                   true_law=fast.rig.params.sponge.law)
+
+
 @pytest.fixture(scope="module")
 def report(fast: FastSession, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_report(tmp_path_factory.mktemp("run") / REPORT_NAME,
-                        report_data_from_session(fast))
+                        _report_data(fast))
 
 
 def test_report_is_one_self_contained_file_with_the_figures(report: Path) -> None:
@@ -132,7 +138,7 @@ def test_report_states_the_summary_and_the_coefficients(fast: FastSession,
 
 
 def test_session_data_scores_against_the_truth(fast: FastSession) -> None:
-    data = report_data_from_session(fast)
+    data = _report_data(fast)
     summary = fast.summary
     assert data.true_law_si == PAPER_EQ7.coefficients_si  # the simulated sponge's law
     assert data.curve.coefficients_cm_n == summary["coefficients_cm_n"]
@@ -152,7 +158,7 @@ def test_session_data_scores_against_the_truth(fast: FastSession) -> None:
 def test_replay_gives_the_same_report(fast: FastSession) -> None:
     recording = fast.result.feed.recording()
     replayed = replay(recording, session_pipeline_config())
-    live = report_data_from_session(fast)
+    live = _report_data(fast)
     offline = report_data_from_replay(replayed, recording=recording, summary=fast.summary,
                                       truth=fast.rig.truth, true_law=PAPER_EQ7)
     for name in ("t_s", "compression_m", "force_n", "fitted", "band_x_m", "band_mean_n",
@@ -203,7 +209,7 @@ def test_report_from_a_replayed_session_log(logged: tuple[FastSession, Path]) ->
     outcome = replay_session_log(log_path)
     offline = report_data_from_replay(outcome.result, summary=outcome.summary,
                                       force_limit_n=session.summary["force_limit_n"])
-    live = report_data_from_session(session)
+    live = _report_data(session)
     assert offline.coefficients_si == live.coefficients_si
     for name in ("t_s", "compression_m", "force_n", "fitted", "band_half_width_n"):
         assert np.array_equal(getattr(live, name), getattr(offline, name), equal_nan=True), name

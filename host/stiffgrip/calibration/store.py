@@ -12,8 +12,6 @@ never leaves a record nobody verified.
 
 from __future__ import annotations
 
-from dataclasses import asdict
-
 import numpy as np
 
 from ..emulators.twin_calibration import force_table_mn
@@ -128,6 +126,3 @@ def _restore(link: ForceLink, previous: Calibration | None) -> str:
         return f", but writing it back to EEPROM failed too ({error}): it may be lost at reset"
     return " and was written back to EEPROM"
 
-
-def calibration_as_dict(record: Calibration) -> dict[str, object]:
-    return asdict(record)

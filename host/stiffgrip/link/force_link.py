@@ -150,7 +150,6 @@ class ForceLink:
         self._rate_window_count = 0
 
         self._queue = SampleQueue(queue_size)
-        self._callbacks: list[Callable[[ForceSample], Any]] = []
         self._samples_arrived = threading.Event()
 
         self._thread: threading.Thread | None = None
@@ -218,11 +217,6 @@ class ForceLink:
         self.close()
 
     # ------------------------------------------------------------------ samples
-    def add_callback(self, callback: Callable[[ForceSample], Any]) -> None:
-        """Call `callback(sample)` for every sample, in the reader's thread. Exceptions are
-        counted in stats.callback_errors, never raised into the reader."""
-        self._callbacks.append(callback)
-
     def poll(self, timeout_s: float = 0.0) -> int:
         """Read and process what has arrived, waiting up to timeout_s; returns the number of
         samples received. For single-threaded use (no start())."""
@@ -688,16 +682,6 @@ class ForceLink:
         stats.queue_overflows += self._queue.put(batch)
         stats.samples_received += count
         self._samples_arrived.set()
-        if self._callbacks:
-            for sample in batch.samples(0, count):
-                self._call_back(sample)
-
-    def _call_back(self, sample: ForceSample) -> None:
-        for callback in self._callbacks:
-            try:
-                callback(sample)
-            except Exception:
-                self.stats.callback_errors += 1
 
     def _lost_in_gap(self, gap_us: int, received: int) -> int:
         """Samples missing in a gap of gap_us between two received samples."""

@@ -29,7 +29,6 @@ class LinkStats:
     lost_samples: int = 0
     samples_received: int = 0
     queue_overflows: int = 0  # samples dropped because the host-side queue was full
-    callback_errors: int = 0
     unmatched_replies: int = 0  # ACK/NACK for no pending command (late, or after a retry)
     reconnects: int = 0
     board_resets: int = 0

@@ -221,14 +221,6 @@ class StreamDecoder:
         return rejection
 
 
-def force_invalid(force_mn: int) -> bool:
-    return force_mn == INT32_MIN
-
-
-def is_device_message(message: Message) -> bool:
-    return message.direction == "device_to_host"
-
-
 __all__ = [
     "BYTES_TYPE",
     "INT32_MIN",

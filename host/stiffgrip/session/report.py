@@ -6,7 +6,7 @@ estimate against the truth over time; the force over time with the limit; the ph
 Then the summary's figures as a table.
 
 The report is drawn from `ReportData`, plain arrays and numbers, so a live session
-(`report_data_from_result`, `report_data_from_session` for a fast one) and an off-line
+(`report_data_from_result`) and an off-line
 replay of its recording (`report_data_from_replay`) give the same report. SI inside; the
 figures and the coefficients are in the paper's units (cm, N, N/cm^k) at the edge.
 """
@@ -33,7 +33,6 @@ from ..sim.grasp_world import TruthLog
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .fast import FastSession
     from .machine import SessionResult
 
 REPORT_NAME = "report.html"
@@ -183,11 +182,6 @@ def report_data_from_result(result: SessionResult, summary: dict[str, Any], *,
         readings_t_s=recording.force_t_s, readings_n=recording.force_n,
     )
 
-
-def report_data_from_session(session: FastSession) -> ReportData:
-    """A finished fast session's report data, scored against its simulated sponge."""
-    return report_data_from_result(session.result, session.summary, truth=session.rig.truth,
-                                   true_law=session.rig.params.sponge.law)
 
 
 def phase_durations_from_starts(phases: list[dict[str, Any]],

@@ -157,13 +157,6 @@ class ServoChain:
         item = servo.spec.item("torque_limit")
         self.bus.write(servo.id, item.address, item.length, round(fraction * 1023))
 
-    def set_moving_speed(self, name: str, speed_rad_s: float) -> None:
-        """Moving speed, rad/s (0 = the servo's top speed)."""
-        servo = self.servos[name]
-        item = servo.spec.item("moving_speed")
-        raw = min(round(abs(speed_rad_s) / servo.spec.speed_unit_rad_s), 1023)
-        self.bus.write(servo.id, item.address, item.length, raw)
-
     def enable_torque(self, names: list[str] | None = None, on: bool = True) -> None:
         """Torque on (or off) for `names` (all by default). Before switching on, the goal is
         set to the present position, so nothing jumps."""
