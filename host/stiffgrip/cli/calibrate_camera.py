@@ -18,7 +18,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from ..run_folders import RunFolderError, check_out_file, write_file_whole
+from ..run_folders import check_out_file, write_file_whole
 from ..vision import (
     BoardSpec,
     CalibrationError,
@@ -79,13 +79,6 @@ def _board(args: argparse.Namespace) -> BoardSpec:
         raise CliError(str(error)) from None
 
 
-def _check_out(args: argparse.Namespace) -> None:
-    try:
-        check_out_file(args.out, overwrite=args.overwrite)
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
-
-
 def _write(path: str, save: Callable[[Path], object]) -> None:
     try:
         write_file_whole(path, save)
@@ -96,7 +89,7 @@ def _write(path: str, save: Callable[[Path], object]) -> None:
 
 def run_camera(args: argparse.Namespace) -> int:
     board = _board(args)
-    _check_out(args)
+    check_out_file(args.out, overwrite=args.overwrite)
     try:
         views = read_image_folder(args.images)
         if not views:
@@ -121,7 +114,7 @@ def run_camera(args: argparse.Namespace) -> int:
 
 def run_stereo(args: argparse.Namespace) -> int:
     board = _board(args)
-    _check_out(args)
+    check_out_file(args.out, overwrite=args.overwrite)
     try:
         left = CameraIntrinsics.load(args.intrinsics_left)
         right = CameraIntrinsics.load(args.intrinsics_right)

@@ -24,7 +24,6 @@ import itertools
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 from ..calibration.errors import CalibrationError, NoOperator, PointsFileError
@@ -41,7 +40,7 @@ from ..calibration.report import (
 from ..calibration.rigs import AnnouncingRig, PromptRig
 from ..calibration.store import store_calibration
 from ..link import Calibration, LinkError, open_link
-from ..run_folders import RunFolderError, StagedFolder, fresh_folder
+from ..run_folders import StagedFolder, fresh_folder
 from . import arguments
 from .errors import EXIT_REFUSED, CliError
 
@@ -139,17 +138,10 @@ def _write_outputs(staged: StagedFolder, result: CalibrationResult,
     (out / "report.txt").write_text(report, encoding="utf-8")
     write_json(out / "calibration.json", calibration_document(result, stored, extra))
     plot(result, out / "calibration.png")
-    final = _commit(staged)
+    final = staged.commit()
     print(report, end="")
     print(f"wrote {final / 'calibration.json'}, {final / 'report.txt'}, "
           f"{final / 'calibration.png'}")
-
-
-def _commit(staged: StagedFolder) -> Path:
-    try:
-        return staged.commit()
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -158,12 +150,9 @@ def run(args: argparse.Namespace) -> int:
     except CalibrationError as error:
         raise CliError(f"{error}") from None
     out = args.out or fresh_folder("runs", time.strftime("force-%Y%m%d-%H%M%S"))
-    try:
-        # checked before the procedure: a folder found unusable only at the end would lose
-        # the whole run's readings
-        staged = StagedFolder(out, overwrite=args.overwrite)
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
+    # checked before the procedure: a folder found unusable only at the end would lose the
+    # whole run's readings
+    staged = StagedFolder(out, overwrite=args.overwrite)
     with staged:  # a run that stops early leaves no folder behind
         try:
             if args.sim:
@@ -197,7 +186,7 @@ def _run_port(args: argparse.Namespace, plan: LoadPlan, staged: StagedFolder) ->
 def _report_verify(staged: StagedFolder, points: list, plan: LoadPlan) -> int:
     text, document = verify_report(points, plan.full_scale_n)
     write_json(staged.path / "verify.json", document)
-    final = _commit(staged)
+    final = staged.commit()
     print(text, end="")
     print(f"wrote {final / 'verify.json'}")
     return 0

@@ -39,7 +39,7 @@ from ..estimation.config import (
     EstimationConfig,
     load_config,
 )
-from ..run_folders import RunFolderError, StagedFolder
+from ..run_folders import StagedFolder
 from . import arguments
 from .errors import EXIT_REFUSED, CliError
 
@@ -161,22 +161,12 @@ def _hardware_rig(args: argparse.Namespace, config: EstimationConfig) -> Iterato
                 close()
 
 
-def _commit(staged: StagedFolder) -> Path:
-    try:
-        return staged.commit()
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
-
-
 def run(args: argparse.Namespace) -> int:
     if args.sim and (args.dynamixel_port or args.force_port or args.camera is not None):
         raise CliError("--sim runs the simulated rig: leave out the ports and --camera")
     config = _geometry(args.config)
     settings = _settings(args)
-    try:
-        staged = StagedFolder(args.out, overwrite=args.overwrite)
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
+    staged = StagedFolder(args.out, overwrite=args.overwrite)
     rig_factory = _sim_rig if args.sim else _hardware_rig
     with staged:  # a squeeze that stops early leaves no folder behind
         try:
@@ -192,11 +182,11 @@ def run(args: argparse.Namespace) -> int:
             # the measurements are kept: they say why the fit was refused
             written, _ = write_report(staged.path, record, None, refusal=str(error),
                                       extra=truth)
-            json_path = _commit(staged) / written.name
+            json_path = staged.commit() / written.name
             raise CliError(f"refused: {error} (the measurements are in {json_path})",
                            exit_code=EXIT_REFUSED) from None
         written, written_png = write_report(staged.path, record, fit, extra=truth)
-        folder = _commit(staged)
+        folder = staged.commit()
     json_path, png_path = folder / written.name, folder / written_png.name
     note = (f"stiffgrip calibrate gripper: +-{fit.k_g_sigma_n_per_m / 100:.2g} N/cm, "
             f"R^2 {fit.r_squared:.4f}, {fit.points_used} points to {fit.forces_n.max():.1f} N")

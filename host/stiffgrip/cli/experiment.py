@@ -22,7 +22,7 @@ from typing import Any
 from ..argument_types import number, seed
 from ..estimation.config import ConfigError, EstimationConfig, load_config
 from ..experiments import fusion, reach, stiffness, sweep
-from ..run_folders import RunFolderError, StagedFolder, fresh_folder
+from ..run_folders import StagedFolder, fresh_folder
 from .errors import CliError
 
 DEFAULT_PARENT = Path("out")
@@ -94,19 +94,13 @@ def _in_run_folder(args: argparse.Namespace, name: str,
     """Run `work(folder)` in a staged run folder and put it in place; (result, final folder).
     The folder is checked before any work; bad input found on the way is a CliError."""
     out = args.out if args.out is not None else fresh_folder(DEFAULT_PARENT, name)
-    try:
-        staged = StagedFolder(out, overwrite=args.overwrite)
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
+    staged = StagedFolder(out, overwrite=args.overwrite)
     with staged:  # leaving it early (an error, Ctrl-C) drops the partial run
         try:
             result = work(staged.path)
         except ValueError as error:  # an input the experiment cannot run with
             raise CliError(str(error)) from None
-        try:
-            final = staged.commit()
-        except RunFolderError as error:
-            raise CliError(str(error)) from None
+        final = staged.commit()
     return result, final
 
 

@@ -45,12 +45,9 @@ def run(args: argparse.Namespace) -> int:
         check_log_file(args.file)  # a wrong input is named before a word about the output
     except SessionLogError as error:
         raise CliError(str(error)) from None
-    try:
-        # The log itself is protected: a --csv that holds it would be replaced with it.
-        staged = StagedFolder(args.csv, overwrite=args.overwrite, protect=[args.file],
-                              option="--csv")
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
+    # The log itself is protected: a --csv that holds it would be replaced with it.
+    staged = StagedFolder(args.csv, overwrite=args.overwrite, protect=[args.file],
+                          option="--csv")
     with staged:
         try:
             contents = read_session_log(args.file)

@@ -11,6 +11,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from ..run_folders import RunFolderError
 from .errors import CliError
 
 SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "calibrate",
@@ -42,6 +43,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as error:
         print(f"stiffgrip {args.command}: {error}", file=sys.stderr)
         return error.exit_code
+    except RunFolderError as error:  # every command's --out check says what to do itself
+        print(f"stiffgrip {args.command}: {error}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"stiffgrip {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -19,7 +19,7 @@ import sys
 import time
 
 from ..estimation.config import ConfigError, load_config
-from ..run_folders import RunFolderError, fresh_folder
+from ..run_folders import fresh_folder
 from ..session.log_reader import SessionLogError, check_log_file
 from ..session.replay import ReplayError, replay_session_log
 from .errors import EXIT_DAMAGED_LOG, CliError
@@ -57,8 +57,6 @@ def run(args: argparse.Namespace) -> int:
     try:
         outcome = replay_session_log(args.file, out, estimation, args.config,
                                      overwrite=args.overwrite)
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
     except (SessionLogError, ReplayError) as error:
         raise CliError(f"{error}; give the session.mcap a session wrote") from None
     except OSError as error:

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from ..emulators.simavr import SimavrError
-from ..run_folders import RunFolderError, StagedFolder, fresh_folder
+from ..run_folders import StagedFolder, fresh_folder
 from ..session.config import SessionConfig, session_pipeline_config
 from ..session.fast import run_fast_session
 from ..session.hardware_rig import HardwareRig
@@ -160,10 +160,7 @@ def run(args: argparse.Namespace) -> int:
                        "(0.3: 30% softer)")
     if args.out is None:
         args.out = str(fresh_folder("runs", time.strftime("%Y%m%d-%H%M%S")))
-    try:
-        staged = StagedFolder(args.out, overwrite=args.overwrite)
-    except RunFolderError as error:
-        raise CliError(str(error)) from None
+    staged = StagedFolder(args.out, overwrite=args.overwrite)
     stop = SignalStop()
     view = _open_view(args.view)
     observers: list[SessionObserver] = [] if view is None else [view]
