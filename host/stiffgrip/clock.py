@@ -7,6 +7,8 @@
   was, so a time from another process converts with `from_monotonic`.
 - `SimulatedClock`: the fast mode's clock, which moves only when told to (deterministic, no
   threads).
+- `Deadline`: a moment on one of these clocks, asked how long is left; every "wait until this
+  happens or the time is up" loop is written with it.
 """
 
 from __future__ import annotations
@@ -59,3 +61,21 @@ class SimulatedClock:
             raise ValueError("a simulated clock cannot go backwards")
         self._now += seconds
         return self._now
+
+
+class Deadline:
+    """A moment `timeout_s` seconds after now on `clock`.
+
+    `remaining()` is never negative, so a loop can pass it straight on as a read timeout (s).
+    """
+
+    def __init__(self, clock: Clock, timeout_s: float) -> None:
+        self._clock = clock
+        self.at_s = clock.now() + max(timeout_s, 0.0)
+
+    def remaining(self) -> float:
+        """Seconds left, 0 once the moment has passed."""
+        return max(self.at_s - self._clock.now(), 0.0)
+
+    def expired(self) -> bool:
+        return self._clock.now() >= self.at_s
