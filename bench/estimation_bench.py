@@ -50,14 +50,11 @@ from stiffgrip.estimation.change import (  # noqa: E402
 )
 from stiffgrip.estimation.config import EstimationConfig  # noqa: E402
 from stiffgrip.estimation.ekf import CompressionEKF  # noqa: E402
-from stiffgrip.estimation.models import (  # noqa: E402
-    encoder_slope,
-    jaw_to_angle,
-    jaw_to_pixel,
-)
+from stiffgrip.estimation.models import encoder_slope  # noqa: E402
 from stiffgrip.estimation.pipeline import PipelineConfig, StiffnessPipeline  # noqa: E402
 from stiffgrip.estimation.recording import replay  # noqa: E402
 from stiffgrip.estimation.rls import RecursiveLeastSquares, RlsConfig  # noqa: E402
+from stiffgrip.gripper_model import jaw_to_angle, jaw_to_pixel  # noqa: E402
 from stiffgrip.sim.sponge import Sponge, SqueezeProfile  # noqa: E402
 from stiffgrip.sim.squeeze_recording import simulate_squeeze_recording  # noqa: E402
 

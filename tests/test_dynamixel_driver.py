@@ -22,7 +22,7 @@ from stiffgrip.devices.dynamixel.config import bus_config_from_dict, load_bus_co
 from stiffgrip.devices.dynamixel.gripper import load_above
 from stiffgrip.emulators.dynamixel import BusFaults, DynamixelBusCore, InProcessPortHandler
 from stiffgrip.estimation.config import EstimationConfig
-from stiffgrip.estimation.models import jaw_to_angle
+from stiffgrip.gripper_model import jaw_to_angle
 
 JOINTS = ["base_yaw", "shoulder", "elbow", "wrist_pitch"]
 

@@ -19,8 +19,8 @@ from stiffgrip.estimation.consistency import (
 )
 from stiffgrip.estimation.ekf import CompressionEKF, JawEstimate
 from stiffgrip.estimation.estimators import make_jaw_estimator
-from stiffgrip.estimation.models import jaw_to_angle, jaw_to_pixel
 from stiffgrip.estimation.particle import CompressionParticleFilter
+from stiffgrip.gripper_model import jaw_to_angle, jaw_to_pixel
 
 CONFIG = EstimationConfig.default()
 

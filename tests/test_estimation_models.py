@@ -11,17 +11,14 @@ from hypothesis import strategies as st
 
 from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.models import (
-    angle_to_jaw,
     encoder_curvature,
     encoder_slope,
-    jaw_to_angle,
-    jaw_to_pixel,
     jaw_travel_per_count,
     measurement_jacobian,
     measurement_model,
-    pixel_to_jaw,
     process_model,
 )
+from stiffgrip.gripper_model import angle_to_jaw, jaw_to_angle, jaw_to_pixel, pixel_to_jaw
 
 CONFIG = EstimationConfig.default()
 GRIPPER, CAMERA = CONFIG.gripper, CONFIG.camera

@@ -9,11 +9,11 @@ import pytest
 
 from link_helpers import ScriptedDevice
 from stiffgrip.clock import SimulatedClock
+from stiffgrip.emulators.faults import FaultInjectingTransport, FaultLog, FlakyPort
 from stiffgrip.emulators.firmware_twin import FirmwareTwin
 from stiffgrip.emulators.inprocess import InProcessTransport
 from stiffgrip.link import ForceLink, PortUnavailable, TransportClosed
 from stiffgrip.protocol import INT32_MIN, Codec, FrameRejected, load_spec
-from stiffgrip.sim.faults import FaultInjectingTransport, FaultLog, FlakyPort
 
 SPEC = load_spec()
 CODEC = Codec(SPEC)

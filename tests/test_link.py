@@ -19,6 +19,7 @@ import pytest
 
 from link_helpers import ScriptedDevice, hello_frame, sample_frame
 from stiffgrip.clock import SimulatedClock
+from stiffgrip.emulators.faults import FlakyPort
 from stiffgrip.emulators.firmware_twin import FirmwareTwin
 from stiffgrip.emulators.firmware_twin_pty import open_twin_port
 from stiffgrip.emulators.inprocess import InProcessTransport
@@ -32,7 +33,6 @@ from stiffgrip.link import (
     sample_period_us,
 )
 from stiffgrip.protocol import INT32_MIN, Codec, load_spec
-from stiffgrip.sim.faults import FlakyPort
 
 SPEC = load_spec()
 CODEC = Codec(SPEC)

@@ -12,7 +12,6 @@ import pytest
 from stiffgrip.estimation.change import ChangeDetectorConfig
 from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.ekf import CompressionEKF
-from stiffgrip.estimation.models import angle_to_jaw, jaw_to_angle, jaw_to_pixel
 from stiffgrip.estimation.pipeline import (
     EventOrderError,
     PipelineConfig,
@@ -23,6 +22,7 @@ from stiffgrip.estimation.recording import ReplayResult, replay
 from stiffgrip.estimation.rls import EstimateNotReadyError
 from stiffgrip.estimation.stiffness import PAPER_EQ7, curve_error
 from stiffgrip.experiments import stiffness
+from stiffgrip.gripper_model import angle_to_jaw, jaw_to_angle, jaw_to_pixel
 from stiffgrip.sim.sponge import Sponge, SqueezeProfile
 from stiffgrip.sim.squeeze_recording import (
     SimulatedSqueeze,

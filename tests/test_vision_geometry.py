@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stiffgrip.gripper_model import MarkerLine
 from stiffgrip.vision import (
     CalibrationError,
     DegenerateGeometry,
-    FrontCameraModel,
     RigidTransform,
     along_axis_px,
     fit_front_camera,
@@ -57,7 +57,7 @@ def test_rigid_fit_refuses_degenerate_point_sets(source, message):
 
 def test_front_camera_fit_matches_polyfit_and_recovers_eq2():
     rng = np.random.default_rng(22)
-    truth = FrontCameraModel(f_over_d_px_per_m=2300.0, p0_px=212.0)
+    truth = MarkerLine(f_over_d_px_per_m=2300.0, p0_px=212.0)
     x = np.linspace(0.0, 0.045, 46)  # a closing sweep of 45 mm, 1 mm steps
     p = truth.pixel_px(x) + rng.normal(0, 0.3, x.size)
     fit = fit_front_camera(x, p)

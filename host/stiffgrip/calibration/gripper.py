@@ -38,8 +38,8 @@ import numpy as np
 
 from ..devices.dynamixel.errors import OverloadError
 from ..devices.dynamixel.gripper import GripperState
-from ..estimation.config import EncoderConfig, GripperConfig
-from ..estimation.models import angle_to_jaw, jaw_travel_per_count
+from ..estimation.models import jaw_travel_per_count
+from ..gripper_model import EncoderConfig, GripperConfig, angle_to_jaw
 from ..vision.detection import RedBlobTracker
 from ..vision.errors import CalibrationError
 from ..vision.front_camera import along_axis_px, fit_front_camera, jaw_axis

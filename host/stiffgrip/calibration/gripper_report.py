@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..experiments.output import save_figure, write_result
+from ..result_files import save_figure, write_result
 from .gripper_fit import ComplianceFit, SqueezeRecord
 
 NAME = "gripper_calibration"

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..emulators.twin_calibration import force_table_mn
 from ..link import Calibration, CommandRefused, ForceLink, LinkError
 from ..protocol import INT32_MIN
+from ..protocol.eeprom_records import force_table_mn
 from .errors import BoardLost, StoreFailed
 
 CHECK_SAMPLES = 200

@@ -33,12 +33,8 @@ from ..calibration.gripper_config import write_k_g
 from ..calibration.gripper_errors import GripperCalibrationError
 from ..calibration.gripper_fit import fit_gripper_compliance
 from ..calibration.gripper_report import write_report
-from ..estimation.config import (
-    DEFAULT_TRAVEL_MAX_M,
-    ConfigError,
-    EstimationConfig,
-    load_config,
-)
+from ..estimation.config import ConfigError, EstimationConfig, load_config
+from ..gripper_model import DEFAULT_TRAVEL_MAX_M
 from ..run_folders import StagedFolder
 from . import arguments
 from .errors import EXIT_REFUSED, CliError
@@ -117,7 +113,7 @@ def _settings(args: argparse.Namespace) -> SqueezeSettings:
 
 @contextmanager
 def _sim_rig(args: argparse.Namespace, config: EstimationConfig) -> Iterator[_Rig]:
-    from ..sim.rigid_block import RigidBlockParams, RigidBlockRig
+    from ..calibration.rigid_block import RigidBlockParams, RigidBlockRig
 
     if not args.true_k_g > 0:
         raise CliError(f"--true-k-g {args.true_k_g}: must be a positive stiffness in N/m")

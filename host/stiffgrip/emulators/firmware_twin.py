@@ -30,7 +30,7 @@ from stiffgrip.protocol import Codec, ProtocolSpec, crc16, load_spec
 from stiffgrip.protocol.spec import Message
 from stiffgrip.sim.force_sensor import SensorChain, adc_counts
 
-from .twin_calibration import RecordStore, calibration_usable, force_table_mn
+from ..protocol.eeprom_records import RecordStore, calibration_usable, force_table_mn
 
 F_CPU_HZ = 16_000_000
 CYCLES_PER_US = F_CPU_HZ // 1_000_000

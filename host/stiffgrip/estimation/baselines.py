@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..gripper_model import angle_to_jaw, pixel_to_jaw
 from .config import EstimationConfig
-from .models import angle_to_jaw, pixel_to_jaw
 
 
 def encoder_only_m(config: EstimationConfig, theta_rad: ArrayLike) -> np.ndarray:

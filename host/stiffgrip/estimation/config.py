@@ -28,29 +28,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..gripper_model import (
+    DEFAULT_COUNTS_PER_REV,
+    DEFAULT_DISTANCE_M,
+    DEFAULT_HEIGHT_PX,
+    DEFAULT_HFOV_RAD,
+    DEFAULT_SIGMA_COUNTS,
+    DEFAULT_WIDTH_PX,
+    CameraConfig,
+    EncoderConfig,
+    GripperConfig,
+)
 from ..toml_files import read_toml
 
 CM = 1e-2  # metres per centimetre
 
-# The rig's defaults (derivation in host/docs/estimation.md).
-DEFAULT_L_M = 0.05  # half the motor-axis spacing: the travel's midpoint
-DEFAULT_A_M = 0.06  # arm length: |x - L| / a <= 5/6 over the 10 cm travel
-DEFAULT_TRAVEL_MIN_M = 0.0  # open stop
-DEFAULT_TRAVEL_MAX_M = 0.10  # closed stop
-# alpha = 40 deg puts theta = 0 at x = L + a cos(alpha) = 9.60 cm, 4 mm inside the closed stop
-# (theta runs from -6.4 deg closed to 106.4 deg open), so the paper's 0..45 deg command
-# (Fig. 6) stays inside the travel: x from 9.60 cm to 5.52 cm.
-DEFAULT_ALPHA_RAD = math.radians(40.0)
-DEFAULT_COUNTS_PER_REV = 4096  # MX-28
-DEFAULT_SIGMA_COUNTS = 1.0 / math.sqrt(12.0)  # a uniform count: 4.43e-4 rad
-DEFAULT_WIDTH_PX, DEFAULT_HEIGHT_PX = 640, 480  # Logitech C170
-DEFAULT_HFOV_RAD = math.radians(60.0)
-DEFAULT_DISTANCE_M = 0.30  # camera to jaw plane: the 10 cm travel spans 185 px
-# pinhole: f = (W/2) / tan(HFOV/2) = 554.3 px; f/d = 1847.5 px/m
-DEFAULT_F_OVER_D = DEFAULT_WIDTH_PX / 2 / math.tan(DEFAULT_HFOV_RAD / 2) / DEFAULT_DISTANCE_M
-# the travel's midpoint at the image centre
-DEFAULT_P0_PX = (DEFAULT_WIDTH_PX / 2
-                 - DEFAULT_F_OVER_D * (DEFAULT_TRAVEL_MIN_M + DEFAULT_TRAVEL_MAX_M) / 2)
 
 FILTER_KINDS = ("ekf", "pf")
 # Bounds on what a TOML may say. The filters square their noises and multiply gains, so a
@@ -64,64 +56,6 @@ ENCODER_LIKELIHOODS = ("gaussian", "quantised")
 
 class ConfigError(ValueError):
     """A config value is missing, malformed, out of range or unknown; the message names it."""
-
-
-@dataclass(frozen=True)
-class GripperConfig:
-    """Eq. 3's geometry, theta = acos((x - L) / a) - alpha, and the jaw's travel.
-
-    x is the jaw's closing travel in m: 0 at the open stop, growing as the gripper closes.
-    L_m: half the horizontal distance between the two motor axes, m.
-    a_m: distance from the rotation axis to the jaw's front end, m.
-    alpha_rad: eq. 3's angle offset, rad.
-    travel_min_m, travel_max_m: the open and closed stops, m.
-    k_g_n_per_m: the gripper's own stiffness k_g, N/m (the jaw bends by F / k_g under load).
-    """
-
-    L_m: float = DEFAULT_L_M
-    a_m: float = DEFAULT_A_M
-    alpha_rad: float = DEFAULT_ALPHA_RAD
-    travel_min_m: float = DEFAULT_TRAVEL_MIN_M
-    travel_max_m: float = DEFAULT_TRAVEL_MAX_M
-    k_g_n_per_m: float = 5000.0
-
-    @property
-    def max_ratio(self) -> float:
-        """The largest |x - L| / a over the travel (below 1, or eq. 3 is undefined there)."""
-        return max(abs(self.travel_min_m - self.L_m), abs(self.travel_max_m - self.L_m)) / self.a_m
-
-
-@dataclass(frozen=True)
-class EncoderConfig:
-    """The gripper servo's encoder: counts per revolution, noise sigma (rad), read rate (Hz)."""
-
-    counts_per_rev: int = DEFAULT_COUNTS_PER_REV
-    sigma_rad: float = DEFAULT_SIGMA_COUNTS * 2 * math.pi / DEFAULT_COUNTS_PER_REV
-    rate_hz: float = 100.0
-
-    @property
-    def count_rad(self) -> float:
-        """One count, rad (2 pi / 4096 = 1.534e-3 for the MX-28)."""
-        return 2 * math.pi / self.counts_per_rev
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    """Eq. 2, p = (f/d) x + p0, and the webcam it comes from.
-
-    f_over_d_px_per_m: f/d, px per metre of jaw travel; p0_px: the pixel of x = 0;
-    sigma_px: the marker detector's noise sigma, px; rate_hz: the frame rate.
-    width_px, height_px, horizontal_fov_rad, distance_m document where f/d comes from.
-    """
-
-    width_px: int = DEFAULT_WIDTH_PX
-    height_px: int = DEFAULT_HEIGHT_PX
-    horizontal_fov_rad: float = DEFAULT_HFOV_RAD
-    distance_m: float = DEFAULT_DISTANCE_M
-    f_over_d_px_per_m: float = DEFAULT_F_OVER_D
-    p0_px: float = DEFAULT_P0_PX
-    sigma_px: float = 2.0
-    rate_hz: float = 30.0
 
 
 @dataclass(frozen=True)

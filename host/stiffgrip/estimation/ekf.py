@@ -117,7 +117,8 @@ class CompressionEKF:
         self._travel_m = (gripper.travel_min_m, gripper.travel_max_m)
         self._compensate = options.compensate_compliance
         self._k_g = gripper.k_g_n_per_m
-        self._f_over_d, self._p0_px = camera.f_over_d_px_per_m, camera.p0_px
+        self._marker_line = camera.marker_line  # eq. 2
+        self._f_over_d = camera.f_over_d_px_per_m  # eq. 6's dp/dx
         self._encoder_variance = config.encoder.sigma_rad**2
         self._camera_variance = camera.sigma_px**2
         self._max_slope = options.max_encoder_slope_rad_per_m
@@ -203,7 +204,7 @@ class CompressionEKF:
             self.missing[CAMERA] += 1
         else:
             f = self._f_over_d
-            h_cam = f * x_prior + self._p0_px
+            h_cam = self._marker_line.pixel_px(x_prior)
             if self.estimates_offset:
                 h_cam += kf.x.item(1)
                 S = f * P.item(0) * f + f * P.item(1) + P.item(2) * f + P.item(3)

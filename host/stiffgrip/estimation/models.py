@@ -1,4 +1,5 @@
-"""The paper's models (eqs. 2-6), in SI units, vectorised over numpy arrays.
+"""The paper's filter models (eqs. 4-6), in SI units, vectorised over numpy arrays; eqs. 2 and 3
+themselves are `stiffgrip.gripper_model`'s.
 
 x is the jaw's closing travel (m), theta the gripper servo's angle (rad), p the marker's image
 coordinate (px), u the displacement the motor command produces (m).
@@ -9,8 +10,8 @@ coordinate (px), u the displacement the motor command produces (m).
     eq. 6  dtheta/dx = -1 / (a sqrt(1 - ((x - L) / a)^2)),   dp/dx = f/d
 
 Eq. 3 is singular where (x - L) -> +-a: dtheta/dx blows up and beyond it acos is undefined.
-`clamped_ratio` keeps (x - L)/a inside +-(1 - epsilon), so every function here stays finite
-for any finite x (a filter's estimate may stray outside the travel between updates).
+`gripper_model.clamped_ratio` keeps (x - L)/a inside +-(1 - epsilon), so every function here
+stays finite for any finite x.
 """
 
 from __future__ import annotations
@@ -18,24 +19,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .config import CameraConfig, EncoderConfig, GripperConfig
-
-
-def clamped_ratio(x_m: ArrayLike, gripper: GripperConfig, epsilon: float = 0.0) -> np.ndarray:
-    """(x - L) / a, clamped to [-(1 - epsilon), 1 - epsilon] so acos and its slope exist."""
-    ratio = (np.asarray(x_m, dtype=float) - gripper.L_m) / gripper.a_m
-    return np.clip(ratio, -(1.0 - epsilon), 1.0 - epsilon)
-
-
-def jaw_to_angle(x_m: ArrayLike, gripper: GripperConfig, epsilon: float = 0.0) -> np.ndarray:
-    """Eq. 3: the servo angle theta (rad) at jaw travel x (m)."""
-    return np.arccos(clamped_ratio(x_m, gripper, epsilon)) - gripper.alpha_rad
-
-
-def angle_to_jaw(theta_rad: ArrayLike, gripper: GripperConfig) -> np.ndarray:
-    """Eq. 3 inverted: the jaw travel x (m) at servo angle theta (rad); defined for every theta."""
-    theta = np.asarray(theta_rad, dtype=float)
-    return gripper.L_m + gripper.a_m * np.cos(theta + gripper.alpha_rad)
+from ..gripper_model import (
+    CameraConfig,
+    EncoderConfig,
+    GripperConfig,
+    clamped_ratio,
+    jaw_to_angle,
+)
 
 
 def encoder_slope(x_m: ArrayLike, gripper: GripperConfig, epsilon: float = 0.0) -> np.ndarray:
@@ -57,16 +47,6 @@ def jaw_travel_per_count(x_m: ArrayLike, gripper: GripperConfig,
     return gripper.a_m * np.sqrt(1.0 - ratio**2) * encoder.count_rad
 
 
-def jaw_to_pixel(x_m: ArrayLike, camera: CameraConfig) -> np.ndarray:
-    """Eq. 2: the marker's image coordinate p (px) at jaw travel x (m)."""
-    return camera.f_over_d_px_per_m * np.asarray(x_m, dtype=float) + camera.p0_px
-
-
-def pixel_to_jaw(p_px: ArrayLike, camera: CameraConfig) -> np.ndarray:
-    """Eq. 2 inverted: the jaw travel x (m) seen at image coordinate p (px)."""
-    return (np.asarray(p_px, dtype=float) - camera.p0_px) / camera.f_over_d_px_per_m
-
-
 def process_model(x_previous_m: ArrayLike, u_m: ArrayLike) -> np.ndarray:
     """Eq. 4 without its noise: x_t = x_{t-1} + u_t (m); F = 1 (the gripper moves slowly)."""
     return np.asarray(x_previous_m, dtype=float) + np.asarray(u_m, dtype=float)
@@ -82,4 +62,4 @@ def measurement_model(x_m: float, gripper: GripperConfig, camera: CameraConfig,
                       epsilon: float = 0.0) -> np.ndarray:
     """Eq. 5 without its noise: [theta, p]^T, shape (2, 1), in rad and px."""
     return np.array([[float(jaw_to_angle(x_m, gripper, epsilon))],
-                     [float(jaw_to_pixel(x_m, camera))]])
+                     [float(camera.marker_line.pixel_px(x_m))]])

@@ -25,10 +25,10 @@ import math
 import numpy as np
 from scipy.special import ndtr
 
+from ..gripper_model import jaw_to_angle, jaw_to_pixel
 from .config import EstimationConfig
 from .consistency import InnovationGate
 from .ekf import CAMERA, ENCODER, JawEstimate, finite_or_none
-from .models import jaw_to_angle, jaw_to_pixel
 
 EDGE_SOFTNESS_COUNTS = 0.1  # s, the quantisation box's edge width, in counts
 

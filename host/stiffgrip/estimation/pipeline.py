@@ -50,12 +50,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..gripper_model import angle_to_jaw, pixel_to_jaw
 from .change import ChangeAlarm, ChangeDetectorConfig, StiffnessChangeDetector
 from .config import EstimationConfig
 from .contact import ContactDetector
 from .ekf import JawEstimate
 from .estimators import JawEstimator, make_jaw_estimator
-from .models import angle_to_jaw, pixel_to_jaw
 from .rls import CurveBand, RecursiveLeastSquares, RlsConfig
 from .stiffness import StiffnessCurve
 

@@ -22,8 +22,9 @@ from stiffgrip.estimation.baselines import encoder_only_m, image_only_m
 from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.consistency import mean_chi2_band, pcrb_variance
 from stiffgrip.estimation.ekf import CompressionEKF
-from stiffgrip.estimation.models import angle_to_jaw, encoder_slope
-from stiffgrip.experiments.output import (
+from stiffgrip.estimation.models import encoder_slope
+from stiffgrip.gripper_model import angle_to_jaw
+from stiffgrip.result_files import (
     save_figure,
     write_result,
 )

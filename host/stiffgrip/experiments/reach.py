@@ -29,8 +29,8 @@ from stiffgrip.devices.dynamixel.bus import DynamixelBus
 from stiffgrip.devices.dynamixel.chain import ServoChain
 from stiffgrip.devices.dynamixel.config import BusConfig
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, InProcessPortHandler
-from stiffgrip.experiments.output import save_figure, write_result
 from stiffgrip.kinematics import JOINT_NAMES, ArmGeometry, forward
+from stiffgrip.result_files import save_figure, write_result
 from stiffgrip.servoing import KinematicArm, PbvsConfig, PositionBasedServo
 
 NAME = "reach"

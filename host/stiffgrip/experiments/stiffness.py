@@ -44,7 +44,7 @@ from stiffgrip.estimation.stiffness import PAPER_EQ7, PAPER_EQ7_R2, curve_error
 from stiffgrip.sim.sponge import Sponge, SqueezeProfile
 from stiffgrip.sim.squeeze_recording import SqueezeRates, simulate_squeeze_recording
 
-from .output import prepare_output_dir, save_figure, write_result
+from ..result_files import prepare_output_dir, save_figure, write_result
 
 NAME = "stiffness"
 SAMPLE_RATE_HZ = 100.0  # the encoder's read rate; the EKF, force and fit run at it

@@ -26,7 +26,7 @@ import numpy as np
 from stiffgrip.estimation.baselines import encoder_only_m, image_only_m
 from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.estimators import make_jaw_estimator
-from stiffgrip.experiments.output import (
+from stiffgrip.result_files import (
     save_figure,
     write_result,
 )

@@ -51,6 +51,7 @@ from ..sim.rig_cameras import (
 )
 from ..vision.detection import Detection, DetectorConfig, RedBlobDetector, RedBlobTracker
 from ..vision.errors import CameraUnavailable, EndOfStream
+from ..vision.front_camera import along_axis_px
 from ..vision.sources import Frame, FrameSource
 from ..vision.synthetic import Scene, SyntheticCamera
 from .devices import DeviceHealth
@@ -108,8 +109,7 @@ def _p_along(detection: Detection, axis: NDArray[np.float64] | None) -> float | 
     """Eq. 2's p (px): the marker's coordinate along the jaw axis (None: no marker or axis)."""
     if not detection.found or axis is None:
         return None
-    u, v = detection.uv_px
-    return float(u * axis[0] + v * axis[1])
+    return float(along_axis_px(detection.uv_px, axis)[0])
 
 
 @dataclass

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from ..devices.dynamixel.gripper import GripperState
-from ..estimation.config import GripperConfig
+from ..gripper_model import GripperConfig
 from ..kinematics import ArmGeometry
 
 if TYPE_CHECKING:  # cameras.py and locate.py import this module

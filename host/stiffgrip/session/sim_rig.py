@@ -39,11 +39,11 @@ from ..devices.dynamixel import BusConfig, Gripper
 from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from ..emulators.dynamixel import BusFaults, DynamixelBusCore
 from ..emulators.inprocess import InProcessTransport
+from ..emulators.inprocess_rig import open_force_board, open_servo_chain
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
 from ..link import TransportClosed
 from ..sim.grasp_world import SimRigParams, SimWorld
-from ..sim.inprocess_rig import open_force_board, open_servo_chain
 from ..sim.rig_faults import (
     BUS_SILENCE,
     BUS_UNPLUG,

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..devices.dynamixel.config import ServoConfig
 from ..estimation.config import EstimationConfig
-from ..estimation.models import angle_to_jaw
+from ..gripper_model import angle_to_jaw
 from ..kinematics import ArmGeometry, forward
 from .grasp_contact import GripContact, sponge_contact
 from .sponge import Sponge

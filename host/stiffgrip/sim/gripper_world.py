@@ -25,7 +25,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..estimation.config import EstimationConfig
-from ..estimation.models import angle_to_jaw, jaw_to_angle, jaw_to_pixel
+from ..gripper_model import angle_to_jaw, jaw_to_angle, jaw_to_pixel
 
 # The paper's eq. 7, its fit converted from cm to m: F = c3 s^3 + c2 s^2 + c1 s + c0, s in m,
 # F in N.

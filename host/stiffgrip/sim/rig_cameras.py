@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..estimation.config import CameraConfig
+from ..gripper_model import CameraConfig
 from ..vision.calibration import StereoCalibration
 from ..vision.camera_model import CameraIntrinsics
 from ..vision.geometry import RigidTransform, look_at

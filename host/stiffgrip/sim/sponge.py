@@ -2,7 +2,7 @@
 
     jaw travel x(t) [m] (SqueezeProfile) -> compression c = x - x_contact -> sponge law F(c) [N]
       -> FlexiForce, divider, RC, 10-bit ADC (`force_sensor.SensorChain`)
-      -> the firmware's calibration table (`twin_calibration.force_table_mn`) -> reported N
+      -> the firmware's calibration table (`protocol.eeprom_records.force_table_mn`) -> reported N
 
 The sponge's true law is the paper's eq. 7 by default; it can soften (damage) at a given time,
 every force scaled by `change_factor` from `change_time_s` on. The measurement chain reuses the
@@ -15,9 +15,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from stiffgrip.emulators.twin_calibration import force_table_mn
 from stiffgrip.estimation.stiffness import PAPER_EQ7, StiffnessCurve
 from stiffgrip.protocol import load_spec
+from stiffgrip.protocol.eeprom_records import force_table_mn
 
 from .force_sensor import SensorChain, SensorChainParams, conductance_calibration
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stiffgrip.estimation.config import EstimationConfig
-from stiffgrip.estimation.models import jaw_to_angle, jaw_to_pixel
 from stiffgrip.estimation.recording import Recording
+from stiffgrip.gripper_model import jaw_to_angle, jaw_to_pixel
 
 from .sponge import ForceMeasurement, Sponge, SqueezeProfile
 

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..clock import RigClock
-from ..estimation.config import CameraConfig
+from ..gripper_model import CameraConfig
 from ..sim.grasp_world import SimRigParams
 from ..sim.rig_cameras import FRONT, FRONT_BAND_ROWS, front_view_of, stereo_views
 from .camera_streams import CameraStream

@@ -7,7 +7,7 @@ synthetic cameras that render the same scenes for simulation and tests.
         for frame in camera:
             hit = tracker.update(frame.image)
             if hit.found:
-                p = along_axis_px(hit.uv_px, axis)   # then eq. 2: FrontCameraModel.travel_m(p)
+                p = along_axis_px(hit.uv_px, axis)   # then eq. 2: gripper_model.MarkerLine
 """
 
 from .annotate import annotate
@@ -35,7 +35,6 @@ from .errors import (
 from .extrinsics import RigidFit, fit_rigid_transform, load_extrinsics, save_extrinsics
 from .front_camera import (
     FrontCameraFit,
-    FrontCameraModel,
     along_axis_px,
     fit_front_camera,
     jaw_axis,
@@ -48,7 +47,7 @@ from .triangulation import StereoTriangulator, TriangulatedPoint
 __all__ = [
     "BoardSpec", "CalibrationError", "CameraIntrinsics", "CameraUnavailable",
     "DegenerateGeometry", "Detection", "DetectorConfig", "EndOfStream", "FileSource", "Frame",
-    "FramePair", "FrameSource", "FrontCameraFit", "FrontCameraModel", "IntrinsicCalibration",
+    "FramePair", "FrameSource", "FrontCameraFit", "IntrinsicCalibration",
     "LiveCamera", "RawFrame", "RedBlobDetector", "RedBlobTracker", "RejectedView", "RigidFit",
     "RigidTransform", "StereoCalibration", "StereoPairer", "StereoTriangulator",
     "SyntheticSource", "TriangulatedPoint", "ViewError", "VisionError", "along_axis_px",

@@ -1,4 +1,5 @@
-"""The front camera's model of the jaw (paper eq. 2): p = (f/d) x + p0.
+"""Fitting the front camera's model of the jaw (paper eq. 2, `gripper_model.MarkerLine`):
+p = (f/d) x + p0.
 
 p is the marker's pixel coordinate along the jaw's axis in the image, x the jaw travel (m),
 f/d the focal length over the camera-to-jaw distance (px per m) and p0 the pixel at x = 0.
@@ -9,34 +10,17 @@ least-squares fit with its residuals, refused when the sweep cannot determine th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..gripper_model import MarkerLine
 from .errors import CalibrationError
 
 
 @dataclass(frozen=True)
-class FrontCameraModel:
-    f_over_d_px_per_m: float
-    p0_px: float
-
-    def pixel_px(self, x_m: ArrayLike) -> NDArray[np.float64]:
-        """Eq. 2: the marker pixel for jaw travel `x_m`."""
-        return self.f_over_d_px_per_m * np.asarray(x_m, dtype=np.float64) + self.p0_px
-
-    def travel_m(self, p_px: ArrayLike) -> NDArray[np.float64]:
-        """Eq. 2 inverted: the jaw travel for marker pixel `p_px`."""
-        return (np.asarray(p_px, dtype=np.float64) - self.p0_px) / self.f_over_d_px_per_m
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"f_over_d_px_per_m": self.f_over_d_px_per_m, "p0_px": self.p0_px}
-
-
-@dataclass(frozen=True)
 class FrontCameraFit:
-    model: FrontCameraModel
+    model: MarkerLine
     residuals_px: NDArray[np.float64]  # p - model(x), in sweep order
     travel_range_m: float
 
@@ -111,5 +95,5 @@ def fit_front_camera(
     if abs(slope) * travel < 1.0:
         raise CalibrationError(f"the marker moved only {abs(slope) * travel:.2f} px over the "
                                "sweep: is the detector tracking the jaw marker?")
-    model = FrontCameraModel(float(slope), float(intercept))
+    model = MarkerLine(float(slope), float(intercept))
     return FrontCameraFit(model, p - model.pixel_px(x), travel)

@@ -1,8 +1,8 @@
 """The MX-28T gripper in metres of jaw travel, through the paper's eq. 3.
 
 x is the jaw's closing travel (m, 0 at the open stop); theta the servo's joint angle (rad).
-The mapping is `stiffgrip.estimation.models` (theta = acos((x - L)/a) - alpha and its
-inverse) with the geometry in `EstimationConfig.gripper`; it is not repeated here.
+The mapping is `stiffgrip.gripper_model` (theta = acos((x - L)/a) - alpha and its inverse)
+with its `GripperConfig` (the rig's defaults unless given); it is not repeated here.
 
 Hooks for the grasp session: `close_until(predicate)` closes in small steps until the
 predicate holds for the state (contact, a force, a load), and `set_torque_limit` caps how
@@ -15,8 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from stiffgrip.estimation.config import EstimationConfig, GripperConfig
-from stiffgrip.estimation.models import angle_to_jaw, jaw_to_angle
+from stiffgrip.gripper_model import GripperConfig, angle_to_jaw, jaw_to_angle
 
 from .chain import ServoChain, ServoState
 
@@ -51,7 +50,7 @@ class Gripper:
                  sleep: Callable[[float], object] | None = None) -> None:
         self.chain = chain
         self.name = name
-        self.geometry = geometry or EstimationConfig.default().gripper
+        self.geometry = geometry or GripperConfig()
         self.sleep = sleep or time.sleep
 
     def angle_for(self, x_m: float) -> float:

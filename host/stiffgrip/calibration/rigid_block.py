@@ -24,15 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..calibration.gripper import LinkForceProbe, TrackedMarker
 from ..clock import SimulatedClock
 from ..devices.dynamixel import BusConfig, Gripper
+from ..emulators.inprocess_rig import open_force_board, open_servo_chain
 from ..estimation.config import EstimationConfig
-from ..estimation.models import angle_to_jaw
+from ..gripper_model import angle_to_jaw
 from ..vision.sources import FrameSource, RawFrame
 from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene
 from ..vision.synthetic_rig import front_camera
-from .inprocess_rig import open_force_board, open_servo_chain
+from .gripper import LinkForceProbe, TrackedMarker
 
 PUMP_STEP_S = 0.01  # the force link is serviced this often while the rig sleeps
 BLOCK_BGR = (150, 120, 90)  # a grey-blue metal block: not red, so the marker tracker ignores it

@@ -1,4 +1,5 @@
-"""The firmware's EEPROM records and calibration math, as the twin evaluates them.
+"""The spec's EEPROM records and the firmware's calibration math, evaluated on the host (by the
+firmware twin, the simulated sensor and the calibration CLI).
 
 The math follows PROTOCOL.md section 3 "Calibration" operation by operation in IEEE single
 precision (numpy.float32, no fused multiply-add), so that it matches the AVR build:
@@ -18,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from stiffgrip.protocol import INT32_MIN, Codec
-from stiffgrip.protocol.spec import Record
+from .codec import INT32_MIN, Codec
+from .spec import Record
 
 INT32_MAX = 2**31 - 1
 ADC_LEVELS = 1024

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 from ..clock import SimulatedClock
 from ..devices.dynamixel import BusConfig, DynamixelBus, ServoChain
-from ..emulators.dynamixel import DynamixelBusCore, InProcessPortHandler
-from ..emulators.firmware_twin import FirmwareTwin
-from ..emulators.inprocess import InProcessTransport
 from ..link import ForceLink
-from .demo_board import factory_calibrated_eeprom
-from .force_sensor import SensorChain, SensorChainParams
+from ..sim.demo_board import factory_calibrated_eeprom
+from ..sim.force_sensor import SensorChain, SensorChainParams
+from .dynamixel import DynamixelBusCore, InProcessPortHandler
+from .firmware_twin import FirmwareTwin
+from .inprocess import InProcessTransport
 
 TWIN_STEP_S = 1e-3  # the in-process force board's time step: one sample period at 1 kHz
 
