@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from stiffgrip.session.fast import run_fast_session
-from stiffgrip.session.log import open_session_log
-from stiffgrip.session.log_reader import read_session_log
+from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.session.observer import SessionObserver
+from stiffgrip.session.record.log_reader import read_session_log
+from stiffgrip.session.record.session_log import open_session_log
 
 HOOKS = frozenset(name for name in vars(SessionObserver) if not name.startswith("_"))
 

@@ -25,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from stiffgrip.session.config import SessionConfig
-from stiffgrip.session.fast import run_fast_session
+from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.sim.grasp_world import SimRigParams
 from stiffgrip.sim.sponge import Sponge
 

@@ -14,7 +14,7 @@ import pytest
 
 from conftest import REPO_ROOT
 from stiffgrip.cli.main import main
-from stiffgrip.session.fast import run_fast_session
+from stiffgrip.session.fast_session import run_fast_session
 
 
 def _fingerprint(folder: Path) -> dict[str, str]:
@@ -198,7 +198,7 @@ def test_export_and_replay_refuse_what_is_no_usable_log(good, tmp_path, capsys) 
 
 def test_a_log_with_no_messages_is_refused_by_both(tmp_path, capsys) -> None:
     """The stub a session killed before its first message leaves: metadata, nothing more."""
-    from stiffgrip.session.log import open_session_log
+    from stiffgrip.session.record.session_log import open_session_log
 
     (tmp_path / "logs").mkdir()
     stub = tmp_path / "logs" / "session.mcap"

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from stiffgrip.cli.main import build_parser, main
-from stiffgrip.session.fast import run_fast_session
+from stiffgrip.session.fast_session import run_fast_session
 
 EXAMPLES = int(os.environ.get("STIFFGRIP_FUZZ_EXAMPLES", "25"))
 # Repeatable in the suite; the soak (bench/cli_fuzz.py) draws afresh each time.

@@ -10,8 +10,7 @@ import subprocess
 from pathlib import Path
 
 from stiffgrip.cli.main import main
-from stiffgrip.protocol import load_spec
-from stiffgrip.session.doctor import (
+from stiffgrip.doctor.checks import (
     Check,
     Machine,
     MachinePaths,
@@ -24,6 +23,7 @@ from stiffgrip.session.doctor import (
     format_checks,
     run_checks,
 )
+from stiffgrip.protocol import load_spec
 
 
 def _machine(root: Path, *, ports=("ttyACM0", "ttyUSB0"), videos=("video0", "video1"),

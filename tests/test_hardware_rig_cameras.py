@@ -11,9 +11,9 @@ import pytest
 
 from stiffgrip.devices.dynamixel import BusConfig
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
-from stiffgrip.session.hardware_rig import HardwareRig
-from stiffgrip.session.machine import SessionError
-from stiffgrip.session.rig_config import load_rig_config
+from stiffgrip.session.interfaces import SessionError
+from stiffgrip.session.rigs.hardware_rig import HardwareRig
+from stiffgrip.session.rigs.rig_config import load_rig_config
 from stiffgrip.sim.rig_cameras import MARKER, TARGET, base_from_camera, stereo_calibration_of
 from stiffgrip.vision.extrinsics import RigidFit, save_extrinsics
 from stiffgrip.vision.geometry import look_at

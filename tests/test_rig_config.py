@@ -15,9 +15,9 @@ from stiffgrip.devices.dynamixel import BusConfig
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
 from stiffgrip.protocol import load_spec
 from stiffgrip.session.config import session_pipeline_config
-from stiffgrip.session.hardware_rig import HardwareRig
-from stiffgrip.session.machine import SessionError
-from stiffgrip.session.rig_config import RigConfigError, load_rig_config
+from stiffgrip.session.interfaces import SessionError
+from stiffgrip.session.rigs.hardware_rig import HardwareRig
+from stiffgrip.session.rigs.rig_config import RigConfigError, load_rig_config
 
 GOOD = """
 [force]

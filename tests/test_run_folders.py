@@ -20,7 +20,7 @@ from stiffgrip.run_folders import (
     fresh_folder,
     write_file_whole,
 )
-from stiffgrip.session.fast import FastSession, run_fast_session
+from stiffgrip.session.fast_session import FastSession, run_fast_session
 
 
 def _fingerprint(folder: Path) -> dict[str, str]:

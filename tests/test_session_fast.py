@@ -13,11 +13,12 @@ import pytest
 from stiffgrip.cli.main import main
 from stiffgrip.estimation.recording import load_recording, replay
 from stiffgrip.session.config import SessionConfig, session_pipeline_config
-from stiffgrip.session.fast import FastSession, run_fast_session
-from stiffgrip.session.log import PHASE_TOPIC
-from stiffgrip.session.log_reader import read_session_log
-from stiffgrip.session.machine import PHASES, GraspSession, SessionError
-from stiffgrip.session.sim_rig import SimRig
+from stiffgrip.session.fast_session import FastSession, run_fast_session
+from stiffgrip.session.interfaces import SessionError
+from stiffgrip.session.machine import PHASES, GraspSession
+from stiffgrip.session.record.log_reader import read_session_log
+from stiffgrip.session.record.session_log import PHASE_TOPIC
+from stiffgrip.session.rigs.sim_rig import SimRig
 from stiffgrip.sim.grasp_world import SimRigParams
 
 LIMIT_SLACK = 1.05  # the force limit may be exceeded by at most 5 %

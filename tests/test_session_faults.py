@@ -12,10 +12,11 @@ import pytest
 
 from stiffgrip.estimation.recording import CAMERA
 from stiffgrip.session.config import SessionConfig
-from stiffgrip.session.fast import run_fast_session
-from stiffgrip.session.machine import GraspSession, SessionError
+from stiffgrip.session.fast_session import run_fast_session
+from stiffgrip.session.interfaces import SessionError
+from stiffgrip.session.machine import GraspSession
 from stiffgrip.session.observer import SessionObserver
-from stiffgrip.session.sim_rig import SimRig
+from stiffgrip.session.rigs.sim_rig import SimRig
 
 TICK_S = SessionConfig().tick_s
 FRAME_S = 1 / 30

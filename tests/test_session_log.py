@@ -21,10 +21,14 @@ from log_checks import topics_without_messages
 from stiffgrip.estimation.pipeline import StiffnessPipeline
 from stiffgrip.estimation.recording import CAMERA, ENCODER, FORCE
 from stiffgrip.kinematics import JOINT_NAMES
+from stiffgrip.link.records import ForceSample
 from stiffgrip.session.config import SessionConfig
-from stiffgrip.session.devices import ForceReading
-from stiffgrip.session.fast import FastSession, run_fast_session
-from stiffgrip.session.log import (
+from stiffgrip.session.fast_session import FastSession, run_fast_session
+from stiffgrip.session.machine import PHASES
+from stiffgrip.session.observer import SessionObserver
+from stiffgrip.session.record.csv_export import export_csv
+from stiffgrip.session.record.log_reader import SessionLogError, read_session_log
+from stiffgrip.session.record.session_log import (
     ARM_TOPIC,
     ESTIMATE_TOPIC,
     FORCE_TOPIC,
@@ -38,10 +42,6 @@ from stiffgrip.session.log import (
     image_topic,
     open_session_log,
 )
-from stiffgrip.session.log_export import export_csv
-from stiffgrip.session.log_reader import SessionLogError, read_session_log
-from stiffgrip.session.machine import PHASES
-from stiffgrip.session.observer import SessionObserver
 
 
 class Counting(SessionObserver):
@@ -208,10 +208,10 @@ def test_flushes_on_time_so_the_open_file_is_readable(tmp_path: Path) -> None:
     log = open_session_log(path, clock=lambda: now[0], flush_interval_s=1.0)
     try:
         for k in range(5):
-            log.force([ForceReading(0.001 * k, 0.5)])
+            log.force([ForceSample(0, 0.001 * k, 0, 0.5)])
         assert read_session_log(path).topic(FORCE_TOPIC) == []  # still in the open chunk
         now[0] = 1.0
-        log.force([ForceReading(0.005, 0.5)])  # due: this write ends the chunk and flushes
+        log.force([ForceSample(0, 0.005, 0, 0.5)])  # due: this write ends the chunk and flushes
         contents = read_session_log(path)
         assert contents.truncated  # no footer yet
         assert len(contents.topic(FORCE_TOPIC)) == 6
@@ -223,7 +223,7 @@ def test_flushes_on_time_so_the_open_file_is_readable(tmp_path: Path) -> None:
 def test_the_background_flush_covers_a_quiet_session(tmp_path: Path) -> None:
     path = tmp_path / "quiet.mcap"
     with open_session_log(path, flush_interval_s=0.05) as log:
-        log.force([ForceReading(1.0, 0.5)])
+        log.force([ForceSample(0, 1.0, 0, 0.5)])
         deadline = time.monotonic() + 5.0  # a generous bound for a busy machine
         while not read_session_log(path).topic(FORCE_TOPIC) and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -283,7 +283,7 @@ def test_a_closed_log_ignores_late_hooks(tmp_path: Path) -> None:
     path = tmp_path / "closed.mcap"
     log = open_session_log(path)
     log.close()
-    log.force([ForceReading(0.0, 1.0)])  # must not raise (nor write)
+    log.force([ForceSample(0, 0.0, 0, 1.0)])  # must not raise (nor write)
     log.close()
     assert read_session_log(path).messages == {}
 
@@ -300,15 +300,15 @@ def test_missing_and_foreign_files_are_refused(tmp_path: Path) -> None:
 CHILD = """
 import sys, time
 from stiffgrip.estimation.recording import FORCE
-from stiffgrip.session.devices import ForceReading
-from stiffgrip.session.log import open_session_log
+from stiffgrip.link.records import ForceSample
+from stiffgrip.session.record.session_log import open_session_log
 
 log = open_session_log(sys.argv[1], {"test": "sigkill"})
 print("logging", flush=True)
 k = 0
 while True:  # a 1 kHz force stream on the wall clock, until killed
     now = time.time()
-    log.force([ForceReading(now, 1.0, k, 100 + k % 7)])
+    log.force([ForceSample(k, now, 100 + k % 7, 1.0)])
     log.fed(FORCE, now, 1.0)
     k += 1
     time.sleep(0.001)

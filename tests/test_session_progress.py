@@ -5,9 +5,9 @@ from __future__ import annotations
 import io
 import re
 
-from stiffgrip.session.fast import run_fast_session
+from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.session.machine import PHASES
-from stiffgrip.session.progress import ProgressPrinter
+from stiffgrip.session.present.progress import ProgressPrinter
 
 
 def test_progress_lines_follow_the_session() -> None:

@@ -22,9 +22,9 @@ import pytest
 
 from log_checks import topics_without_messages
 from rig_processes import alive, rig_children, wait_for_rig_child, wait_gone
-from stiffgrip.session.log import GRIPPER_TOPIC, PHASE_TOPIC
-from stiffgrip.session.log_reader import read_session_log
-from stiffgrip.session.replay import replay_session_log
+from stiffgrip.session.record.log_reader import read_session_log
+from stiffgrip.session.record.replay import replay_session_log
+from stiffgrip.session.record.session_log import GRIPPER_TOPIC, PHASE_TOPIC
 
 CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
 SESSION_TIMEOUT_S = 180.0  # a hang guard only: a session takes about 16 s here

@@ -12,13 +12,13 @@ import pytest
 from stiffgrip.cli.main import main
 from stiffgrip.estimation.config import load_config
 from stiffgrip.estimation.recording import load_recording
+from stiffgrip.link.records import ForceSample
 from stiffgrip.session.config import SessionConfig
-from stiffgrip.session.devices import ForceReading
-from stiffgrip.session.fast import FastSession, run_fast_session
-from stiffgrip.session.log import open_session_log
-from stiffgrip.session.log_export import csv_name
-from stiffgrip.session.log_reader import SessionLogError, read_session_log
-from stiffgrip.session.replay import replay_session_log
+from stiffgrip.session.fast_session import FastSession, run_fast_session
+from stiffgrip.session.record.csv_export import csv_name
+from stiffgrip.session.record.log_reader import SessionLogError, read_session_log
+from stiffgrip.session.record.replay import replay_session_log
+from stiffgrip.session.record.session_log import open_session_log
 
 OTHER_SETTINGS = "[filter]\ncompensate_compliance = false\n[process]\nsigma_cm = 0.02\n"
 
@@ -117,7 +117,7 @@ def test_cli_replay_and_its_errors(logged, tmp_path: Path, capsys) -> None:
     assert "not an MCAP file" in error(str(text))
     empty = tmp_path / "forces-only.mcap"
     with open_session_log(empty) as log:
-        log.force([ForceReading(0.1, 1.0)])
+        log.force([ForceSample(0, 0.1, 0, 1.0)])
     assert "no estimation input" in error(str(empty))
     bad = tmp_path / "bad.toml"
     bad.write_text("[filter]\nkind = 'magic'\n")

@@ -18,11 +18,9 @@ from conftest import require_tools
 from stiffgrip.estimation.recording import replay
 from stiffgrip.estimation.stiffness import PAPER_EQ7
 from stiffgrip.session.config import session_pipeline_config
-from stiffgrip.session.fast import FastSession, run_fast_session
-from stiffgrip.session.log import open_session_log
+from stiffgrip.session.fast_session import FastSession, run_fast_session
 from stiffgrip.session.machine import PHASES
-from stiffgrip.session.replay import replay_session_log
-from stiffgrip.session.report import (
+from stiffgrip.session.present.report import (
     FIGURES,
     REPORT_NAME,
     ReportData,
@@ -32,6 +30,8 @@ from stiffgrip.session.report import (
     summary_rows,
     write_report,
 )
+from stiffgrip.session.record.replay import replay_session_log
+from stiffgrip.session.record.session_log import open_session_log
 
 DATA_URI = re.compile(r"data:image/png;base64,([A-Za-z0-9+/=]+)")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

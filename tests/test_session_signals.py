@@ -20,8 +20,8 @@ import numpy as np
 
 from rig_processes import alive, rig_children, wait_gone
 from stiffgrip.run_folders import ABORTED_MARK
-from stiffgrip.session.log import ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC
-from stiffgrip.session.log_reader import read_session_log
+from stiffgrip.session.record.log_reader import read_session_log
+from stiffgrip.session.record.session_log import ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC
 
 CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
 SETTLE_S = 0.3  # into the squeeze before the signal

@@ -25,10 +25,10 @@ from conftest import require_tools
 from stiffgrip.estimation.pipeline import StiffnessPipeline
 from stiffgrip.estimation.recording import feed, merged_events
 from stiffgrip.session.config import session_pipeline_config
-from stiffgrip.session.fast import run_fast_session
+from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.session.machine import PHASES
 from stiffgrip.session.observer import SessionObserver
-from stiffgrip.session.view import SessionView, ViewServerError, check_loopback_host
+from stiffgrip.session.present.view_server import SessionView, ViewServerError, check_loopback_host
 
 VIRTUAL_TIME_MS = 30_000  # 150 polls of the page's 200 ms; virtual, so a second or two of wall
 

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from stiffgrip.estimation.recording import load_recording, replay
-from stiffgrip.session.cameras import LiveSessionCamera
 from stiffgrip.session.config import SessionConfig, session_pipeline_config
-from stiffgrip.session.fast import FastSession, run_fast_session
-from stiffgrip.session.locate import LocateError
-from stiffgrip.session.machine import PHASES, GraspSession, SessionError
+from stiffgrip.session.fast_session import FastSession, run_fast_session
+from stiffgrip.session.interfaces import LocateError, SessionError
+from stiffgrip.session.machine import PHASES, GraspSession
 from stiffgrip.session.observer import SessionObserver
-from stiffgrip.session.sim_rig import SimRig
+from stiffgrip.session.rigs.cameras import LiveSessionCamera
+from stiffgrip.session.rigs.sim_rig import SimRig
 from stiffgrip.sim.rig_cameras import FRONT, front_intrinsics
 from stiffgrip.vision.errors import CameraUnavailable
 from stiffgrip.vision.geometry import look_at

@@ -25,10 +25,10 @@ from dynamixel_sdk import COMM_SUCCESS, PacketHandler
 
 from stiffgrip.clock import MonotonicClock, RigClock
 from stiffgrip.devices.dynamixel.port import LowLatencyPortHandler
-from stiffgrip.session.machine import SessionError
-from stiffgrip.session.rig_config import load_rig_config
-from stiffgrip.session.rig_process import RigProcess
-from stiffgrip.session.simulation_channel import SimulationChannel
+from stiffgrip.session.interfaces import SessionError
+from stiffgrip.session.rigs.rig_config import load_rig_config
+from stiffgrip.session.rigs.rig_process import RigProcess
+from stiffgrip.session.rigs.simulation_channel import SimulationChannel
 from stiffgrip.sim.grasp_world import SimRigParams
 from stiffgrip.sim.rig_cameras import CameraView, stereo_views
 from stiffgrip.sim.rig_faults import Fault, FaultSpecError, parse_fault

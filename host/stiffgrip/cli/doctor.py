@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..session.doctor import format_checks, run_checks
+from ..doctor.checks import format_checks, run_checks
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -18,8 +18,8 @@ import argparse
 import sys
 
 from ..run_folders import RunFolderError, StagedFolder
-from ..session.log_export import export_csv
-from ..session.log_reader import (
+from ..session.record.csv_export import export_csv
+from ..session.record.log_reader import (
     SessionLogError,
     check_log_file,
     read_session_log,

@@ -20,8 +20,8 @@ import time
 
 from ..estimation.config import ConfigError, load_config
 from ..run_folders import fresh_folder
-from ..session.log_reader import SessionLogError, check_log_file
-from ..session.replay import ReplayError, replay_session_log
+from ..session.record.log_reader import SessionLogError, check_log_file
+from ..session.record.replay import ReplayError, replay_session_log
 from .errors import EXIT_DAMAGED_LOG, CliError
 
 

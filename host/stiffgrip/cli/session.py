@@ -41,17 +41,18 @@ from typing import Any
 from ..emulators.simavr import SimavrError
 from ..run_folders import StagedFolder, fresh_folder
 from ..session.config import SessionConfig, session_pipeline_config
-from ..session.fast import run_fast_session
-from ..session.hardware_rig import HardwareRig
-from ..session.machine import GraspSession, SessionError
+from ..session.fast_session import run_fast_session
+from ..session.interfaces import SessionError
+from ..session.machine import GraspSession
 from ..session.observer import SessionObserver
-from ..session.progress import ProgressPrinter
-from ..session.rig_config import RigConfigError, load_rig_config
-from ..session.rig_process import RigProcess
+from ..session.present.progress import ProgressPrinter
+from ..session.present.view_server import SessionView, ViewServerError
+from ..session.rigs.hardware_rig import HardwareRig
+from ..session.rigs.rig_config import RigConfigError, load_rig_config
+from ..session.rigs.rig_process import RigProcess
+from ..session.rigs.sim_rig import SimRig
+from ..session.rigs.simulation_channel import SimulationChannel
 from ..session.runner import run_session
-from ..session.sim_rig import SimRig
-from ..session.simulation_channel import SimulationChannel
-from ..session.view import SessionView, ViewServerError
 from ..sim.grasp_world import SimRigParams
 from . import arguments
 from .errors import CliError

@@ -44,15 +44,23 @@ from typing import Any
 
 import numpy as np
 
+from ..clock import Clock, Deadline
 from ..devices.dynamixel.errors import DynamixelError, PortLostError
 from ..estimation.pipeline import StiffnessPipeline
 from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
 from ..kinematics import UnreachableTargetError, forward
+from ..link.records import ForceSample
 from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
-from .devices import ArmDevice, Clock, DeviceHealth, ForceReading, Rig
 from .feed import EventFeed
-from .locate import LocatedTarget, LocateError
+from .interfaces import (
+    ArmDevice,
+    DeviceHealth,
+    LocatedTarget,
+    LocateError,
+    Rig,
+    SessionError,
+)
 from .observer import SessionObserver, SessionObservers
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
@@ -68,10 +76,6 @@ ENCODER_HISTORY = 64  # encoder readings kept for frames to join: far more than 
 # A frame may wait this much beyond its camera's latency to reach the session (transport and
 # decoding jitter); later ones are counted late and not fused.
 CAMERA_ARRIVAL_MARGIN_S = 0.02
-
-
-class SessionError(RuntimeError):
-    """The session cannot start or go on; the message says what is wrong and what to do."""
 
 
 class _SafeStop(Exception):
@@ -310,12 +314,12 @@ class GraspSession:
     def _home(self) -> None:
         arm, home = self.arm, np.asarray(self.config.home_joint_rad, dtype=float)
         arm.command_joint_angles(home)
-        deadline = self.rig.clock.now() + self.config.home_timeout_s
+        deadline = Deadline(self.rig.clock, self.config.home_timeout_s)
         while True:
             error = float(np.max(np.abs(arm.read_joint_angles() - home)))
             if error <= self.config.home_tolerance_rad:
                 return
-            if self.rig.clock.now() >= deadline:
+            if deadline.expired():
                 raise SessionError(f"the arm did not reach home in "
                                    f"{self.config.home_timeout_s:g} s (off by "
                                    f"{math.degrees(error):.1f} deg)")
@@ -474,8 +478,8 @@ class GraspSession:
 
     def _tick_until(self, done: Callable[[], bool], seconds: float) -> bool:
         """Tick until done() (asked after each tick) or for `seconds` (s); whether done."""
-        deadline = self.rig.clock.now() + seconds
-        while self.rig.clock.now() < deadline:
+        deadline = Deadline(self.rig.clock, seconds)
+        while not deadline.expired():
             self._tick()
             if done():
                 return True
@@ -548,17 +552,17 @@ class GraspSession:
             return nearest
         return t_s
 
-    def _take_force(self, readings: list[ForceReading]) -> float:
+    def _take_force(self, readings: list[ForceSample]) -> float:
         """Report and feed force readings; their peak (N, 0 without readings)."""
         if not readings:
             return 0.0
         self.observers.force(readings)
         if self._estimating:
             for reading in readings:
-                self.feed.push(FORCE, reading.t_s, reading.force_n)
+                self.feed.push(FORCE, reading.t_host_s, reading.force_n)
         peak = max(reading.force_n for reading in readings)
         self._max_force_n = max(self._max_force_n, peak)
-        self._last_force_t_s = readings[-1].t_s
+        self._last_force_t_s = readings[-1].t_host_s
         self._latest_force_n = readings[-1].force_n
         return peak
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..devices.dynamixel.gripper import GripperState
 from ..estimation.pipeline import PipelineUpdate, StiffnessPipeline
-from .devices import ForceReading
+from ..link.records import ForceSample
 
 
 class SessionObserver:
@@ -23,7 +23,7 @@ class SessionObserver:
     def phase(self, t_s: float, phase: str) -> None:
         """A phase begins (one of `machine.PHASES`)."""
 
-    def force(self, readings: list[ForceReading]) -> None:
+    def force(self, readings: list[ForceSample]) -> None:
         """Force samples drained this tick, oldest first (with their MCU timestamps)."""
 
     def gripper(self, t_s: float, state: GripperState) -> None:
@@ -72,7 +72,7 @@ class SessionObservers(SessionObserver):
     def phase(self, t_s: float, phase: str) -> None:
         self._call("phase", t_s, phase)
 
-    def force(self, readings: list[ForceReading]) -> None:
+    def force(self, readings: list[ForceSample]) -> None:
         self._call("force", readings)
 
     def gripper(self, t_s: float, state: GripperState) -> None:

@@ -16,10 +16,10 @@ from typing import Any
 
 from ..run_folders import StagedFolder
 from .config import SessionConfig
-from .devices import Rig
+from .interfaces import Rig
 from .machine import GraspSession, SessionResult
 from .observer import SessionObserver
-from .run_folder import RunFolder
+from .record.run_folder import RunFolder
 from .summary import Scoring, build_summary
 
 

@@ -33,9 +33,9 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC
 
-from ..estimation.pipeline import PipelineConfig
-from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE, Recording, RecordingError
-from .log import (
+from ...estimation.pipeline import PipelineConfig
+from ...estimation.recording import CAMERA, COMMAND, ENCODER, FORCE, Recording, RecordingError
+from .session_log import (
     ESTIMATION_METADATA,
     ESTIMATION_STREAMS,
     FORMAT,

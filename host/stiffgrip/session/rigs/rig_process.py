@@ -25,10 +25,10 @@ import selectors
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from .machine import SessionError
+from ...clock import Deadline, MonotonicClock
+from ..interfaces import SessionError
 
 STARTUP_TIMEOUT_S = 30.0  # imports, simavr's start and the cameras' first renders
 STOP_TIMEOUT_S = 2.0
@@ -63,12 +63,12 @@ class RigProcess:
         """The child's first stdout line; SessionError (with its log) if none comes."""
         stdout = self._process.stdout
         assert stdout is not None
-        deadline = time.monotonic() + timeout_s
+        deadline = Deadline(MonotonicClock(), timeout_s)
         line = b""
         with selectors.DefaultSelector() as selector:
             selector.register(stdout, selectors.EVENT_READ)
             while not line.endswith(b"\n"):
-                remaining = deadline - time.monotonic()
+                remaining = deadline.remaining()
                 if remaining <= 0 or not selector.select(remaining):
                     raise SessionError(f"the simulated rig did not start within {timeout_s:g} "
                                        f"s{self._log_tail()}")

@@ -19,12 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from ..clock import RigClock
-from ..estimation.stiffness import StiffnessCurve
-from ..sim.grasp_world import TruthLog
-from ..sim.rig_faults import Fault
-from .machine import SessionError
-from .summary import Scoring
+from ...clock import RigClock
+from ...estimation.stiffness import StiffnessCurve
+from ...sim.grasp_world import TruthLog
+from ...sim.rig_faults import Fault
+from ..interfaces import SessionError
+from ..summary import Scoring
 
 REQUEST_TIMEOUT_S = 5.0
 TRUTH_FORMAT = "stiffgrip-sim-truth"

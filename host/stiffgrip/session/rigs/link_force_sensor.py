@@ -9,9 +9,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..link import ForceLink, LinkError
-from ..protocol import version_text
-from .devices import DeviceHealth, ForceReading
+from ...link import ForceLink, LinkError
+from ...link.records import ForceSample
+from ...protocol import version_text
+from ..interfaces import DeviceHealth
 
 
 class LinkForceSensor:
@@ -32,10 +33,10 @@ class LinkForceSensor:
         """The board's port is there (False once it vanished: unplugged)."""
         return self.link.connected
 
-    def read(self) -> list[ForceReading]:
-        return [ForceReading(s.t_host_s, s.force_n, s.t_mcu_us, s.raw_counts)
-                for s in self.link.read_samples()
-                if s.force_n is not None]
+    def read(self) -> list[ForceSample]:
+        # The one place a sample without a force (an uncalibrated board) is left out: the
+        # link hands those on, for `calibrate force`, which needs their raw counts.
+        return [sample for sample in self.link.read_samples() if sample.force_n is not None]
 
     def health(self) -> DeviceHealth:
         board = self.link.board

@@ -24,16 +24,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..estimation.pipeline import PipelineUpdate, StiffnessPipeline
-from ..estimation.recording import Recording, ReplayResult
-from ..estimation.rls import EstimateNotReadyError
-from ..estimation.stiffness import CM_PER_M, StiffnessCurve
-from ..sim.grasp_world import TruthLog
+from ...estimation.pipeline import PipelineUpdate, StiffnessPipeline
+from ...estimation.recording import Recording, ReplayResult
+from ...estimation.rls import EstimateNotReadyError
+from ...estimation.stiffness import CM_PER_M, StiffnessCurve
+from ...sim.grasp_world import TruthLog
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .machine import SessionResult
+    from ..machine import SessionResult
 
 REPORT_NAME = "report.html"
 BAND_POINTS = 101

@@ -33,13 +33,13 @@ import threading
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..sim.grasp_world import SimWorld
-from ..sim.rig_cameras import (
+from ...sim.grasp_world import SimWorld
+from ...sim.rig_cameras import (
     FRONT,
     FRONT_BAND_ROWS,
     FRONT_JAW_AXIS,
@@ -49,12 +49,12 @@ from ..sim.rig_cameras import (
     front_view,
     stereo_views,
 )
-from ..vision.detection import Detection, DetectorConfig, RedBlobDetector, RedBlobTracker
-from ..vision.errors import CameraUnavailable, EndOfStream
-from ..vision.front_camera import along_axis_px
-from ..vision.sources import Frame, FrameSource
-from ..vision.synthetic import Scene, SyntheticCamera
-from .devices import DeviceHealth
+from ...vision.detection import Detection, DetectorConfig, RedBlobDetector, RedBlobTracker
+from ...vision.errors import CameraUnavailable, EndOfStream
+from ...vision.front_camera import along_axis_px
+from ...vision.sources import Frame, FrameSource
+from ...vision.synthetic import Scene, SyntheticCamera
+from ..interfaces import CameraFrame, DeviceHealth
 
 DEFAULT_BACKLOG = 4  # frames a camera keeps for a slow reader; older ones are dropped
 # A frame arriving within this many periods of the one before is in step with the camera.
@@ -62,47 +62,6 @@ IN_STEP_PERIODS = (0.5, 1.5)
 CLOSE_TIMEOUT_S = 2.0  # a reader is back within a frame, or its source's read timeout
 HEALTH_WAIT_S = 2.0  # a camera that delivers no frame in this long is not healthy
 ON_DEMAND_WAIT_S = 0.1  # a paused reader looks for a waiting capture (and a close) this often
-
-
-@dataclass(frozen=True)
-class CameraFrame:
-    """One frame: the camera's name, its capture time t_s (s, the rig's clock), the red blob
-    detection, the image (BGR, or None) and, for the front camera, p_px: eq. 2's p, the
-    marker's pixel along the jaw axis (None when the marker was not found). timed: t_s can be
-    trusted; False for a frame that reached the host out of step with the camera's rate (in
-    a burst after a stall, or after a gap), whose capture time is then a guess. fresh: not
-    one of a burst (False for a frame a paused camera kept)."""
-
-    camera: str
-    t_s: float
-    detection: Detection
-    image: NDArray[np.uint8] | None
-    p_px: float | None = None
-    timed: bool = True
-    fresh: bool = True
-
-    @property
-    def uv_px(self) -> tuple[float, float] | None:
-        return self.detection.uv_px if self.detection.found else None
-
-
-class SessionCamera(Protocol):
-    """What the session and the locator use of a camera (see the module docstring);
-    latency_s: how long after its capture a frame can arrive, at most (s)."""
-
-    name: str
-    rate_hz: float
-    latency_s: float
-
-    def read(self) -> list[CameraFrame]: ...
-
-    def capture(self, timeout_s: float = 1.0) -> CameraFrame: ...
-
-    def health(self) -> DeviceHealth: ...
-
-    def stats(self) -> dict[str, Any]: ...
-
-    def close(self) -> None: ...
 
 
 def _p_along(detection: Detection, axis: NDArray[np.float64] | None) -> float | None:

@@ -1,6 +1,6 @@
-"""The session's live view (`stiffgrip session --view`): a page on 127.0.0.1 only.
+"""The live view's state (`stiffgrip session --view`); `view_server` serves it.
 
-`SessionView` is a `SessionObserver`: the session's hooks keep the latest state (phase, the
+`ViewState` is a `SessionObserver`: the session's hooks keep the latest state (phase, the
 fitted force-compression points, force, compression, jaw travel, the latest camera frame), and
 an HTTP server (standard library, a daemon thread) serves
 
@@ -32,55 +32,26 @@ coefficients in N/cm^k (highest power first). Keys:
 from __future__ import annotations
 
 import contextlib
-import ipaddress
 import json
 import math
 import threading
 import time
-from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from importlib import resources
 from typing import Any
 
 import cv2
 import numpy as np
 
-from ..devices.dynamixel.gripper import GripperState
-from ..estimation.pipeline import PipelineUpdate, StiffnessPipeline
-from ..estimation.rls import EstimateNotReadyError
-from ..estimation.stiffness import CM_PER_M
-from .devices import ForceReading
-from .observer import SessionObserver
+from ...devices.dynamixel.gripper import GripperState
+from ...estimation.pipeline import PipelineUpdate, StiffnessPipeline
+from ...estimation.rls import EstimateNotReadyError
+from ...estimation.stiffness import CM_PER_M
+from ...link.records import ForceSample
+from ..observer import SessionObserver
 
-LOOPBACK_HOST = "127.0.0.1"
-PAGE_RESOURCE = "view_page.html"
 CURVE_POINTS = 60
 JPEG_QUALITY = 85
 MARKER_COLOUR_BGR = (0, 0, 255)
 MISSING_COLOUR_BGR = (0, 165, 255)
-
-
-class ViewServerError(RuntimeError):
-    """The live view could not start serving (the port is taken, say)."""
-
-
-def check_loopback_host(host: str) -> str:
-    """host if it is an IPv4 loopback address (127.0.0.0/8); ValueError otherwise.
-
-    The view shows a live robot and takes no login, so it is never served to other machines.
-    Names ("localhost") are refused too: what a name resolves to is not ours to trust.
-    """
-    try:
-        address = ipaddress.ip_address(host)
-    except ValueError:
-        raise ValueError(f"the live view serves only on the loopback address {LOOPBACK_HOST}; "
-                         f"{host!r} is not an IP address (give {LOOPBACK_HOST})") from None
-    if address.version != 4 or not address.is_loopback:
-        raise ValueError(f"the live view serves only on the loopback address {LOOPBACK_HOST}, "
-                         f"never on {host} (it would reach other machines); give "
-                         f"{LOOPBACK_HOST} and open the page on this machine, or tunnel to it "
-                         "(ssh -L)")
-    return host
 
 
 def _finite_or_none(value: float | None, scale: float = 1.0) -> float | None:
@@ -91,23 +62,6 @@ def _finite_or_none(value: float | None, scale: float = 1.0) -> float | None:
 
 def _list_or_none(values: np.ndarray) -> list[float | None]:
     return [float(v) if math.isfinite(v) else None for v in values]
-
-
-def _local_host_header(host: str | None) -> bool:
-    """True for a Host header naming this machine's loopback (any port: a tunnel may forward
-    another port to ours)."""
-    if host is None:
-        return False
-    if host.startswith("["):  # [IPv6]:port
-        name = host[1:host.find("]")] if "]" in host else host
-    else:
-        name = host.rsplit(":", 1)[0]
-    if name.lower() == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(name).is_loopback
-    except ValueError:
-        return False
 
 
 def annotate_frame(frame: np.ndarray, marker_px: tuple[float, float] | None) -> np.ndarray:
@@ -125,28 +79,21 @@ def annotate_frame(frame: np.ndarray, marker_px: tuple[float, float] | None) -> 
     return image
 
 
-class SessionView(SessionObserver):
-    """The live view: keeps the session's latest state and serves it on 127.0.0.1.
+class ViewState(SessionObserver):
+    """The live view's state: the session's latest values, published as JSON snapshots that
+    other threads may read (`state_bytes`, `frame_jpeg`); no HTTP here (`view_server`).
 
-    host: an IPv4 loopback address (anything else is a ValueError); port: 0 picks a free one
-    (see `url`); refresh_s: the least wall time between two snapshots published from the
-    high-rate hooks (force, gripper, detection, update); curve_points: samples of the drawn curve.
-    Serving starts in the constructor; `close()` (or leaving a `with` block) stops it.
+    refresh_s: the least wall time between two snapshots published from the high-rate hooks
+    (force, gripper, detection, update); curve_points: samples of the drawn curve.
     """
 
-    def __init__(self, host: str = LOOPBACK_HOST, port: int = 0, *, refresh_s: float = 0.1,
-                 curve_points: int = CURVE_POINTS) -> None:
-        check_loopback_host(host)
+    def __init__(self, *, refresh_s: float = 0.1, curve_points: int = CURVE_POINTS) -> None:
         if not (math.isfinite(refresh_s) and refresh_s >= 0):
             raise ValueError(f"refresh_s must be a time >= 0 s, got {refresh_s}")
-        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-            raise ValueError(f"the live view's port must be 0..65535 (0: a free one), got "
-                             f"{port!r}")
         if curve_points < 2:
             raise ValueError(f"curve_points must be at least 2, got {curve_points}")
         self.refresh_s = float(refresh_s)
         self.curve_points = int(curve_points)
-        self._page = resources.files(__package__).joinpath(PAGE_RESOURCE).read_bytes()
         # The session thread's state (only the session thread touches it).
         self._t_s = 0.0
         self._phase: str | None = None
@@ -171,40 +118,6 @@ class SessionView(SessionObserver):
         self.frames_encoded = 0
         self.state_requests = 0
         self.publish()
-        try:
-            self._server = ThreadingHTTPServer((host, port), self._handler_class())
-        except OSError as error:
-            raise ViewServerError(f"cannot serve the live view on {host}:{port}: {error}; "
-                                  "choose another port, or 0 for a free one") from None
-        self._server.daemon_threads = True
-        self._thread = threading.Thread(target=self._server.serve_forever,
-                                        name="stiffgrip-view", daemon=True)
-        self._thread.start()
-
-    # ------------------------------------------------------------------ serving
-    @property
-    def server_address(self) -> tuple[str, int]:
-        """(host, port) the server is bound to."""
-        host, port = self._server.server_address[:2]
-        return str(host), int(port)
-
-    @property
-    def url(self) -> str:
-        host, port = self.server_address
-        return f"http://{host}:{port}/"
-
-    def close(self) -> None:
-        """Stop serving and release the port (idempotent)."""
-        if self._thread.is_alive():
-            self._server.shutdown()
-            self._thread.join()
-        self._server.server_close()
-
-    def __enter__(self) -> SessionView:
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------------ snapshots
     @property
@@ -292,10 +205,10 @@ class SessionView(SessionObserver):
         self._t_s, self._phase = t_s, phase
         self.publish()
 
-    def force(self, readings: list[ForceReading]) -> None:
+    def force(self, readings: list[ForceSample]) -> None:
         if readings:
             latest = readings[-1]
-            self._t_s, self._force_n = latest.t_s, latest.force_n
+            self._t_s, self._force_n = latest.t_host_s, latest.force_n
             self._maybe_publish()
 
     def gripper(self, t_s: float, state: GripperState) -> None:
@@ -330,8 +243,8 @@ class SessionView(SessionObserver):
         self._t_s, self._stop = t_s, {"reason": reason, "detail": detail}
         self.publish()
 
-    # ------------------------------------------------------------------ HTTP
-    def _frame_jpeg(self) -> bytes | None:
+    # ------------------------------------------------------------------ for the server
+    def frame_jpeg(self) -> bytes | None:
         """The latest frame, annotated and encoded (cached per frame; None: no frame yet)."""
         with self._lock:
             frame, marker, number, cached = (self._frame, self._marker_px, self._frame_number,
@@ -350,45 +263,7 @@ class SessionView(SessionObserver):
             self.frames_encoded += 1
         return jpeg
 
-    def _state_bytes(self) -> bytes:
+    def state_bytes(self) -> bytes:
         with self._lock:
             self.state_requests += 1
             return self._state_json
-
-    def _handler_class(self) -> type[BaseHTTPRequestHandler]:
-        view = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def do_GET(self) -> None:
-                if not _local_host_header(self.headers.get("Host")):
-                    # A page from elsewhere reaching us through a name that resolves to
-                    # 127.0.0.1 (DNS rebinding) names its own host here.
-                    self.send_error(HTTPStatus.FORBIDDEN, "the live view answers only to "
-                                    "127.0.0.1 or localhost")
-                    return
-                path = self.path.split("?", 1)[0]
-                if path in ("/", "/index.html"):
-                    self._send(view._page, "text/html; charset=utf-8")
-                elif path == "/state.json":
-                    self._send(view._state_bytes(), "application/json")
-                elif path == "/frame.jpg":
-                    jpeg = view._frame_jpeg()
-                    if jpeg is None:
-                        self.send_error(HTTPStatus.NOT_FOUND, "no camera frame yet")
-                    else:
-                        self._send(jpeg, "image/jpeg")
-                else:
-                    self.send_error(HTTPStatus.NOT_FOUND)
-
-            def _send(self, body: bytes, content_type: str) -> None:
-                self.send_response(HTTPStatus.OK)
-                self.send_header("Content-Type", content_type)
-                self.send_header("Content-Length", str(len(body)))
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                self.wfile.write(body)
-
-            def log_message(self, format: str, *args: Any) -> None:
-                pass  # the terminal belongs to the session's progress, not to page polls
-
-        return Handler

@@ -10,8 +10,8 @@ import csv
 from pathlib import Path
 from typing import Any
 
-from .log import IMAGE_SCHEMA
 from .log_reader import SessionLogContents
+from .session_log import IMAGE_SCHEMA
 
 
 def flatten(data: Any, prefix: str = "") -> dict[str, Any]:

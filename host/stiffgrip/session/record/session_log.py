@@ -53,14 +53,14 @@ from typing import Any, BinaryIO
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from .. import __version__
-from ..devices.dynamixel.gripper import GripperState
-from ..estimation.pipeline import PipelineConfig, PipelineUpdate, StiffnessPipeline
-from ..estimation.recording import STREAM_TIE_ORDER
-from ..estimation.rls import EstimateNotReadyError
-from ..kinematics import JOINT_NAMES
-from .devices import ForceReading
-from .observer import SessionObserver
+from ... import __version__
+from ...devices.dynamixel.gripper import GripperState
+from ...estimation.pipeline import PipelineConfig, PipelineUpdate, StiffnessPipeline
+from ...estimation.recording import STREAM_TIE_ORDER
+from ...estimation.rls import EstimateNotReadyError
+from ...kinematics import JOINT_NAMES
+from ...link.records import ForceSample
+from ..observer import SessionObserver
 
 LOG_NAME = "session.mcap"  # its name in a run folder
 FORMAT = "stiffgrip.session_log"
@@ -330,10 +330,10 @@ class SessionLog(SessionObserver):
     def phase(self, t_s: float, phase: str) -> None:
         self._write(PHASE_TOPIC, t_s, {"t_s": t_s, "phase": phase})
 
-    def force(self, readings: list[ForceReading]) -> None:
+    def force(self, readings: list[ForceSample]) -> None:
         for reading in readings:
-            self._write(FORCE_TOPIC, reading.t_s, {
-                "t_s": reading.t_s, "force_n": _number(reading.force_n),
+            self._write(FORCE_TOPIC, reading.t_host_s, {
+                "t_s": reading.t_host_s, "force_n": _number(reading.force_n),
                 "t_mcu_us": reading.t_mcu_us, "raw_counts": reading.raw_counts})
 
     def gripper(self, t_s: float, state: GripperState) -> None:

@@ -24,13 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from ..estimation.config import EstimationConfig
-from ..estimation.pipeline import PipelineConfig
-from ..estimation.recording import Recording, ReplayResult, replay
-from ..estimation.rls import EstimateNotReadyError
-from ..run_folders import StagedFolder
-from .config import session_pipeline_config
-from .log import (
+from ...estimation.config import EstimationConfig
+from ...estimation.pipeline import PipelineConfig
+from ...estimation.recording import Recording, ReplayResult, replay
+from ...estimation.rls import EstimateNotReadyError
+from ...run_folders import StagedFolder
+from ..config import session_pipeline_config
+from ..present.report import REPORT_NAME, report_data_from_replay, write_report
+from .log_reader import SessionLogContents, check_log_file, read_session_log, require_usable
+from .session_log import (
     ESTIMATE_TOPIC,
     FORCE_TOPIC,
     INPUT_TOPIC,
@@ -40,9 +42,7 @@ from .log import (
     json_ready,
     open_session_log,
 )
-from .log_reader import SessionLogContents, check_log_file, read_session_log, require_usable
-from .output import write_session
-from .report import REPORT_NAME, report_data_from_replay, write_report
+from .summary_files import write_session
 
 REPLAY_TOPICS = (INPUT_TOPIC, STOP_TOPIC, ESTIMATE_TOPIC, FORCE_TOPIC, PHASE_TOPIC)
 

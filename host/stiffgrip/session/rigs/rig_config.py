@@ -49,10 +49,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..devices.dynamixel import BusConfig, DynamixelConfigError, load_bus_config
-from ..estimation.config import ConfigError, EstimationConfig, load_config
-from ..protocol import load_spec
-from ..toml_files import read_toml
+from ...devices.dynamixel import BusConfig, DynamixelConfigError, load_bus_config
+from ...estimation.config import ConfigError, EstimationConfig, load_config
+from ...protocol import load_spec
+from ...toml_files import read_toml
 
 CAMERA_ROLES = ("stereo_left", "stereo_right", "front")
 _TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation", "simulation")

@@ -17,14 +17,14 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..estimation.stiffness import StiffnessCurve
-from ..run_folders import StagedFolder
-from ..sim.grasp_world import TruthLog
-from .config import SessionConfig
-from .log import LOG_NAME, SessionLog, open_session_log
-from .machine import SessionResult
-from .output import RECORDING_NAME, SUMMARY_NAME, write_session
-from .report import REPORT_NAME, report_data_from_result, write_report
+from ...estimation.stiffness import StiffnessCurve
+from ...run_folders import StagedFolder
+from ...sim.grasp_world import TruthLog
+from ..config import SessionConfig
+from ..machine import SessionResult
+from ..present.report import REPORT_NAME, report_data_from_result, write_report
+from .session_log import LOG_NAME, SessionLog, open_session_log
+from .summary_files import RECORDING_NAME, SUMMARY_NAME, write_session
 
 
 class RunFolder:

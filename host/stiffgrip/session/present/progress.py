@@ -12,10 +12,10 @@ import sys
 from collections.abc import Callable
 from typing import Any, TextIO
 
-from ..estimation.pipeline import PipelineUpdate, StiffnessPipeline
-from ..estimation.rls import EstimateNotReadyError
-from .devices import ForceReading
-from .observer import SessionObserver
+from ...estimation.pipeline import PipelineUpdate, StiffnessPipeline
+from ...estimation.rls import EstimateNotReadyError
+from ...link.records import ForceSample
+from ..observer import SessionObserver
 
 Stats = Callable[[], dict[str, Any]]
 
@@ -48,7 +48,7 @@ class ProgressPrinter(SessionObserver):
         self.phase_name = phase
         self._print(f"[t = {t_s:7.3f} s] {phase}")
 
-    def force(self, readings: list[ForceReading]) -> None:
+    def force(self, readings: list[ForceSample]) -> None:
         self._force_n = readings[-1].force_n
 
     def update(self, update: PipelineUpdate, pipeline: StiffnessPipeline) -> None:

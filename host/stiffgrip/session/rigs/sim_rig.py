@@ -34,17 +34,17 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..clock import SimulatedClock
-from ..devices.dynamixel import BusConfig, Gripper
-from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
-from ..emulators.dynamixel import BusFaults, DynamixelBusCore
-from ..emulators.inprocess import InProcessTransport
-from ..emulators.inprocess_rig import open_force_board, open_servo_chain
-from ..estimation.config import EstimationConfig
-from ..kinematics import ArmGeometry
-from ..link import TransportClosed
-from ..sim.grasp_world import SimRigParams, SimWorld
-from ..sim.rig_faults import (
+from ...clock import SimulatedClock
+from ...devices.dynamixel import BusConfig, Gripper
+from ...devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
+from ...emulators.dynamixel import BusFaults, DynamixelBusCore
+from ...emulators.inprocess import InProcessTransport
+from ...emulators.inprocess_rig import open_force_board, open_servo_chain
+from ...estimation.config import EstimationConfig
+from ...kinematics import ArmGeometry
+from ...link import TransportClosed
+from ...sim.grasp_world import SimRigParams, SimWorld
+from ...sim.rig_faults import (
     BUS_SILENCE,
     BUS_UNPLUG,
     CAMERA_FREEZE,
@@ -53,8 +53,8 @@ from ..sim.rig_faults import (
     Fault,
 )
 from .cameras import SimCamera, sim_front_camera
-from .device_health import ChainRigReports
-from .link_force import LinkForceSensor
+from .health import ChainRigReports
+from .link_force_sensor import LinkForceSensor
 from .locate import StereoLocator, sim_stereo_locator
 
 PUMP_STEP_S = 0.002  # the force link is serviced this often while the rig sleeps

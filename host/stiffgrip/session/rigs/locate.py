@@ -14,46 +14,21 @@ that says which camera and why.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..sim.grasp_world import SimWorld
-from ..sim.rig_cameras import base_from_camera, stereo_calibration_of
-from ..vision.calibration import StereoCalibration
-from ..vision.errors import CameraUnavailable, DegenerateGeometry
-from ..vision.geometry import RigidTransform
-from ..vision.triangulation import StereoTriangulator
-from .cameras import CameraFrame, SessionCamera, sim_stereo_pair
-from .devices import DeviceHealth
+from ...sim.grasp_world import SimWorld
+from ...sim.rig_cameras import base_from_camera, stereo_calibration_of
+from ...vision.calibration import StereoCalibration
+from ...vision.errors import CameraUnavailable, DegenerateGeometry
+from ...vision.geometry import RigidTransform
+from ...vision.triangulation import StereoTriangulator
+from ..interfaces import DeviceHealth, LocatedTarget, LocateError, SessionCamera
+from .cameras import sim_stereo_pair
 
 MAX_REPROJECTION_PX = 3.0  # worse than this, the two blobs are not the same block
-
-
-class LocateError(RuntimeError):
-    """The target could not be located; the message says which camera and what to do."""
-
-
-@dataclass(frozen=True)
-class LocatedTarget:
-    """The block's centre position_m (m, base frame) with its one-sigma sigma_m (m, per base
-    axis) from the pixel noise; the two blob centroids (px), the reprojection errors after
-    refinement (px) and the frames themselves (with their capture times)."""
-
-    position_m: NDArray[np.float64]
-    sigma_m: NDArray[np.float64]
-    left_uv_px: tuple[float, float]
-    right_uv_px: tuple[float, float]
-    reprojection_error_px: tuple[float, float]
-    frames: tuple[CameraFrame, CameraFrame]
-
-    def to_json(self) -> dict[str, Any]:
-        return {"position_m": [float(v) for v in self.position_m],
-                "sigma_m": [float(v) for v in self.sigma_m],
-                "left_uv_px": list(self.left_uv_px), "right_uv_px": list(self.right_uv_px),
-                "reprojection_error_px": list(self.reprojection_error_px)}
 
 
 class StereoLocator:

@@ -18,8 +18,8 @@ from ..sim.rig_faults import Fault
 from .config import SessionConfig
 from .machine import GraspSession, SessionResult
 from .observer import SessionObserver
+from .rigs.sim_rig import SimRig, SimRigParams
 from .runner import run_session
-from .sim_rig import SimRig, SimRigParams
 from .summary import Scoring
 
 

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..devices.dynamixel import ServoChain
-from .cameras import SessionCamera
-from .devices import DeviceHealth, ForceSensor
+from ...devices.dynamixel import ServoChain
+from ..interfaces import DeviceHealth, ForceSensor, SessionCamera
 from .locate import StereoLocator
 
 

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..estimation.recording import Recording
+from ...estimation.recording import Recording
 
 SUMMARY_NAME = "summary.json"
 RECORDING_NAME = "session.npz"

@@ -22,22 +22,22 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..clock import RigClock
-from ..devices.dynamixel import BusConfig, DynamixelError, Gripper, ServoChain
-from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
-from ..devices.dynamixel.errors import PortOpenError
-from ..estimation.config import EstimationConfig
-from ..kinematics import ArmGeometry
-from ..link import ForceLink, LinkError, open_link
-from ..vision.calibration import StereoCalibration
-from ..vision.errors import CameraUnavailable, VisionError
-from ..vision.extrinsics import load_extrinsics
-from ..vision.sources import LiveCamera
-from .cameras import LiveSessionCamera, SessionCamera
-from .device_health import ChainRigReports
-from .link_force import LinkForceSensor
+from ...clock import Deadline, RigClock
+from ...devices.dynamixel import BusConfig, DynamixelError, Gripper, ServoChain
+from ...devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
+from ...devices.dynamixel.errors import PortOpenError
+from ...estimation.config import EstimationConfig
+from ...kinematics import ArmGeometry
+from ...link import ForceLink, LinkError, open_link
+from ...vision.calibration import StereoCalibration
+from ...vision.errors import CameraUnavailable, VisionError
+from ...vision.extrinsics import load_extrinsics
+from ...vision.sources import LiveCamera
+from ..interfaces import SessionCamera, SessionError
+from .cameras import LiveSessionCamera
+from .health import ChainRigReports
+from .link_force_sensor import LinkForceSensor
 from .locate import StereoLocator
-from .machine import SessionError
 from .rig_config import RigConfig
 
 OPEN_TIMEOUT_S = 3.0  # opening the gripper fully at rig start-up
@@ -127,8 +127,8 @@ class SerialRig(ChainRigReports):
         """Open the gripper fully and wait (at most timeout_s, s) until it has stopped there."""
         g = self.gripper.geometry
         self.gripper.move_to(g.travel_min_m)
-        deadline = self.clock.now() + timeout_s
-        while self.clock.now() < deadline:
+        deadline = Deadline(self.clock, timeout_s)
+        while not deadline.expired():
             state = self.gripper.read()
             if not state.servo.moving and state.x_m <= g.travel_min_m + 0.5e-3:
                 return

@@ -1,0 +1,1 @@
+"""`stiffgrip doctor`'s checks: is this machine ready for a hardware session?"""
