@@ -21,6 +21,16 @@ from stiffgrip.vision.synthetic import Disc, Scene
 from stiffgrip.vision.synthetic_rig import front_camera
 
 
+class _TickClock:
+    """A clock that reads the next of the given times each time it is asked."""
+
+    def __init__(self, ticks) -> None:
+        self._ticks = ticks
+
+    def now(self) -> float:
+        return float(next(self._ticks))
+
+
 def marker_at(t: float) -> Scene:
     return Scene((Disc("marker", (0.02 * np.sin(t), 0.0, 0.03), (0, -1, 0), 0.005),))
 
@@ -107,7 +117,7 @@ class FakeCapture:
 def test_live_camera_reports_unsupported_settings_and_stamps_with_its_clock():
     ticks = iter([10.0, 10.0 + 1 / 30, 10.0 + 3 / 30])
     camera = LiveCamera(0, exposure=-6, white_balance_k=4500, capture_factory=FakeCapture,
-                        clock=lambda: next(ticks))
+                        clock=_TickClock(ticks))
     assert camera.unsupported_settings["exposure"] == "refused by the driver"
     assert camera.unsupported_settings["white_balance_k"].startswith("asked 4500")
     assert "width_px" not in camera.unsupported_settings
@@ -172,7 +182,7 @@ def make_folder(tmp_path):
 def make_live(tmp_path):
     ticks = iter(10.0 + np.arange(4) / 30)
     return LiveCamera(0, capture_factory=lambda d, a: FakeCapture(d, a, frames=4),
-                      clock=lambda: float(next(ticks)))
+                      clock=_TickClock(ticks))
 
 
 @pytest.mark.parametrize("make", [make_synthetic, make_folder, make_live])

@@ -78,7 +78,7 @@ class _FrontView(FrameSource):
     """The front camera rendering the jaw where it truly is at the moment of the read."""
 
     def __init__(self, rig: RigidBlockRig, effects: ImagingEffects, seed: int) -> None:
-        super().__init__("sim:front-camera", 30.0, rig.clock.now)
+        super().__init__("sim:front-camera", 30.0, rig.clock)
         self.rig = rig
         self.camera = front_camera(effects)
         self.camera.supersample = 2  # 2x is enough for a sub-pixel centroid, and 4x faster

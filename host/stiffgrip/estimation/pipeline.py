@@ -11,34 +11,8 @@ Events must come in time order over all streams (equal times are allowed, in any
 an earlier time raises `EventOrderError`. The streams are asynchronous (rig defaults: force
 1 kHz, encoder 100 Hz, camera 30 fps).
 
-What happens, in order:
-
-1. Position. A position measurement (encoder or camera) opens a *position update* at its time
-   t. The update is completed - one `JawEstimator.step` - when the first event with a later
-   time arrives (or on `flush`), so every reading stamped t (an encoder reading and a camera
-   frame taken together, the force read at t) is in it, and the result does not depend on the
-   order of equal-time events. The step's u is the sum of the commands since the previous step
-   (up to and including t); its force (compliance compensation) is the mean force of the
-   window. The estimator is created at the first update, from that update's measurement
-   (encoder preferred: it is 40x more precise) with the prior sigma `initial_sigma_m`;
-   commands before it are dropped, as the measurement already says where the jaw is.
-   A camera frame without the marker is counted as missing and opens no update on its own.
-2. Contact (`contact.ContactDetector`, on every force reading): the first of `contact_samples`
-   readings at or above `contact_threshold_n`. x_contact is the estimate of the first position
-   update at or after that reading's time; compression = x - x_contact.
-3. Fit. From the first position update after contact is confirmed on, each update feeds the
-   RLS (`rls.RecursiveLeastSquares`) and the change detector (`change.StiffnessChangeDetector`)
-   with (compression, the mean of the force readings in the update's window (t_prev, t]).
-   Why at the position rate and not per force reading: the compression is only known at the
-   position rate (between updates it would be a stale estimate repeated ten times, samples the
-   fit would count as independent when they are not); the mean of the ~10 readings in a window
-   has sqrt(10) less force noise; and an RLS step per 1 kHz reading would cost ten times as much,
-   more than the real-time budget. An update whose window holds no force reading is not fed
-   (counted in `updates_without_force`). The updates between the run's first reading and its
-   confirmation (at most contact_samples / force rate, 3 ms at the defaults) are not fed.
-
-Set `detector.sample_rate_hz` to the position-update rate: the detector turns its
-false-alarm rate per hour into a run length in samples with it.
+Each event's way through it (position updates, contact, the fit) is in host/docs/estimation.md,
+"The pipeline, event by event".
 """
 
 from __future__ import annotations

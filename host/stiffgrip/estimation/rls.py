@@ -8,38 +8,9 @@ sample. At step k the estimate minimises the forgetting-weighted cost
 so a sample's weight halves after ln 2 / (1 - lambda) steps and the effective window is about
 1 / (1 - lambda) samples (lambda = 1: ordinary least squares, the same as `numpy.polyfit`).
 
-Numerical choices (why it is not the textbook covariance-form update):
-
-* Conditioning. Compressions are ~1e-3 m, so x^3 ~ 1e-9 against 1 for the constant: the normal
-  equations of raw metres are hopeless. The regressor uses the normalised compression
-  z = x / x_scale_m (default 1 cm, so theta is in the paper's N/cm^k units and z is of order 1);
-  coefficients are converted back to SI (theta_k / x_scale^k) only at the edge.
-* Square-root information form. Instead of updating P = (Phi^T W Phi)^-1 (which loses symmetry
-  and positive definiteness through cancellation), the filter keeps the upper-triangular factor
-  of the augmented data matrix [[R, q], [0, e]] with R^T R = Phi^T W Phi, and folds each sample
-  in with a QR factorisation of [sqrt(lambda) [[R, q], [0, e]]; [phi^T, y]] (Givens rotations,
-  unrolled into straight-line code on Python floats for the configured degree, see
-  `_compile_update`: the 5 x 5 factor is too small for numpy's per-call cost). This is the
-  square-root information filter (QR-RLS): it works with the condition number of the
-  regressors, not its square, so with lambda = 1 it agrees with `numpy.polyfit` (itself a QR/SVD
-  solver) to ~1e-12. theta solves R theta = q, P = R^-1 R^-T is symmetric positive definite by
-  construction, and e^2 is the weighted residual sum of squares.
-* No windup. With lambda < 1 and no excitation (the squeeze holds still) the information in the
-  unexcited directions decays as lambda^k and P would grow without bound. Regularised
-  forgetting adds, each step, the pseudo-measurements sqrt(rho) [I | theta_prev] with
-  rho = (1 - lambda) / max_covariance: the information never falls below I / max_covariance,
-  so P <= max_covariance * I (after the first 1/(1-lambda) steps), and in directions without
-  data the estimate stays where it was instead of drifting. With lambda = 1, rho = 0: no bias.
-
-Statistics (kept from forgetting-weighted running sums):
-
-* R^2 = 1 - SS_res / SS_tot, SS_res = e^2 (the weighted residual sum of squares of the current
-  fit), SS_tot = sum_i w_i (y_i - ybar_w)^2 updated with West's weighted-mean recursion (no
-  cancellation). At lambda = 1 this is the batch R^2.
-* Noise variance sigma^2 = SS_res / (sum w - tr(P M2)), with M2 = sum w_i^2 phi_i phi_i^T: the
-  unbiased weighted estimator (at lambda = 1 it is SS_res / (N - n), numpy.polyfit's cov=True).
-* Parameter covariance sigma^2 P M2 P (the sandwich for weighted least squares; at lambda = 1
-  it is sigma^2 P), giving a confidence band on the curve.
+Why it is not the textbook covariance-form update (conditioning, the square-root information
+form, no windup) and how its statistics are kept: host/docs/estimation.md, "The RLS fit's
+numerics".
 """
 
 from __future__ import annotations

@@ -6,30 +6,8 @@
 The close is fast (coarse contact); the squeeze opens by `backoff_m` and meets the object again
 at its own slow pace, and only from there are the streams fed to the estimation.
 
-Every tick (`SessionConfig.tick_s`) drains the force sensor, reads the gripper's encoder and,
-from the close to the end of the hold, the front camera's frames (the marker's pixel along
-the jaw axis, eq. 2's p), and feeds them, with the commands, to the `StiffnessPipeline`
-(through `EventFeed`) while estimating. A frame without the marker is fed as "not found": the
-EKF carries on with the encoder alone. A frame reaches the host its camera's latency after
-it was taken, so the feed holds every stream back by that much, and the frame joins the
-encoder reading taken with it. Safety, from the first closing step until the release:
-- force limit: no squeeze step is taken that the last step's force rise says would pass the
-  limit; a reading at or above it backs the jaw off one step and ends the squeeze;
-- watchdog: no force sample for more than `watchdog_s` -> the jaws hold still; with the
-  board's port gone (unplugged) the gripper opens at once, with it still there after
-  `watchdog_grace_s` more (a busy machine's kernel may deliver its bytes late). The silence
-  is judged after the port is drained (`ForceSensor.sync`), from the samples' own times, so
-  a stall of this process is not taken for it;
-- the front camera fails (raises, or no frame for `camera_timeout_s`) -> "camera_failure";
-- the Dynamixel bus fails (a transaction out of retries) -> "dynamixel_failure";
-- any other device failure -> "device_error";
-each opens the gripper, and torques everything off if even that fails. The gripper's torque
-is capped at `torque_limit` before it moves.
-
-`request_stop(reason, detail)` works in every phase: before the grasp it aborts the home or
-the approach (the arm held where it is); from the close on it ends the grasp as a safe stop.
-Either way the gripper opens and `run` returns a result with that stop_reason; the retreat is
-skipped after a requested stop or a bus failure (the arm stays put).
+What each tick reads and feeds, and the safety checks that end a grasp, are in
+host/docs/session.md, "Every tick, and the safety checks".
 """
 
 from __future__ import annotations

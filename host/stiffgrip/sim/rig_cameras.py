@@ -61,7 +61,7 @@ class BandCamera:
                           height - rows)
         matrix = intrinsics.camera_matrix.copy()
         matrix[1, 2] -= self.top_px  # the same lens, its principal point moved up
-        self._band = SyntheticCamera(
+        self.band_camera = SyntheticCamera(
             CameraIntrinsics(matrix, intrinsics.dist_coeffs, (width, rows)),
             camera.camera_from_world, camera.effects, camera.supersample,
             camera.background_bgr)
@@ -69,7 +69,7 @@ class BandCamera:
 
     def render_band(self, scene: Scene, rng: np.random.Generator) -> NDArray[np.uint8]:
         """The band of rows, with the scene."""
-        return self._band.render(scene, rng).image
+        return self.band_camera.render(scene, rng).image
 
     def full_frame(self, band: NDArray[np.uint8],
                    rng: np.random.Generator) -> NDArray[np.uint8]:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import csv
 import math
 import re
-import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..clock import Clock, MonotonicClock
 from .errors import CameraUnavailable, EndOfStream
 from .synthetic import RenderTruth, Scene, SyntheticCamera
 
@@ -61,12 +61,12 @@ class FrameSource(ABC):
     """Template-method base: subclasses implement `_grab()` (and `_close()` if needed)."""
 
     def __init__(self, name: str, nominal_fps: float,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Clock | None = None) -> None:
         if nominal_fps <= 0:
             raise ValueError("nominal_fps must be positive")
         self.name = name
         self.nominal_fps = nominal_fps
-        self._clock = clock
+        self._clock = clock or MonotonicClock()
         self._sequence = 0
         self._last_index: int | None = None
         self._last_timestamp_s: float | None = None
@@ -80,7 +80,7 @@ class FrameSource(ABC):
         if self._closed:
             raise CameraUnavailable(f"{self.name} is closed")
         raw = self._grab()
-        timestamp = raw.timestamp_s if raw.timestamp_s is not None else self._clock()
+        timestamp = raw.timestamp_s if raw.timestamp_s is not None else self._clock.now()
         dropped = self._count_dropped(raw.index, timestamp)
         frame = Frame(raw.image, timestamp, self._sequence, dropped, self.name, raw.truth)
         self._sequence += 1
@@ -147,7 +147,7 @@ class LiveCamera(FrameSource):
         white_balance_k: float | None = None,
         api_preference: int = cv2.CAP_ANY,
         capture_factory: Callable[..., Any] = cv2.VideoCapture,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Clock | None = None,
         latency_s: float = 0.0,
     ) -> None:
         super().__init__(f"camera {device}", fps, clock)
@@ -197,7 +197,7 @@ class LiveCamera(FrameSource):
         ok, image = self._capture.read()
         if not ok or image is None:
             raise CameraUnavailable(f"{self.name} stopped delivering frames (unplugged?)")
-        return RawFrame(image, self._clock() - self.latency_s)
+        return RawFrame(image, self._clock.now() - self.latency_s)
 
     def _close(self) -> None:
         self._capture.release()
@@ -297,18 +297,26 @@ class SyntheticSource(FrameSource):
         self._start_s = start_s
         self._jitter_s = jitter_s
         self._drop = drop_indices
-        self._rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(seed)  # every draw of the frames' noise, in order
         self._index = 0
+
+    def frame_time_s(self, index: int) -> float:
+        """Frame `index`'s nominal capture time, start_s + index / fps (s), before jitter."""
+        return self._start_s + index / self.nominal_fps
+
+    def frame_at(self, index: int) -> RawFrame:
+        """Render frame `index` now, whichever frames came before (a camera on a simulated
+        clock asks for the frames its reader's time has reached)."""
+        t = self.frame_time_s(index)
+        if self._jitter_s:
+            t += float(self.rng.uniform(-self._jitter_s, self._jitter_s))
+        rendered = self.camera.render(self._scene_at(t), self.rng)
+        return RawFrame(rendered.image, t, index, rendered.truth)
 
     def _grab(self) -> RawFrame:
         while self._index in self._drop:
             self._index += 1
         if self._frame_count is not None and self._index >= self._frame_count:
             raise EndOfStream(f"{self.name} rendered all {self._frame_count} frames")
-        index = self._index
         self._index += 1
-        t = self._start_s + index / self.nominal_fps
-        if self._jitter_s:
-            t += float(self._rng.uniform(-self._jitter_s, self._jitter_s))
-        rendered = self.camera.render(self._scene_at(t), self._rng)
-        return RawFrame(rendered.image, t, index, rendered.truth)
+        return self.frame_at(self._index - 1)

@@ -11,8 +11,8 @@ error); a camera that merely stops delivering returns no frames, and the session
 watchdog (`SessionConfig.camera_timeout_s`) judges that. Losing the marker is not a failure:
 the frame comes, with `detection.found` False and `p_px` None.
 
-- `SimCamera`: a synthetic camera (`vision.synthetic`) on the rig's simulated clock. Frame k
-  is taken at t_k = k / rate_hz and shows the scene as it is at t_k; a frame is rendered only
+- `SimCamera`: a `vision.sources.SyntheticSource` on the rig's simulated clock. Frame k
+  is the source's frame k, taken at t_k = k / rate_hz, showing the scene at t_k; it is rendered only
   when the session asks for it (frames nobody asked for are skipped, not drawn), so fast mode
   pays for the frames it uses; with `band_rows` only that band of rows around the principal
   point is drawn each frame (the jaw moves along it), pasted into a 640x480 frame whose rest
@@ -52,7 +52,7 @@ from ...sim.rig_cameras import (
 from ...vision.detection import Detection, DetectorConfig, RedBlobDetector, RedBlobTracker
 from ...vision.errors import CameraUnavailable, EndOfStream
 from ...vision.front_camera import along_axis_px
-from ...vision.sources import Frame, FrameSource
+from ...vision.sources import Frame, FrameSource, SyntheticSource
 from ...vision.synthetic import Scene, SyntheticCamera
 from ..interfaces import CameraFrame, DeviceHealth
 
@@ -105,7 +105,10 @@ class SimCamera:
         self._scene_at = scene_at
         self._clock = clock
         self._sleep = sleep
-        self._rng = np.random.default_rng(seed)
+        # Frame k is the synthetic source's frame k: taken at k / rate_hz, rendered (the band
+        # only, when banded) with the source's noise; this camera adds the simulated clock.
+        self._source = SyntheticSource(camera if self._band is None else self._band.band_camera,
+                                       self._visible_scene_at, fps=rate_hz, seed=seed, name=name)
         self._tracker = RedBlobTracker(detector) if track else None
         self._detector = RedBlobDetector(detector)
         self._axis = None if axis is None else np.asarray(axis, dtype=float)
@@ -135,9 +138,6 @@ class SimCamera:
         self._fail_at_s, self._fail_silent = t_s, silent
 
     # ------------------------------------------------------------------ frames
-    def _period_s(self) -> float:
-        return 1.0 / self.rate_hz
-
     def read(self) -> list[CameraFrame]:
         """The frames taken since the last read (at most `backlog`, the newest), oldest first;
         `CameraUnavailable` once the camera has failed with an error."""
@@ -151,9 +151,9 @@ class SimCamera:
         if last - first + 1 > self._backlog:
             self.frames_skipped += last - self._backlog + 1 - first
             first = last - self._backlog + 1
-        period_s = self._period_s()
+        frame_time_s = self._source.frame_time_s
         taken = [k for k in range(first, last + 1)
-                 if not any(start <= k * period_s < end for start, end in self._frozen)]
+                 if not any(start <= frame_time_s(k) < end for start, end in self._frozen)]
         self.frames_frozen += last + 1 - first - len(taken)
         frames = [self._render(k) for k in taken]
         self._next_index = max(last + 1, first)
@@ -168,9 +168,10 @@ class SimCamera:
         k = math.floor(now * self.rate_hz + 1e-9)
         if self._next_index is not None and k < self._next_index:
             k = self._next_index
-        if k * self._period_s() >= self._fail_at_s or k * self._period_s() - now > timeout_s:
+        t_k = self._source.frame_time_s(k)
+        if t_k >= self._fail_at_s or t_k - now > timeout_s:
             raise CameraUnavailable(f"{self.name} camera: no frame within {timeout_s:g} s")
-        self._sleep(max(0.0, k * self._period_s() - now))
+        self._sleep(max(0.0, t_k - now))
         self._next_index = max(k + 1, self._next_index or 0)
         return self._render(k)
 
@@ -178,16 +179,19 @@ class SimCamera:
         if now >= self._fail_at_s and not self._fail_silent:
             raise CameraUnavailable(f"{self.name} camera stopped delivering frames (unplugged?)")
 
-    def _render(self, index: int) -> CameraFrame:
-        t_s = index * self._period_s()
+    def _visible_scene_at(self, t_s: float) -> Scene:
+        """The scene at t_s (s) without the objects hidden then."""
         scene = self._scene_at(t_s)
         hidden = {h.name for h in self._hidden if h.start_s <= t_s < h.end_s}
-        if hidden:
-            scene = Scene(tuple(item for item in scene.objects
-                                if getattr(item, "name", None) not in hidden),
-                          scene.clutter, scene.light_direction)
-        image = (self.camera.render(scene, self._rng).image if self._band is None
-                 else self._band.render_band(scene, self._rng))
+        if not hidden:
+            return scene
+        return Scene(tuple(item for item in scene.objects
+                           if getattr(item, "name", None) not in hidden),
+                     scene.clutter, scene.light_direction)
+
+    def _render(self, index: int) -> CameraFrame:
+        raw = self._source.frame_at(index)
+        t_s, image = raw.timestamp_s, raw.image
         self.frames_rendered += 1
         detection = (self._tracker.update(image) if self._tracker is not None
                      else self._detector.detect(image))
@@ -202,7 +206,7 @@ class SimCamera:
         """The band's detection and image in the full frame's pixels."""
         assert self._band is not None
         top = self._band.top_px
-        image = self._band.full_frame(band, self._rng)
+        image = self._band.full_frame(band, self._source.rng)
         if detection.found:
             x, y, w, h = detection.bbox_px  # type: ignore[misc]
             detection = dataclasses.replace(detection, v_px=detection.v_px + top,
@@ -253,7 +257,7 @@ def sim_stereo_pair(world: SimWorld, target_m: NDArray[np.float64], clock: Any,
 
 # ---------------------------------------------------------------------------- hardware
 class LiveSessionCamera:
-    """A `SessionCamera` over a `FrameSource` (e.g. `LiveCamera(0, clock=rig.clock.now)`, so
+    """A `SessionCamera` over a `FrameSource` (e.g. `LiveCamera(0, clock=rig.clock)`, so
     frames carry the rig's time), read by a daemon thread that detects the red blob in each
     frame and keeps the newest `backlog`. Call `start()`, then `close()`.
 

@@ -184,7 +184,7 @@ class HardwareRig(SerialRig):
         def open_camera(role: str, **options: Any) -> LiveSessionCamera:
             camera_config = cameras[role]
             try:
-                source = LiveCamera(camera_config.source, clock=self.clock.now,
+                source = LiveCamera(camera_config.source, clock=self.clock,
                                     capture_factory=capture_factory,
                                     latency_s=camera_config.latency_s)
             except CameraUnavailable as error:
