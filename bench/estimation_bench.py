@@ -71,6 +71,19 @@ def best_time(run: Callable[[], object], repeats: int) -> float:
     return best
 
 
+def side_by_side(bench: str, count_name: str, count: int, ours: Callable[[], object],
+                 ours_name: str, other: Callable[[], object], other_name: str,
+                 repeats: int) -> dict:
+    """Time two implementations of the same work, interleaved so that both see the same
+    machine load: the best of `repeats` runs each, in µs per one of `count` items."""
+    ours_s, other_s = math.inf, math.inf
+    for _ in range(repeats):
+        ours_s = min(ours_s, best_time(ours, 1))
+        other_s = min(other_s, best_time(other, 1))
+    return {"bench": bench, count_name: count, ours_name: round(1e6 * ours_s / count, 2),
+            other_name: round(1e6 * other_s / count, 2), "ratio": round(ours_s / other_s, 3)}
+
+
 def bench_replay(seconds: float, repeats: int) -> dict:
     estimation = EstimationConfig.default()
     base = SqueezeProfile()
@@ -145,17 +158,8 @@ def bench_ekf(steps: int, repeats: int) -> dict:
             kf.predict(u=np.array([[u]]))
             kf.update(np.array([[t], [p]]), HJacobian, Hx, R=R)
 
-    ours_s, plain_s = math.inf, math.inf
-    for _ in range(repeats):  # interleaved: both see the same machine load
-        ours_s = min(ours_s, best_time(ours, 1))
-        plain_s = min(plain_s, best_time(plain, 1))
-    return {
-        "bench": "ekf_step_cost",
-        "steps": steps,
-        "compression_ekf_us": round(1e6 * ours_s / steps, 2),
-        "filterpy_predict_update_us": round(1e6 * plain_s / steps, 2),
-        "ratio": round(ours_s / plain_s, 3),
-    }
+    return side_by_side("ekf_step_cost", "steps", steps, ours, "compression_ekf_us",
+                        plain, "filterpy_predict_update_us", repeats)
 
 
 def bench_rls(steps: int, repeats: int) -> dict:
@@ -183,17 +187,8 @@ def bench_rls(steps: int, repeats: int) -> dict:
             theta = theta + gain * (f - phi @ theta)
             P = (P - np.outer(gain, P_phi)) / lam
 
-    ours_s, textbook_s = math.inf, math.inf
-    for _ in range(repeats):
-        ours_s = min(ours_s, best_time(ours, 1))
-        textbook_s = min(textbook_s, best_time(textbook, 1))
-    return {
-        "bench": "rls_update_cost",
-        "samples": steps,
-        "qr_rls_us": round(1e6 * ours_s / steps, 2),
-        "textbook_numpy_rls_us": round(1e6 * textbook_s / steps, 2),
-        "ratio": round(ours_s / textbook_s, 3),
-    }
+    return side_by_side("rls_update_cost", "samples", steps, ours, "qr_rls_us", textbook,
+                        "textbook_numpy_rls_us", repeats)
 
 
 def bench_detector(steps: int, repeats: int) -> dict:
@@ -228,17 +223,8 @@ def bench_detector(steps: int, repeats: int) -> dict:
                         + phi @ reference.theta_covariance @ phi)
             cusum.update(float((f - np.polyval(coefficients, x)) / np.sqrt(variance)))
 
-    ours_s, numpy_s = math.inf, math.inf
-    for _ in range(repeats):
-        ours_s = min(ours_s, best_time(ours, 1))
-        numpy_s = min(numpy_s, best_time(numpy_direct, 1))
-    return {
-        "bench": "change_detector_cost",
-        "samples": steps,
-        "detector_us": round(1e6 * ours_s / steps, 2),
-        "numpy_residual_cusum_us": round(1e6 * numpy_s / steps, 2),
-        "ratio": round(ours_s / numpy_s, 3),
-    }
+    return side_by_side("change_detector_cost", "samples", steps, ours, "detector_us",
+                        numpy_direct, "numpy_residual_cusum_us", repeats)
 
 
 def _emit(line: dict) -> None:

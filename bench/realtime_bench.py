@@ -34,6 +34,14 @@ from pathlib import Path
 
 from busy import busy_processes
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from rig_processes import (
+    read_until_phase,
+    stall_once_squeezing,
+    wait_for_rig_child,
+    wait_gone,
+)
+
 CLI = [sys.executable, "-m", "stiffgrip.cli.main", "session"]
 GOOD_STOPS = ("target_compression", "force_limit")
 UNPLUG_AT_S = 7.0
@@ -114,15 +122,7 @@ def run_stall(count: int, work: Path) -> dict:
         with subprocess.Popen([*CLI, "--out", str(out)], stdout=subprocess.PIPE,
                               stderr=subprocess.DEVNULL, text=True,
                               stdin=subprocess.DEVNULL) as session:
-            assert session.stdout is not None
-            stalled = False
-            for line in session.stdout:
-                if line.rstrip().endswith("] squeeze") and not stalled:
-                    time.sleep(1.0)
-                    session.send_signal(signal.SIGSTOP)
-                    time.sleep(STALL_S)
-                    session.send_signal(signal.SIGCONT)
-                    stalled = True
+            stalled = stall_once_squeezing(session, STALL_S)
             session.wait()
         result = _session_line(index, session.returncode, _summary(out),
                                time.perf_counter() - started)
@@ -132,47 +132,21 @@ def run_stall(count: int, work: Path) -> dict:
     return {"sessions": count, "stall_s": STALL_S, "no_false_stop": good}
 
 
-def _rig_child(parent: int, timeout_s: float = 30.0) -> int | None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        for entry in os.listdir("/proc"):
-            if not entry.isdigit():
-                continue
-            try:
-                stat = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
-                argv = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if int(stat[1]) == parent and b"rig" in argv and b"emulate" in argv:
-                return int(entry)
-        time.sleep(0.05)
-    return None
-
-
-def _running(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def run_orphan(count: int, work: Path) -> dict:
     gone_s = []
     for index in range(count):
         with subprocess.Popen([*CLI, "--out", str(work / f"orphan-{index}")],
                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                               stdin=subprocess.DEVNULL) as session:
-            rig = _rig_child(session.pid)
-            assert session.stdout is not None
-            for line in session.stdout:
-                if line.rstrip().endswith("] squeeze"):
-                    break
+            try:
+                rig: int | None = wait_for_rig_child(session.pid)
+            except AssertionError:  # the session started no rig: nothing to measure
+                rig = None
+            read_until_phase(session, "squeeze")
             os.kill(session.pid, signal.SIGKILL)
-            killed = time.monotonic()
             session.wait()
-        while rig is not None and _running(rig) and time.monotonic() - killed < 30:
-            time.sleep(0.01)
-        seconds = None if rig is None else round(time.monotonic() - killed, 3)
+        gone_s_after = None if rig is None else wait_gone(rig, 30.0)
+        seconds = None if gone_s_after is None else round(gone_s_after, 3)
         gone_s.append(seconds)
         print(json.dumps({"index": index, "rig_pid": rig, "rig_gone_after_s": seconds}),
               flush=True)

@@ -17,26 +17,26 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 IN_CI = os.environ.get("CI", "").lower() == "true"
 
 
-def require_tools(*tools: str) -> None:
-    """Skip (or, under CI=true, fail) unless every named program is on PATH."""
-    missing = [tool for tool in tools if shutil.which(tool) is None]
-    if not missing:
-        return
-    message = f"missing tools: {', '.join(missing)} (bash tests/run installs them as root)"
+def _skip_or_fail(message: str) -> None:
+    """A missing tool skips the test here; under CI=true it fails it (a skip is not a pass)."""
     if IN_CI:
         pytest.fail(message)
     pytest.skip(message)
+
+
+def require_tools(*tools: str) -> None:
+    """Skip (or, under CI=true, fail) unless every named program is on PATH."""
+    missing = [tool for tool in tools if shutil.which(tool) is None]
+    if missing:
+        _skip_or_fail(f"missing tools: {', '.join(missing)} (bash tests/run installs them "
+                      "as root)")
 
 
 def require_paths(*paths: Path) -> None:
     """Skip (or, under CI=true, fail) unless every path exists."""
     missing = [str(p) for p in paths if not p.exists()]
-    if not missing:
-        return
-    message = f"missing: {', '.join(missing)}"
-    if IN_CI:
-        pytest.fail(message)
-    pytest.skip(message)
+    if missing:
+        _skip_or_fail(f"missing: {', '.join(missing)}")
 
 
 # The modules that run on the wall clock against emulators behind ptys, simavr, camera

@@ -4,6 +4,8 @@ session, and whether it has gone."""
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -65,3 +67,27 @@ def wait_for_rig_child(parent_pid: int, timeout_s: float = 30.0) -> int:
             return children[0]
         time.sleep(0.05)
     raise AssertionError(f"process {parent_pid} started no simulated rig")
+
+
+def stall_once_squeezing(session: subprocess.Popen[str], stall_s: float,
+                         after_s: float = 1.0) -> bool:
+    """Read a session's progress lines to the end; `after_s` (s) into its squeeze, stop the
+    process (SIGSTOP) for `stall_s` (s), as a busy machine would. Whether it was stalled."""
+    assert session.stdout is not None
+    stalled = False
+    for line in session.stdout:
+        if line.rstrip().endswith("] squeeze") and not stalled:
+            time.sleep(after_s)
+            session.send_signal(signal.SIGSTOP)
+            time.sleep(stall_s)
+            session.send_signal(signal.SIGCONT)
+            stalled = True
+    return stalled
+
+
+def read_until_phase(session: subprocess.Popen[str], phase: str) -> None:
+    """Read a session's progress lines until the one that starts `phase` (or its end)."""
+    assert session.stdout is not None
+    for line in session.stdout:
+        if line.rstrip().endswith(f"] {phase}"):
+            return

@@ -17,22 +17,24 @@ def _parse(*argv: str) -> argparse.Namespace:
     return build_parser().parse_args(["experiment", *argv])
 
 
+def _experiment_json(factory: pytest.TempPathFactory, name: str, runs: int) -> dict:
+    """Run `stiffgrip experiment NAME` (seed 3) into a new folder; its JSON, with its plot
+    checked to be there."""
+    out = factory.mktemp(name)
+    args = _parse(name, "--runs", str(runs), "--seed", "3", "--out", str(out))
+    assert args.handler(args) == 0
+    assert (out / f"{name}.png").stat().st_size > 0
+    return json.loads((out / f"{name}.json").read_text())
+
+
 @pytest.fixture(scope="module")
 def fusion_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    out = tmp_path_factory.mktemp("fusion")
-    args = _parse("fusion", "--runs", "200", "--seed", "3", "--out", str(out))
-    assert args.handler(args) == 0
-    assert (out / "fusion.png").stat().st_size > 0
-    return json.loads((out / "fusion.json").read_text())
+    return _experiment_json(tmp_path_factory, "fusion", 200)
 
 
 @pytest.fixture(scope="module")
 def sweep_json(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    out = tmp_path_factory.mktemp("sweep")
-    args = _parse("sweep", "--runs", "8", "--seed", "3", "--out", str(out))
-    assert args.handler(args) == 0
-    assert (out / "sweep.png").stat().st_size > 0
-    return json.loads((out / "sweep.json").read_text())
+    return _experiment_json(tmp_path_factory, "sweep", 8)
 
 
 def test_fusion_required_figures(fusion_json: dict) -> None:

@@ -15,13 +15,19 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from log_checks import topics_without_messages
-from rig_processes import alive, rig_children, wait_for_rig_child, wait_gone
+from rig_processes import (
+    alive,
+    read_until_phase,
+    rig_children,
+    stall_once_squeezing,
+    wait_for_rig_child,
+    wait_gone,
+)
 from stiffgrip.session.record.log_reader import read_session_log
 from stiffgrip.session.record.replay import replay_session_log
 from stiffgrip.session.record.session_log import GRIPPER_TOPIC, PHASE_TOPIC
@@ -118,15 +124,7 @@ def test_a_stalled_session_process_is_no_false_stop_on_a_rig_from_another_shell(
             with subprocess.Popen([*CLI, "session", "--rig", rig_config, "--out", str(out)],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                   stdin=subprocess.DEVNULL) as session:
-                assert session.stdout is not None
-                stalled = False
-                for line in session.stdout:
-                    if line.rstrip().endswith("] squeeze") and not stalled:
-                        time.sleep(1.0)
-                        session.send_signal(signal.SIGSTOP)
-                        time.sleep(STALL_S)
-                        session.send_signal(signal.SIGCONT)
-                        stalled = True
+                stalled = stall_once_squeezing(session, STALL_S)
                 _, stderr = session.communicate(timeout=SESSION_TIMEOUT_S)
             assert stalled and session.returncode == 0, stderr
         finally:
@@ -148,10 +146,7 @@ def test_the_rig_process_goes_with_its_session(tmp_path) -> None:
                           stderr=subprocess.DEVNULL, text=True,
                           stdin=subprocess.DEVNULL) as session:
         rig_pid = wait_for_rig_child(session.pid)
-        assert session.stdout is not None
-        for line in session.stdout:
-            if line.rstrip().endswith("] health"):
-                break
+        read_until_phase(session, "health")
         os.kill(session.pid, signal.SIGKILL)
         session.wait(timeout=30)
     assert wait_gone(rig_pid, RIG_GONE_WITHIN_S) is not None

@@ -44,9 +44,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    camera = subparsers.add_parser(
-        "camera", help="one camera's intrinsics from checkerboard images", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    camera = arguments.add_command(
+        subparsers, "camera", description=__doc__,
+        help="one camera's intrinsics from checkerboard images")
     camera.add_argument("--images", required=True, metavar="DIR", help="folder of board images")
     _common(camera)
     camera.add_argument("--min-views", type=arguments.number(int, at_least=1), default=10,
@@ -56,9 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="drop views reprojecting worse than this (default 1.0 px)")
     camera.set_defaults(handler=run_camera)
 
-    stereo = subparsers.add_parser(
-        "stereo", help="the stereo pair's relative pose", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    stereo = arguments.add_command(
+        subparsers, "stereo", description=__doc__,
+        help="the stereo pair's relative pose")
     stereo.add_argument("--left", required=True, metavar="DIR")
     stereo.add_argument("--right", required=True, metavar="DIR")
     stereo.add_argument("--intrinsics-left", required=True, metavar="FILE")

@@ -46,9 +46,9 @@ from .errors import EXIT_REFUSED, CliError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "force", help="calibrate the FlexiForce force sensor (or --verify it)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = arguments.add_command(
+        subparsers, "force", description=__doc__,
+        help="calibrate the FlexiForce force sensor (or --verify it)")
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--port", help="serial port of the force board, e.g. /dev/ttyACM0")
     where.add_argument("--sim", action="store_true",

@@ -54,9 +54,9 @@ class _Rig:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "gripper", help="the gripper's own compliance k_g, from squeezing a rigid block",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = arguments.add_command(
+        subparsers, "gripper", description=__doc__,
+        help="the gripper's own compliance k_g, from squeezing a rigid block")
     parser.add_argument("--sim", action="store_true", help="run on the simulated rig")
     parser.add_argument("--seed", type=arguments.seed, default=0,
                         help="simulation seed (default 0)")

@@ -19,12 +19,9 @@ from .serving import serve_until_stopped
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "board",
-        help="run the firmware ELF in simavr behind a pty (prints the pty path first)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = arguments.add_command(
+        subparsers, "board", description=__doc__,
+        help="run the firmware ELF in simavr behind a pty (prints the pty path first)")
     parser.add_argument(
         "--elf",
         type=Path,

@@ -40,9 +40,9 @@ CLOSE_DEADLINE_S = 1.5  # a rig that takes longer to stop is ended hard: it must
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "rig", help="the whole simulated rig as its own process (prints its rig config path)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = arguments.add_command(
+        subparsers, "rig", description=__doc__,
+        help="the whole simulated rig as its own process (prints its rig config path)")
     parser.add_argument("--seed", type=arguments.seed, default=0,
                         help="the world's seed: its noise draws (default 0)")
     parser.add_argument("--firmware", choices=FIRMWARES, default="twin",

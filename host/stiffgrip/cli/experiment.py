@@ -23,15 +23,16 @@ from ..argument_types import number, seed
 from ..estimation.config import ConfigError, EstimationConfig, load_config
 from ..experiments import fusion, reach, stiffness, sweep
 from ..run_folders import StagedFolder, fresh_folder
+from . import arguments
 from .errors import CliError
 
 DEFAULT_PARENT = Path("out")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "experiment", help="reproduce the paper's experiments (JSON and PNG to --out)",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = arguments.add_command(
+        subparsers, "experiment", description=__doc__,
+        help="reproduce the paper's experiments (JSON and PNG to --out)")
     group = parser.add_subparsers(dest="experiment", required=True)
 
     fusion_parser = _experiment_parser(
@@ -63,8 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _experiment_parser(group: argparse._SubParsersAction, module: Any,
                        help_text: str) -> argparse.ArgumentParser:
     """A sub-command with the options every experiment takes: --seed, --out, --overwrite."""
-    parser = group.add_parser(module.NAME, help=help_text, description=module.__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = arguments.add_command(group, module.NAME, help=help_text, description=module.__doc__)
     parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     parser.add_argument("--out", type=Path, default=None,
                         help=f"the run folder (default {DEFAULT_PARENT / module.NAME}, or "

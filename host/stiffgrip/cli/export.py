@@ -21,18 +21,18 @@ from ..run_folders import RunFolderError, StagedFolder
 from ..session.record.csv_export import export_csv
 from ..session.record.log_reader import (
     SessionLogError,
-    check_log_file,
     read_session_log,
     require_usable,
 )
+from . import arguments
 from .errors import EXIT_DAMAGED_LOG, CliError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "export", help="write a session's MCAP log as CSV files, one per topic",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("file", metavar="FILE", help="the session's MCAP log")
+    parser = arguments.add_command(
+        subparsers, "export", description=__doc__,
+        help="write a session's MCAP log as CSV files, one per topic")
+    arguments.add_log_file(parser)
     parser.add_argument("--csv", metavar="DIR", required=True,
                         help="a new folder for the CSV files")
     parser.add_argument("--overwrite", action="store_true",
@@ -41,10 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        check_log_file(args.file)  # a wrong input is named before a word about the output
-    except SessionLogError as error:
-        raise CliError(str(error)) from None
+    arguments.check_input_log(args.file)
     # The log itself is protected: a --csv that holds it would be replaced with it.
     staged = StagedFolder(args.csv, overwrite=args.overwrite, protect=[args.file],
                           option="--csv")

@@ -44,12 +44,9 @@ EXIT_BOARD_LOST = 1
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "monitor",
-        help="show live force samples and link health",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = arguments.add_command(
+        subparsers, "monitor", description=__doc__,
+        help="show live force samples and link health")
     parser.add_argument(
         "--port", required=True, help="serial device (/dev/ttyACM0) or sim:firmware, sim:simavr"
     )

@@ -20,16 +20,17 @@ import time
 
 from ..estimation.config import ConfigError, load_config
 from ..run_folders import fresh_folder
-from ..session.record.log_reader import SessionLogError, check_log_file
+from ..session.record.log_reader import SessionLogError
 from ..session.record.replay import ReplayError, replay_session_log
+from . import arguments
 from .errors import EXIT_DAMAGED_LOG, CliError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser(
-        "replay", help="re-run a session's estimation off-line from its MCAP log",
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("file", metavar="FILE", help="the session's MCAP log")
+    parser = arguments.add_command(
+        subparsers, "replay", description=__doc__,
+        help="re-run a session's estimation off-line from its MCAP log")
+    arguments.add_log_file(parser)
     parser.add_argument("--out", metavar="DIR",
                         help="write the run folder here (default: a new timestamped folder "
                              "under runs/)")
@@ -42,10 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        check_log_file(args.file)  # a wrong input is named before a word about the output
-    except SessionLogError as error:
-        raise CliError(str(error)) from None
+    arguments.check_input_log(args.file)
     estimation = None
     if args.config is not None:
         try:

@@ -29,9 +29,9 @@ from .errors import CliError
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("vision", help="camera and detector tools")
     group = parser.add_subparsers(dest="vision_command", required=True)
-    detect = group.add_parser(
-        "detect", help="detect the red blob in images", description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    detect = arguments.add_command(
+        group, "detect", description=__doc__,
+        help="detect the red blob in images")
     detect.add_argument("images", nargs="+", metavar="IMAGE", help="image files")
     detect.add_argument("--json", action="store_true", help="one JSON line per image")
     detect.add_argument("--annotate", metavar="DIR", help="write an annotated copy of each image")

@@ -9,28 +9,20 @@ import contextlib
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..run_folders import StagedFolder
 from ..sim.rig_faults import Fault
 from .config import SessionConfig
-from .machine import GraspSession, SessionResult
+from .machine import GraspSession
 from .observer import SessionObserver
 from .rigs.sim_rig import SimRig, SimRigParams
-from .runner import run_session
+from .runner import SessionRun, run_session
 from .summary import Scoring
 
-
-@dataclass
-class FastSession:
-    """A finished fast session: its summary (JSON-ready), result and rig (closed)."""
-
-    summary: dict[str, Any]
-    result: SessionResult
-    rig: SimRig
-    out_dir: Path | None = None  # where its run folder is, if it wrote one
+FastSession = SessionRun[SimRig]
+"""A finished fast session: its summary (JSON-ready), result and rig (closed)."""
 
 
 def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
@@ -70,4 +62,4 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                           scoring=lambda: Scoring(rig.truth, params.sponge.law),
                           extra={"seed": seed},
                           images=images, amend_summary=amend)
-    return FastSession(run.summary, run.result, rig, run.out_dir)
+    return run

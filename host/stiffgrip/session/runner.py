@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from ..run_folders import StagedFolder
 from .config import SessionConfig
@@ -22,25 +22,28 @@ from .observer import SessionObserver
 from .record.run_folder import RunFolder
 from .summary import Scoring, build_summary
 
+RigT = TypeVar("RigT", bound=Rig)
+
 
 @dataclass
-class SessionRun:
+class SessionRun(Generic[RigT]):
     """A finished session: its summary (JSON-ready), its result and the rig it ran on."""
 
     summary: dict[str, Any]
     result: SessionResult
-    rig: Rig
+    rig: RigT
     out_dir: Path | None = None  # where its run folder is, if it wrote one
 
 
-def run_session(rig: Rig, config: SessionConfig | None = None,
+def run_session(rig: RigT, config: SessionConfig | None = None,
                 observers: list[SessionObserver] | None = None,
                 out_dir: str | Path | StagedFolder | None = None, *,
                 on_phase: Callable[[str], object] | None = None,
                 on_start: Callable[[GraspSession], object] | None = None,
                 scoring: Callable[[], Scoring | None] | None = None,
                 extra: dict[str, Any] | None = None, images: bool = False,
-                amend_summary: Callable[[dict[str, Any]], object] | None = None) -> SessionRun:
+                amend_summary: Callable[[dict[str, Any]], object] | None = None
+                ) -> SessionRun[RigT]:
     """Run one `GraspSession` on rig and summarise it; with out_dir, write its run folder
     (`run_folder.RunFolder`: session.mcap from the start, then summary.json, report.html and
     session.npz; the run-folder policy of `run_folders`: an out_dir that holds files is

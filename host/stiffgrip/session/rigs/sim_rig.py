@@ -43,15 +43,9 @@ from ...emulators.inprocess_rig import open_force_board, open_servo_chain
 from ...estimation.config import EstimationConfig
 from ...kinematics import ArmGeometry
 from ...link import TransportClosed
+from ...sim import rig_faults
 from ...sim.grasp_world import SimRigParams, SimWorld
-from ...sim.rig_faults import (
-    BUS_SILENCE,
-    BUS_UNPLUG,
-    CAMERA_FREEZE,
-    FORCE_UNPLUG,
-    SERVO_POWER_LOSS,
-    Fault,
-)
+from ...sim.rig_faults import Fault
 from .cameras import SimCamera, sim_front_camera
 from .health import ChainRigReports
 from .link_force_sensor import LinkForceSensor
@@ -192,20 +186,20 @@ class SimRig(ChainRigReports):
 
     def inject(self, fault: Fault) -> None:
         """Schedule one of `sim.rig_faults`' faults at its time on this rig's clock."""
-        if fault.name == FORCE_UNPLUG:
-            self.unplug_force_at(fault.at_s)
-        elif fault.name == BUS_SILENCE:
-            assert fault.duration_s is not None  # Fault requires one
-            self.dynamixel_storm(fault.at_s, fault.duration_s)
-        elif fault.name == CAMERA_FREEZE:
-            if fault.duration_s is None:
+        match fault.name:
+            case rig_faults.FORCE_UNPLUG:
+                self.unplug_force_at(fault.at_s)
+            case rig_faults.BUS_SILENCE:
+                assert fault.duration_s is not None  # Fault requires one
+                self.dynamixel_storm(fault.at_s, fault.duration_s)
+            case rig_faults.CAMERA_FREEZE if fault.duration_s is None:
                 self.fail_camera_at(fault.at_s, silent=True)
-            else:
+            case rig_faults.CAMERA_FREEZE:
                 self._front().freeze(fault.at_s, fault.duration_s)
-        elif fault.name == SERVO_POWER_LOSS:
-            self.clock.at(fault.at_s, lambda: self.bus_core.power_loss(fault.power_off_s))
-        elif fault.name == BUS_UNPLUG:
-            self.clock.at(fault.at_s, self.chain.bus.port.unplug)
+            case rig_faults.SERVO_POWER_LOSS:
+                self.clock.at(fault.at_s, lambda: self.bus_core.power_loss(fault.power_off_s))
+            case rig_faults.BUS_UNPLUG:
+                self.clock.at(fault.at_s, self.chain.bus.port.unplug)
 
     def _front(self) -> SimCamera:
         if self.camera is None:
