@@ -26,7 +26,7 @@ import numpy as np
 
 from stiffgrip.session.config import SessionConfig
 from stiffgrip.session.fast_session import run_fast_session
-from stiffgrip.sim.grasp_world import SimRigParams
+from stiffgrip.sim.rig_world import SimRigParams
 from stiffgrip.sim.sponge import Sponge
 
 LIMIT_SLACK = 1.05  # the bound: never more than 5 % over the limit in simulation

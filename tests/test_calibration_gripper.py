@@ -30,7 +30,7 @@ from stiffgrip.calibration.rigid_block import RigidBlockParams, RigidBlockRig
 from stiffgrip.cli.main import main
 from stiffgrip.estimation.config import EstimationConfig, load_config
 from stiffgrip.estimation.estimators import make_jaw_estimator
-from stiffgrip.sim.gripper_world import GripperWorld, WorldParams
+from stiffgrip.sim.fusion_gripper import GripperWorld, WorldParams
 
 TOLERANCE = 0.05  # the fitted k_g must be within 5 % of the hidden truth
 SETTINGS = SqueezeSettings(start_m=0.05)  # 1 cm of approach: enough, and quick

@@ -19,7 +19,7 @@ from stiffgrip.session.machine import PHASES, GraspSession
 from stiffgrip.session.record.log_reader import read_session_log
 from stiffgrip.session.record.session_log import PHASE_TOPIC
 from stiffgrip.session.rigs.sim_rig import SimRig
-from stiffgrip.sim.grasp_world import SimRigParams
+from stiffgrip.sim.rig_world import SimRigParams
 
 LIMIT_SLACK = 1.05  # the force limit may be exceeded by at most 5 %
 

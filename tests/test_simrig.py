@@ -29,9 +29,9 @@ from stiffgrip.session.interfaces import SessionError
 from stiffgrip.session.rigs.rig_config import load_rig_config
 from stiffgrip.session.rigs.rig_process import RigProcess
 from stiffgrip.session.rigs.simulation_channel import SimulationChannel
-from stiffgrip.sim.grasp_world import SimRigParams
 from stiffgrip.sim.rig_cameras import CameraView, stereo_views
 from stiffgrip.sim.rig_faults import Fault, FaultSpecError, parse_fault
+from stiffgrip.sim.rig_world import SimRigParams
 from stiffgrip.simrig.bus_process import CELL_BYTES, AngleCell, GripperState
 from stiffgrip.simrig.camera_streams import CameraStream
 from stiffgrip.simrig.schedule import EventScheduler

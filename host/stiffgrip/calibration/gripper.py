@@ -1,7 +1,7 @@
 """`calibrate gripper`: squeeze a rigid block and fit the gripper's own compliance k_g.
 
 The procedure talks to three device interfaces, not to emulators, so the same code runs on
-the rig and on `sim.rigid_block` (which provides the same three objects):
+the rig and on `calibration.rigid_block` (which provides the same three objects):
 
 - a `JawServo` (`devices.dynamixel.Gripper`): the encoder's jaw travel, goals in metres,
   `close_until(predicate)` and the torque limit;

@@ -1,6 +1,6 @@
 """Fitting the gripper's compliance 1/k_g from a squeeze of a rigid block.
 
-What each sensor sees (the same convention as `sim/gripper_world.py` and the EKF's
+What each sensor sees (the same convention as `sim/fusion_gripper.py` and the EKF's
 compliance variant, closing travel positive):
 
 - The block is rigid, so after contact the jaw, its marker and the block's face stay at the

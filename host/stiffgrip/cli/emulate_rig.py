@@ -23,7 +23,7 @@ import threading
 from pathlib import Path
 
 from ..emulators.simavr import SimavrError
-from ..sim.grasp_world import SimRigParams
+from ..sim.rig_world import SimRigParams
 from ..simrig.camera_streams import DEFAULT_DELAY_S
 from ..simrig.child_process import RigChildError
 from ..simrig.devices import FIRMWARES

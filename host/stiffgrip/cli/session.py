@@ -53,7 +53,7 @@ from ..session.rigs.rig_process import RigProcess
 from ..session.rigs.sim_rig import SimRig
 from ..session.rigs.simulation_channel import SimulationChannel
 from ..session.runner import run_session
-from ..sim.grasp_world import SimRigParams
+from ..sim.rig_world import SimRigParams
 from . import arguments
 from .errors import CliError
 

@@ -28,7 +28,7 @@ from stiffgrip.result_files import (
     save_figure,
     write_result,
 )
-from stiffgrip.sim.gripper_world import GaussianSensors
+from stiffgrip.sim.fusion_gripper import GaussianSensors
 
 NAME = "fusion"
 COMMANDS_DEG = np.arange(0.0, 46.0, 1.0)  # the paper's 0..45 deg in 1 deg steps

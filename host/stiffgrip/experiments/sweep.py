@@ -4,7 +4,7 @@
 
 The jaw closes through its 10 cm travel in 0.5 cm steps (the paper's axis, the remaining
 opening, goes from 10 cm to 0 cm), squeezing a soft block for the last centimetre. The errors
-are not Gaussian (`stiffgrip.sim.gripper_world`): the 4096-count encoder quantises, the
+are not Gaussian (`stiffgrip.sim.fusion_gripper`): the 4096-count encoder quantises, the
 camera has an offset, the gripper bends under the grasp force, and the servo settles within a
 count of its goal. Ground truth (the paper's laser rangefinder) is the simulated jaw.
 
@@ -30,7 +30,7 @@ from stiffgrip.result_files import (
     save_figure,
     write_result,
 )
-from stiffgrip.sim.gripper_world import GripperWorld, WorldParams, servo_step_sigma_m
+from stiffgrip.sim.fusion_gripper import GripperWorld, WorldParams, servo_step_sigma_m
 
 NAME = "sweep"
 STEP_M = 0.005  # the paper's 0.5 cm

@@ -18,7 +18,7 @@ import numpy as np
 from ..estimation.change import SOFTER
 from ..estimation.rls import EstimateNotReadyError
 from ..estimation.stiffness import StiffnessCurve
-from ..sim.grasp_world import TruthLog
+from ..sim.rig_world import TruthLog
 from .config import SessionConfig
 from .machine import SessionResult
 

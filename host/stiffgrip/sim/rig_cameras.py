@@ -7,7 +7,7 @@
   the table, centred on the object's grasp point.
 
 Both simulated rigs render these: the fast one frame by frame on its simulated clock
-(`session.cameras.SimCamera`), the real-time rig process as MJPEG streams on the wall clock
+(`session.rigs.cameras.SimCamera`), the real-time rig process as MJPEG streams on the wall clock
 (`simrig.camera_streams`). The pair's exact calibration and the left camera's pose in the
 base frame are what `stiffgrip calibrate stereo` and the extrinsics fit would give on a rig.
 """
@@ -26,7 +26,7 @@ from ..vision.camera_model import CameraIntrinsics
 from ..vision.geometry import RigidTransform, look_at
 from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene, SyntheticCamera
 from ..vision.synthetic_rig import stereo_cameras
-from .grasp_world import SimRigParams, SimWorld
+from .rig_world import SimRigParams, SimWorld
 
 FRONT, LEFT, RIGHT = "front", "left", "right"
 MARKER = "marker"  # the front camera's red disc on the moving jaw

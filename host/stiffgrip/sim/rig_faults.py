@@ -9,7 +9,7 @@
                                 limp, reporting no error, as real ones do
 
 SECONDS are on the rig's clock (the session's: `summary.json`'s times), DURATION in seconds.
-Both simulated rigs take them: the fast one in-process (`session.sim_rig.SimRig.inject`), and
+Both simulated rigs take them: the fast one in-process (`session.rigs.sim_rig.SimRig.inject`), and
 the rig process of `stiffgrip emulate rig` through its side channel.
 """
 

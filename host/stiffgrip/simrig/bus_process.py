@@ -17,7 +17,7 @@ processes:
 - the force board's process reads that angle to know what the FlexiForce feels
   (`gripper`);
 - the push on the shaft is computed here from this process's copy of the world
-  (`sim.grasp_world.SimWorld`, a function of angle and time), which alone decides when the
+  (`sim.rig_world.SimWorld`, a function of angle and time), which alone decides when the
   object goes between the jaws and publishes that too; damage reaches both copies.
 Faults (silence, power loss, unplug) and damage arrive on the pipe to the parent; the child stops
 when told to, or when that pipe closes (the parent died).
@@ -38,7 +38,7 @@ from ..devices.dynamixel import BusConfig
 from ..emulators.dynamixel import BusFaults, DynamixelBusCore
 from ..emulators.pty_bridge import PtyBridge
 from ..estimation.config import EstimationConfig
-from ..sim.grasp_world import SimRigParams, SimWorld
+from ..sim.rig_world import SimRigParams, SimWorld
 from .child_process import ChildProcess, serve_messages
 
 ANGLE_PERIOD_S = 1e-3  # the gripper's angle is published this often: the force board's rate

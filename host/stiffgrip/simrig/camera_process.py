@@ -25,8 +25,8 @@ import numpy as np
 
 from ..clock import RigClock
 from ..gripper_model import CameraConfig
-from ..sim.grasp_world import SimRigParams
 from ..sim.rig_cameras import FRONT, FRONT_BAND_ROWS, front_view_of, stereo_views
+from ..sim.rig_world import SimRigParams
 from .camera_streams import CameraStream
 from .child_process import ChildProcess, serve_messages
 from .server import RigServer

@@ -18,7 +18,6 @@ import math
 from typing import Any, Protocol
 
 from ..clock import RigClock
-from ..sim.grasp_world import SimWorld
 from ..sim.rig_cameras import FRONT
 from ..sim.rig_faults import (
     BUS_SILENCE,
@@ -29,6 +28,7 @@ from ..sim.rig_faults import (
     Fault,
     FaultSpecError,
 )
+from ..sim.rig_world import SimWorld
 from .devices import RigDevices
 from .schedule import EventScheduler
 

@@ -29,7 +29,7 @@ from ..emulators.firmware_twin_pty import TwinPort, open_twin_port
 from ..emulators.simavr import SimavrBoard
 from ..sim.demo_board import factory_calibrated_eeprom
 from ..sim.force_sensor import SensorChain, SensorChainParams
-from ..sim.grasp_world import SimWorld
+from ..sim.rig_world import SimWorld
 from .bus_process import BusOptions, BusProcess
 
 FIRMWARES = ("twin", "simavr")

@@ -1,6 +1,6 @@
 """`SimulatedRig`: the whole simulated rig, in the process of `stiffgrip emulate rig`.
 
-The world (`sim.grasp_world.SimWorld`: the sponge between the jaws in series with the
+The world (`sim.rig_world.SimWorld`: the sponge between the jaws in series with the
 gripper's compliance, the arm, the red block on the table) and its devices, reached only the
 way hardware is reached:
 - the Dynamixel bus and the force board on ptys (`simrig.devices`), in this process;
@@ -29,9 +29,9 @@ from ..clock import RigClock
 from ..devices.dynamixel import BusConfig
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
-from ..sim.grasp_world import SimRigParams, SimWorld
 from ..sim.rig_cameras import base_from_camera, stereo_calibration_of, stereo_views
 from ..sim.rig_faults import Fault
+from ..sim.rig_world import SimRigParams, SimWorld
 from .camera_process import CameraOptions, CameraProcess
 from .camera_streams import DEFAULT_DELAY_S
 from .child_process import RigChildError

@@ -7,7 +7,7 @@
     base_from_left.json  the left camera's pose in the arm's base frame (the extrinsics)
 
 On a hardware rig the same files come from the calibration commands; here the simulation
-knows them exactly. `session.rig_config.load_rig_config` reads rig.toml as it reads any.
+knows them exactly. `session.rigs.rig_config.load_rig_config` reads rig.toml as it reads any.
 """
 
 from __future__ import annotations

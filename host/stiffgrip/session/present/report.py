@@ -28,7 +28,7 @@ from ...estimation.pipeline import PipelineUpdate, StiffnessPipeline
 from ...estimation.recording import Recording, ReplayResult
 from ...estimation.rls import EstimateNotReadyError
 from ...estimation.stiffness import CM_PER_M, StiffnessCurve
-from ...sim.grasp_world import TruthLog
+from ...sim.rig_world import TruthLog
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

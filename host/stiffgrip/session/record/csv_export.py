@@ -1,4 +1,4 @@
-"""A session log (`session.log`) as CSV files, one per topic (`stiffgrip export`).
+"""A session log (`session.record.session_log`) as CSV files, one per topic (`stiffgrip export`).
 
     export_csv(read_session_log("session.mcap"), "csv")
 """

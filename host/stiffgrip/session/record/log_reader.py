@@ -1,4 +1,4 @@
-"""Reading a session log (`session.log`) back, even one cut short by a crash.
+"""Reading a session log (`session.record.session_log`) back, even one cut short by a crash.
 
     contents = read_session_log("session.mcap")
     contents.truncated                 # no footer: the writer did not finish
@@ -108,7 +108,7 @@ class SessionLogContents:
 
     @property
     def is_session_log(self) -> bool:
-        """Written by `session.log` (its metadata says so)."""
+        """Written by `session.record.session_log` (its metadata says so)."""
         return self.metadata.get(SESSION_METADATA, {}).get("format") == FORMAT
 
     def session_config(self) -> dict[str, Any]:

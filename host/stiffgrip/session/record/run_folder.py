@@ -19,7 +19,7 @@ from typing import Any
 
 from ...estimation.stiffness import StiffnessCurve
 from ...run_folders import StagedFolder
-from ...sim.grasp_world import TruthLog
+from ...sim.rig_world import TruthLog
 from ..config import SessionConfig
 from ..machine import SessionResult
 from ..present.report import REPORT_NAME, report_data_from_result, write_report

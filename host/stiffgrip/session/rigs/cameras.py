@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...sim.grasp_world import SimWorld
 from ...sim.rig_cameras import (
     FRONT,
     FRONT_BAND_ROWS,
@@ -49,6 +48,7 @@ from ...sim.rig_cameras import (
     front_view,
     stereo_views,
 )
+from ...sim.rig_world import SimWorld
 from ...vision.detection import Detection, DetectorConfig, RedBlobDetector, RedBlobTracker
 from ...vision.errors import CameraUnavailable, EndOfStream
 from ...vision.front_camera import along_axis_px

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ...sim.grasp_world import SimWorld
 from ...sim.rig_cameras import base_from_camera, stereo_calibration_of
+from ...sim.rig_world import SimWorld
 from ...vision.calibration import StereoCalibration
 from ...vision.errors import CameraUnavailable, DegenerateGeometry
 from ...vision.geometry import RigidTransform

@@ -1,6 +1,6 @@
 """`SimRig`: the whole rig simulated in fast mode, on ONE simulated clock, with no threads.
 
-The real drivers run against the emulators in-process (the pattern of `sim.rigid_block`):
+The real drivers run against the emulators in-process (the pattern of `calibration.rigid_block`):
 - the Dynamixel bus emulator holds the four AX-18A joints and the MX-28 gripper; the gripper's
   external torque is the sponge's push-back through eq. 3's lever, tau = F a sin(theta + alpha);
 - the firmware twin's FlexiForce feels the same contact force (with seeded conductance noise)
@@ -44,8 +44,8 @@ from ...estimation.config import EstimationConfig
 from ...kinematics import ArmGeometry
 from ...link import TransportClosed
 from ...sim import rig_faults
-from ...sim.grasp_world import SimRigParams, SimWorld
 from ...sim.rig_faults import Fault
+from ...sim.rig_world import SimRigParams, SimWorld
 from .cameras import SimCamera, sim_front_camera
 from .health import ChainRigReports
 from .link_force_sensor import LinkForceSensor

@@ -21,8 +21,8 @@ import numpy as np
 
 from ...clock import RigClock
 from ...estimation.stiffness import StiffnessCurve
-from ...sim.grasp_world import TruthLog
 from ...sim.rig_faults import Fault
+from ...sim.rig_world import TruthLog
 from ..interfaces import SessionError
 from ..summary import Scoring
 

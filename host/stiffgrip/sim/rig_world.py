@@ -2,7 +2,7 @@
 
 The object between the jaws (an eq. 7 sponge in series with the gripper's compliance,
 `grasp_contact.sponge_contact`), where it sits on the table, and the truth log a session is
-scored against. Both simulated rigs use it: the fast one (`session.sim_rig.SimRig`, in-process
+scored against. Both simulated rigs use it: the fast one (`session.rigs.sim_rig.SimRig`, in-process
 transports on a simulated clock) and the real-time one (`stiffgrip emulate rig`, its own
 process behind ptys and camera streams on the wall clock). It knows nothing of either: it is
 asked, at a time and a servo angle, what the object does.
