@@ -1,5 +1,6 @@
-"""The session's report.html (`session.present.report`): self-contained, its figures and coefficients,
-the same from a live fast session and from a replay of its recording, and it opens in Chromium."""
+"""The session's report.html (`session.present.report`): self-contained, its figures and
+coefficients, the same from a live fast session and from a replay of its recording,
+and it opens in Chromium."""
 
 from __future__ import annotations
 

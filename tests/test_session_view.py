@@ -1,5 +1,6 @@
-"""The live view (`session.present.view_server.SessionView`): served on 127.0.0.1 only, its snapshot from a
-real fast session, the lazily encoded camera frame, and the page in headless Chromium."""
+"""The live view (`session.present.view_server.SessionView`): served on 127.0.0.1 only, its
+snapshot from a real fast session, the lazily encoded camera frame,
+and the page in headless Chromium."""
 
 from __future__ import annotations
 
