@@ -40,6 +40,7 @@ from .interfaces import (
     SessionError,
 )
 from .observer import SessionObserver, SessionObservers
+from .safety import ForceSafety
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
           "release", "retreat")
@@ -120,6 +121,7 @@ class GraspSession:
                  observers: list[SessionObserver] | None = None) -> None:
         self.rig = rig
         self.config = config or SessionConfig()
+        self.safety = ForceSafety.of(self.config)
         self.on_phase = on_phase or (lambda _name: None)
         self.observers = SessionObservers(observers)
         self.arm = _ObservedArm(rig.arm, rig.clock, self.observers)
@@ -416,11 +418,9 @@ class GraspSession:
             if compression is not None and compression >= c.target_compression_m:
                 return "target_compression", f"compression {compression * 1000:.2f} mm"
             force = self._latest_force_n
-            # The next step's rise, taken as 1.5x the last (the sponge stiffens as it goes).
-            predicted = force + 1.5 * max(force - force_before, 0.0)
-            if predicted >= c.force_limit_n:
-                return "force_limit", (f"force {force:.2f} N: the next step would reach "
-                                       f"{predicted:.2f} N of the {c.force_limit_n:g} N limit")
+            too_far = self.safety.next_step_too_far(force, force_before)
+            if too_far is not None:
+                return "force_limit", too_far
             if self._target_m + c.squeeze_step_m > self.rig.gripper.geometry.travel_max_m:
                 return "travel_end", "the jaws reached their closed stop"
             if self._force_stale:
@@ -549,7 +549,7 @@ class GraspSession:
         sample's time is when the board took it, so what a stall of this process left unread
         in the port still counts as heard. And the peak (N) of what the drain brought."""
         silent_s = self.rig.clock.now() - self._last_force_t_s
-        if silent_s <= self.config.watchdog_s:
+        if not self.safety.stale(silent_s):
             return silent_s, 0.0
         self.rig.force.sync()
         peak = self._take_force(self.rig.force.read())
@@ -580,19 +580,14 @@ class GraspSession:
         peak = max(peak, late_peak)
         if self._estimating:
             self.feed.release(min(self._last_force_t_s, now - self._hold_s))
-        c = self.config
-        self._force_stale = silent_s > c.watchdog_s
+        self._force_stale = self.safety.stale(silent_s)
         if self._force_stale:
-            connected = self.rig.force.connected()
-            limit_s = c.watchdog_s if not connected else c.watchdog_s + c.watchdog_grace_s
-            if silent_s > limit_s:
-                why = ("the board's port is there" if connected else
-                       "the board's port is gone")
-                raise _SafeStop("watchdog", f"no force sample for {silent_s * 1000:.1f} ms "
-                                f"(limit {limit_s * 1000:.0f} ms: {why})")
-        if peak >= self.config.force_limit_n:
+            stop = self.safety.watchdog_stop(silent_s, self.rig.force.connected())
+            if stop is not None:
+                raise _SafeStop("watchdog", stop)
+        stop = self.safety.limit_reached(peak)
+        if stop is not None:
             # Back off one squeeze step at once, then end the squeeze.
             self._step(max(self._target_m - self.config.squeeze_step_m,
                            self.rig.gripper.geometry.travel_min_m))
-            raise _SafeStop("force_limit", f"a reading of {peak:.2f} N reached the "
-                            f"{self.config.force_limit_n:g} N limit")
+            raise _SafeStop("force_limit", stop)
