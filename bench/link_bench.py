@@ -77,7 +77,7 @@ def link_rate(hello: bytes, stream: bytes, frames: int, chunk: int, take: bool) 
     link.open()
     started = time.perf_counter()
     for piece in chunks:
-        link._process(piece, time.monotonic())  # the reader's per-chunk step, minus the read
+        link._accounting.receive(piece, time.monotonic())  # the reader's step, minus the read
         if take:
             link.read_samples()
     elapsed = time.perf_counter() - started

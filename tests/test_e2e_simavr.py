@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO_ROOT, require_paths, require_tools
-from stiffgrip.link import Calibration, ForceLink, SerialTransport, open_link
+from stiffgrip.link import Calibration, ForceLink, SerialTransport
+from stiffgrip.link_opening import open_link
 from stiffgrip.protocol import load_spec
 from stiffgrip.sim.force_sensor import adc_counts
 

@@ -28,9 +28,9 @@ from stiffgrip.link import (
     ForceLink,
     HandshakeTimeout,
     ProtocolMismatch,
-    open_link,
     sample_period_us,
 )
+from stiffgrip.link_opening import open_link
 from stiffgrip.protocol import INT32_MIN, Codec, load_spec
 from stiffgrip.sim.faults import FlakyPort
 

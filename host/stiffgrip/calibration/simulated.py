@@ -122,7 +122,7 @@ class SimulatedBoard:
     def unplug(self) -> None:
         """The USB cable is pulled: the port closes and cannot be reopened."""
         self.unplugged = True
-        transport = self.link._transport
+        transport = self.link._connection.transport
         if transport is not None:
             transport.close()
 

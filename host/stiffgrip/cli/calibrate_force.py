@@ -39,7 +39,8 @@ from ..calibration.report import (
 )
 from ..calibration.rigs import AnnouncingRig, PromptRig
 from ..calibration.store import store_calibration
-from ..link import Calibration, LinkError, open_link
+from ..link import Calibration, LinkError
+from ..link_opening import open_link
 from ..run_folders import StagedFolder, fresh_folder
 from . import arguments
 from .errors import EXIT_REFUSED, CliError

@@ -131,7 +131,8 @@ def _sim_rig(args: argparse.Namespace, config: EstimationConfig) -> Iterator[_Ri
 @contextmanager
 def _hardware_rig(args: argparse.Namespace, config: EstimationConfig) -> Iterator[_Rig]:
     from ..devices.dynamixel import BusConfig, DynamixelError, Gripper, ServoChain
-    from ..link import LinkError, open_link
+    from ..link import LinkError
+    from ..link_opening import open_link
     from ..vision import LiveCamera, VisionError
 
     if not (args.dynamixel_port and args.force_port):

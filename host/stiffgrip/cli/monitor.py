@@ -31,8 +31,8 @@ from ..link import (
     PortUnavailable,
     ProtocolMismatch,
     TransportClosed,
-    open_link,
 )
+from ..link_opening import open_link
 from ..protocol import version_text
 from . import arguments
 from .errors import CliError

@@ -1,12 +1,17 @@
 """The host side of the force link: transports, the ForceLink reader and commands, clock
 mapping and link statistics.
 
-    with open_link("sim:firmware") as link:   # or "/dev/ttyACM0"
+    with ForceLink(lambda: SerialTransport("/dev/ttyACM0", 1_000_000)) as link:
+        link.open()
         link.start()
         samples = link.read_samples(timeout_s=1.0)
+
+(`stiffgrip.link_opening.open_link` does the same from a port name, which may also name an
+emulated board.)
 """
 
 from .clock_map import ClockMapper, U32Unwrapper
+from .connection import TransportFactory
 from .errors import (
     CommandInterrupted,
     CommandRefused,
@@ -17,15 +22,8 @@ from .errors import (
     ProtocolMismatch,
     TransportClosed,
 )
-from .force_link import (
-    BoardInfo,
-    Calibration,
-    ForceLink,
-    ForceSample,
-    TransportFactory,
-    open_link,
-    sample_period_us,
-)
+from .force_link import ForceLink
+from .records import BoardInfo, Calibration, ForceSample, sample_period_us
 from .serial_transport import SerialTransport
 from .stats import LinkStats
 from .transport import Transport
@@ -49,6 +47,5 @@ __all__ = [
     "TransportClosed",
     "TransportFactory",
     "U32Unwrapper",
-    "open_link",
     "sample_period_us",
 ]

@@ -217,7 +217,8 @@ def check_platformio(machine: Machine) -> list[Check]:
 
 def check_firmware(port: str, spec: ProtocolSpec | None = None) -> list[Check]:
     """Handshake with the board on port and compare its firmware with the spec's."""
-    from ..link import LinkError, open_link
+    from ..link import LinkError
+    from ..link_opening import open_link
 
     spec = spec or load_spec()
     want = version_text(spec.firmware_version)

@@ -28,7 +28,8 @@ from ..devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from ..devices.dynamixel.errors import PortOpenError
 from ..estimation.config import EstimationConfig
 from ..kinematics import ArmGeometry
-from ..link import ForceLink, LinkError, open_link
+from ..link import ForceLink, LinkError
+from ..link_opening import open_link
 from ..vision.calibration import StereoCalibration
 from ..vision.errors import CameraUnavailable, VisionError
 from ..vision.extrinsics import load_extrinsics
@@ -66,7 +67,7 @@ class SerialRig(ChainRigReports):
     """The real drivers on serial ports (see the module docstring). Call `close()` when done.
 
     bus_config: the Dynamixel bus (`port` a device or a pty path); force_port: the force
-    board's serial device, or `sim:firmware` / `sim:simavr` (`link.open_link` starts the
+    board's serial device, or `sim:firmware` / `sim:simavr` (`link_opening.open_link` starts the
     emulator); force_baud: its baud; config: the estimation config (the gripper's geometry);
     clock: the rig's clock (a new `RigClock` by default); closers: what to close after the
     devices, last first (a simulated rig's emulators).
