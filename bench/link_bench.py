@@ -13,10 +13,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
+from pathlib import Path
 
 from stiffgrip.link import ForceLink, Transport
 from stiffgrip.protocol import Codec, StreamDecoder, load_spec
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from link_helpers import hello_frame, sample_frame  # the tests' frame builders
 
 
 class _Replay(Transport):
@@ -32,24 +37,8 @@ class _Replay(Transport):
 
 
 def build_stream(codec: Codec, frames: int) -> tuple[bytes, bytes]:
-    spec = codec.spec
-    hello = codec.encode(
-        "HELLO",
-        0,
-        protocol_version=spec.version,
-        schema_hash=spec.schema_hash,
-        firmware_major=0,
-        firmware_minor=1,
-        firmware_patch=0,
-        board=100,
-        sample_rate_hz=1000,
-        baud=1_000_000,
-        streaming=1,
-        calibration_valid=1,
-        calibration_crc=0,
-        reset_cause=1,
-    )
-    status = dict.fromkeys((f.name for f in spec.message("STATUS").fields), 0)
+    """The board's boot HELLO, and `frames` samples at 1 kHz with a STATUS every 200."""
+    status = dict.fromkeys((f.name for f in codec.spec.message("STATUS").fields), 0)
     status["sample_rate_hz"] = 1000
     pieces = []
     seq = 1
@@ -57,17 +46,9 @@ def build_stream(codec: Codec, frames: int) -> tuple[bytes, bytes]:
         if index % 200 == 199:
             pieces.append(codec.encode("STATUS", seq, **status))
             seq = (seq + 1) & 0xFF
-        pieces.append(
-            codec.encode(
-                "FORCE_SAMPLE",
-                seq,
-                t_us=(index * 1000) & 0xFFFFFFFF,
-                raw_counts=index % 1024,
-                force_mn=index * 7 - 5000,
-            )
-        )
+        pieces.append(sample_frame(codec, seq, index * 1000, index % 1024, index * 7 - 5000))
         seq = (seq + 1) & 0xFF
-    return hello, b"".join(pieces)
+    return hello_frame(codec, seq=0), b"".join(pieces)
 
 
 def link_rate(hello: bytes, stream: bytes, frames: int, chunk: int, take: bool) -> float:

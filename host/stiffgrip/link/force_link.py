@@ -202,14 +202,14 @@ class ForceLink:
         return self._queue.take(max_count)
 
     @property
-    def queued(self) -> int:
-        """Samples waiting in the queue."""
-        return len(self._queue)
-
-    @property
     def sample_rate_hz(self) -> float | None:
         """The rate the board says it samples at (HELLO, STATUS or the last SET_RATE ACK)."""
         return self._accounting.sample_rate_hz
+
+    @property
+    def queued(self) -> int:
+        """Samples waiting in the queue."""
+        return len(self._queue)
 
     @property
     def clock_map(self) -> ClockMapper:
