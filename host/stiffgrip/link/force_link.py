@@ -89,6 +89,8 @@ class ForceLink:
         self._closed = False
         self._queue = SampleQueue(queue_size)
         self._samples_arrived = threading.Event()
+        # The parts reach each other through these hooks. The matcher is made last (it sends
+        # through the connection), so the hooks that need it look it up when they are called.
         self._accounting = ReceiveAccounting(
             self.codec,
             self.stats,
@@ -324,7 +326,7 @@ class ForceLink:
             requested.finish()
 
     def _on_reply(self, message: Any, values: tuple) -> None:
-        self._commands.on_reply(message, values)
+        self._commands.on_reply(message, values)  # a hook made before the matcher
 
     def _on_acknowledged(self, command: str, value: int) -> None:
         """What an ACK changes in the sample accounting, in order with the samples."""
@@ -334,7 +336,7 @@ class ForceLink:
             self._accounting.stream_started(value)
 
     def _interrupt(self, why: str) -> None:
-        self._commands.interrupt(why)
+        self._commands.interrupt(why)  # a hook made before the matcher
 
     def _on_reader_stopped(self, why: str) -> None:
         self._commands.interrupt(why)
