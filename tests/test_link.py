@@ -27,6 +27,7 @@ from stiffgrip.link import (
     CommandRefused,
     ForceLink,
     HandshakeTimeout,
+    PortUnavailable,
     ProtocolMismatch,
     sample_period_us,
 )
@@ -178,6 +179,11 @@ def test_commands_work_with_the_reader_thread_over_a_pty() -> None:
         assert samples
         assert link.get_calibration().model == "none"
     assert link.closed
+
+
+def test_open_link_names_the_simulated_ports_when_asked_for_an_unknown_one() -> None:
+    with pytest.raises(PortUnavailable, match="sim:firmware, sim:simavr"):
+        open_link("sim:nonsense")
 
 
 def test_sync_makes_what_reached_the_port_readable_and_says_when_the_link_is_down() -> None:
