@@ -75,7 +75,7 @@ class Connection:
         attached(): a new transport is attached (before its first byte is read).
         interrupted(why): commands in flight can get no answer any more.
         ask_hello(): HELLO_REQUEST, when the handshake saw no boot HELLO; returns the board.
-        reader_stopped(why): the reader thread ended (error or close).
+        reader_stopped(why): the reader thread ended on an error (or on close() mid-wait).
     """
 
     def __init__(
