@@ -97,7 +97,7 @@ class Connection:
     ) -> None:
         self.transport: Transport | None = None
         self.board: BoardInfo | None = None  # the latest HELLO's
-        self.hello: BoardInfo | None = None  # the HELLO since the handshake began, if any
+        self.hello: BoardInfo | None = None  # what a handshake or HELLO_REQUEST waits for
         self.connected = threading.Event()  # set while a handshaken transport is attached
         self.hello_timeout_s = hello_timeout_s
         self._factory, self._policy, self._clock, self._sleep = factory, policy, clock, sleep
@@ -106,7 +106,7 @@ class Connection:
         self._receive, self._attached, self._interrupted = receive, attached, interrupted
         self._ask_hello, self._reader_stopped = ask_hello, reader_stopped
         self._lock = threading.Lock()  # the transport, between writers and (re)attaching
-        self._stop = threading.Event()  # set by close(): every wait and read ends
+        self._stop = threading.Event()  # set by stop(): every wait and read ends
 
         self._thread: threading.Thread | None = None
         self._reader_error: BaseException | None = None
