@@ -1,8 +1,10 @@
 // GENERATED from protocol/messages.toml by `python -m stiffgrip.protocol.generate`.
 // Do not edit: change the spec and regenerate. A test fails when this file is stale.
+// Each message and EEPROM record is a field list, X(type, name) per field in wire order,
+// which SG_PAYLOAD (sg_wire.h) turns into sg_<name>_t, sg_<name>_encode and
+// sg_<name>_decode. PROTOCOL.md lists every field with its meaning.
 #pragma once
 #include <stdint.h>
-#include <string.h>
 
 #define SG_PROTOCOL_VERSION 1u
 #define SG_SCHEMA_HASH 0xD2D5BD98ul
@@ -18,6 +20,15 @@
 #define SG_STATUS_PERIOD_MS 200u
 #define SG_DEFAULT_BAUD 1000000ul
 #define SG_TARE_DEFAULT_SAMPLES 64u
+
+// The MCU clock and Timer1 ([sampler]); sg_sampler_configure applies the period rule.
+#define SG_F_CPU_HZ 16000000ul
+#define SG_TIMER1_PRESCALERS 1u, 8u, 64u, 256u, 1024u
+#define SG_TIMER1_PRESCALER_COUNT 5u
+#define SG_TIMER1_MAX_COUNT 65536ul
+// The bounded output buffers ([buffers]).
+#define SG_TX_RING_BYTES 256u
+#define SG_CONTROL_QUEUE_LENGTH 8u
 
 // Highest rate SET_RATE accepts for the baud the firmware is built for.
 #define SG_MAX_RATE_FOR_BAUD(baud) ( \
@@ -65,553 +76,150 @@
 #define SG_MSG_RESET_COUNTERS 0x18u
 #define SG_MSG_CLEAR_CALIBRATION 0x19u
 
-static inline uint8_t sg_put_u8(uint8_t* p, uint8_t v) { p[0] = v; return 1; }
-static inline uint8_t sg_put_u16(uint8_t* p, uint16_t v) {
-    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); return 2;
-}
-static inline uint8_t sg_put_u32(uint8_t* p, uint32_t v) {
-    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8);
-    p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
-    return 4;
-}
-static inline uint8_t sg_put_i32(uint8_t* p, int32_t v) { return sg_put_u32(p, (uint32_t)v); }
-static inline uint8_t sg_put_f32(uint8_t* p, float v) {
-    uint32_t bits; memcpy(&bits, &v, 4); return sg_put_u32(p, bits);
-}
-static inline uint8_t sg_get_u8(const uint8_t* p) { return p[0]; }
-static inline uint16_t sg_get_u16(const uint8_t* p) {
-    return (uint16_t)(p[0] | ((uint16_t)p[1] << 8));
-}
-static inline uint32_t sg_get_u32(const uint8_t* p) {
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-}
-static inline int32_t sg_get_i32(const uint8_t* p) { return (int32_t)sg_get_u32(p); }
-static inline float sg_get_f32(const uint8_t* p) {
-    uint32_t bits = sg_get_u32(p); float v; memcpy(&v, &bits, 4); return v;
-}
-
-// HELLO (device_to_host): Sent at boot and in answer to HELLO_REQUEST. Announces who is talking.
+// Payload bytes of each message: the fixed fields, and the most it may carry.
 #define SG_HELLO_SIZE 20u
 #define SG_HELLO_MAX_SIZE 20u
-struct sg_hello_t {
-    uint8_t protocol_version;
-    uint32_t schema_hash;  // hash of this spec; must equal the host's
-    uint8_t firmware_major;
-    uint8_t firmware_minor;
-    uint8_t firmware_patch;
-    uint8_t board;  // a [[boards]] id
-    uint16_t sample_rate_hz;
-    uint32_t baud;
-    uint8_t streaming;  // 1 when FORCE_SAMPLE frames are being sent
-    uint8_t calibration_valid;  // 1 when the EEPROM calibration record passed its CRC
-    uint16_t calibration_crc;  // CRC of the calibration record (0 when invalid)
-    uint8_t reset_cause;  // MCUSR at boot: 1 power-on, 2 external, 4 brown-out, 8 watchdog
-};
-// Writes the payload into out (room for SG_HELLO_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_hello_encode(const sg_hello_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->protocol_version);
-    n += sg_put_u32(out + n, m->schema_hash);
-    n += sg_put_u8(out + n, m->firmware_major);
-    n += sg_put_u8(out + n, m->firmware_minor);
-    n += sg_put_u8(out + n, m->firmware_patch);
-    n += sg_put_u8(out + n, m->board);
-    n += sg_put_u16(out + n, m->sample_rate_hz);
-    n += sg_put_u32(out + n, m->baud);
-    n += sg_put_u8(out + n, m->streaming);
-    n += sg_put_u8(out + n, m->calibration_valid);
-    n += sg_put_u16(out + n, m->calibration_crc);
-    n += sg_put_u8(out + n, m->reset_cause);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_hello_decode(const uint8_t* in, uint8_t length, sg_hello_t* m) {
-    if (length != 20) return false;
-    uint8_t n = 0;
-    m->protocol_version = sg_get_u8(in + n); n += 1;
-    m->schema_hash = sg_get_u32(in + n); n += 4;
-    m->firmware_major = sg_get_u8(in + n); n += 1;
-    m->firmware_minor = sg_get_u8(in + n); n += 1;
-    m->firmware_patch = sg_get_u8(in + n); n += 1;
-    m->board = sg_get_u8(in + n); n += 1;
-    m->sample_rate_hz = sg_get_u16(in + n); n += 2;
-    m->baud = sg_get_u32(in + n); n += 4;
-    m->streaming = sg_get_u8(in + n); n += 1;
-    m->calibration_valid = sg_get_u8(in + n); n += 1;
-    m->calibration_crc = sg_get_u16(in + n); n += 2;
-    m->reset_cause = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// FORCE_SAMPLE (device_to_host): One ADC sample. t_us is the scheduled sampling instant on the MCU clock.
 #define SG_FORCE_SAMPLE_SIZE 10u
 #define SG_FORCE_SAMPLE_MAX_SIZE 10u
-struct sg_force_sample_t {
-    uint32_t t_us;  // MCU time in microseconds, wraps every 2^32 us (71.6 min)
-    uint16_t raw_counts;  // 10-bit ADC reading, 0..1023
-    int32_t force_mn;  // calibrated force in millinewtons; INT32_MIN when invalid
-};
-// Writes the payload into out (room for SG_FORCE_SAMPLE_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_force_sample_encode(const sg_force_sample_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u32(out + n, m->t_us);
-    n += sg_put_u16(out + n, m->raw_counts);
-    n += sg_put_i32(out + n, m->force_mn);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_force_sample_decode(const uint8_t* in, uint8_t length, sg_force_sample_t* m) {
-    if (length != 10) return false;
-    uint8_t n = 0;
-    m->t_us = sg_get_u32(in + n); n += 4;
-    m->raw_counts = sg_get_u16(in + n); n += 2;
-    m->force_mn = sg_get_i32(in + n); n += 4;
-    return true;
-}
-
-// STATUS (device_to_host): Heartbeat every status_period_ms, streaming or not.
 #define SG_STATUS_SIZE 40u
 #define SG_STATUS_MAX_SIZE 40u
-struct sg_status_t {
-    uint32_t uptime_ms;
-    uint32_t samples_taken;  // conversions completed since boot or RESET_COUNTERS
-    uint32_t samples_dropped_tx;  // samples not sent because the transmit buffer was full
-    uint32_t sample_overruns;  // samples lost because the ISR-to-loop ring was full
-    uint32_t rx_frames_ok;
-    uint32_t rx_frames_rejected;  // bad CRC, bad COBS, oversize, empty, unknown id, bad length
-    uint32_t rx_overflows;  // received bytes lost because the receive ring was full
-    uint32_t adc_saturations;  // samples at 0 or 1023 counts
-    uint32_t control_overflows;  // ACK/NACK/HELLO/STATUS frames lost because the control queue was full
-    uint16_t sample_rate_hz;
-    uint8_t streaming;
-    uint8_t calibration_valid;
-};
-// Writes the payload into out (room for SG_STATUS_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_status_encode(const sg_status_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u32(out + n, m->uptime_ms);
-    n += sg_put_u32(out + n, m->samples_taken);
-    n += sg_put_u32(out + n, m->samples_dropped_tx);
-    n += sg_put_u32(out + n, m->sample_overruns);
-    n += sg_put_u32(out + n, m->rx_frames_ok);
-    n += sg_put_u32(out + n, m->rx_frames_rejected);
-    n += sg_put_u32(out + n, m->rx_overflows);
-    n += sg_put_u32(out + n, m->adc_saturations);
-    n += sg_put_u32(out + n, m->control_overflows);
-    n += sg_put_u16(out + n, m->sample_rate_hz);
-    n += sg_put_u8(out + n, m->streaming);
-    n += sg_put_u8(out + n, m->calibration_valid);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_status_decode(const uint8_t* in, uint8_t length, sg_status_t* m) {
-    if (length != 40) return false;
-    uint8_t n = 0;
-    m->uptime_ms = sg_get_u32(in + n); n += 4;
-    m->samples_taken = sg_get_u32(in + n); n += 4;
-    m->samples_dropped_tx = sg_get_u32(in + n); n += 4;
-    m->sample_overruns = sg_get_u32(in + n); n += 4;
-    m->rx_frames_ok = sg_get_u32(in + n); n += 4;
-    m->rx_frames_rejected = sg_get_u32(in + n); n += 4;
-    m->rx_overflows = sg_get_u32(in + n); n += 4;
-    m->adc_saturations = sg_get_u32(in + n); n += 4;
-    m->control_overflows = sg_get_u32(in + n); n += 4;
-    m->sample_rate_hz = sg_get_u16(in + n); n += 2;
-    m->streaming = sg_get_u8(in + n); n += 1;
-    m->calibration_valid = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// ACK (device_to_host): A command succeeded. value is command-specific (see PROTOCOL.md).
 #define SG_ACK_SIZE 6u
 #define SG_ACK_MAX_SIZE 6u
-struct sg_ack_t {
-    uint8_t command;  // msg_id of the command
-    uint8_t command_seq;  // seq of the command frame
-    uint32_t value;
-};
-// Writes the payload into out (room for SG_ACK_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_ack_encode(const sg_ack_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->command);
-    n += sg_put_u8(out + n, m->command_seq);
-    n += sg_put_u32(out + n, m->value);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_ack_decode(const uint8_t* in, uint8_t length, sg_ack_t* m) {
-    if (length != 6) return false;
-    uint8_t n = 0;
-    m->command = sg_get_u8(in + n); n += 1;
-    m->command_seq = sg_get_u8(in + n); n += 1;
-    m->value = sg_get_u32(in + n); n += 4;
-    return true;
-}
-
-// NACK (device_to_host): A command or frame was refused.
 #define SG_NACK_SIZE 3u
 #define SG_NACK_MAX_SIZE 3u
-struct sg_nack_t {
-    uint8_t command;  // msg_id of the refused frame (0 when it could not be read)
-    uint8_t command_seq;
-    uint8_t result;  // a [[results]] code
-};
-// Writes the payload into out (room for SG_NACK_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_nack_encode(const sg_nack_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->command);
-    n += sg_put_u8(out + n, m->command_seq);
-    n += sg_put_u8(out + n, m->result);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_nack_decode(const uint8_t* in, uint8_t length, sg_nack_t* m) {
-    if (length != 3) return false;
-    uint8_t n = 0;
-    m->command = sg_get_u8(in + n); n += 1;
-    m->command_seq = sg_get_u8(in + n); n += 1;
-    m->result = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// CALIBRATION (device_to_host): The calibration record, sent after the ACK of GET_CALIBRATION.
 #define SG_CALIBRATION_SIZE 30u
 #define SG_CALIBRATION_MAX_SIZE 30u
-struct sg_calibration_t {
-    uint8_t valid;
-    uint16_t crc;
-    uint8_t model;  // a [[calibration_models]] id
-    uint16_t tare_counts;
-    float c0;  // newtons
-    float c1;  // newtons per unit of x
-    float c2;  // newtons per unit of x^2
-    float c3;  // newtons per unit of x^3
-    uint32_t sensor_id;
-    uint32_t created_unix;  // seconds since 1970, set by the host
-};
-// Writes the payload into out (room for SG_CALIBRATION_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_calibration_encode(const sg_calibration_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->valid);
-    n += sg_put_u16(out + n, m->crc);
-    n += sg_put_u8(out + n, m->model);
-    n += sg_put_u16(out + n, m->tare_counts);
-    n += sg_put_f32(out + n, m->c0);
-    n += sg_put_f32(out + n, m->c1);
-    n += sg_put_f32(out + n, m->c2);
-    n += sg_put_f32(out + n, m->c3);
-    n += sg_put_u32(out + n, m->sensor_id);
-    n += sg_put_u32(out + n, m->created_unix);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_calibration_decode(const uint8_t* in, uint8_t length, sg_calibration_t* m) {
-    if (length != 30) return false;
-    uint8_t n = 0;
-    m->valid = sg_get_u8(in + n); n += 1;
-    m->crc = sg_get_u16(in + n); n += 2;
-    m->model = sg_get_u8(in + n); n += 1;
-    m->tare_counts = sg_get_u16(in + n); n += 2;
-    m->c0 = sg_get_f32(in + n); n += 4;
-    m->c1 = sg_get_f32(in + n); n += 4;
-    m->c2 = sg_get_f32(in + n); n += 4;
-    m->c3 = sg_get_f32(in + n); n += 4;
-    m->sensor_id = sg_get_u32(in + n); n += 4;
-    m->created_unix = sg_get_u32(in + n); n += 4;
-    return true;
-}
-
-// HELLO_REQUEST (host_to_device): ACK (value 0), then HELLO.
 #define SG_HELLO_REQUEST_SIZE 0u
 #define SG_HELLO_REQUEST_MAX_SIZE 0u
-struct sg_hello_request_t {
-    uint8_t unused;
-};
-// Writes the payload into out (room for SG_HELLO_REQUEST_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_hello_request_encode(const sg_hello_request_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    (void)m; (void)out;
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_hello_request_decode(const uint8_t* in, uint8_t length, sg_hello_request_t* m) {
-    if (length != 0) return false;
-    uint8_t n = 0;
-    (void)in; (void)m; (void)n;
-    return true;
-}
-
-// PING (host_to_device): ACK with value = number of data bytes received. data is opaque.
 #define SG_PING_SIZE 0u
 #define SG_PING_MAX_SIZE 252u
-struct sg_ping_t {
-    uint8_t data_length;
-    uint8_t data[252];
-};
-// Writes the payload into out (room for SG_PING_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_ping_encode(const sg_ping_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    for (uint8_t i = 0; i < m->data_length; ++i) out[n++] = m->data[i];
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_ping_decode(const uint8_t* in, uint8_t length, sg_ping_t* m) {
-    uint8_t n = 0;
-    m->data_length = (uint8_t)(length - n);
-    for (uint8_t i = 0; i < m->data_length; ++i) m->data[i] = in[n + i];
-    return true;
-}
-
-// START_STREAM (host_to_device): ACK (value = sample rate in Hz); FORCE_SAMPLE frames follow.
 #define SG_START_STREAM_SIZE 1u
 #define SG_START_STREAM_MAX_SIZE 1u
-struct sg_start_stream_t {
-    uint8_t persist;  // 1: also stream at boot (kept in EEPROM)
-};
-// Writes the payload into out (room for SG_START_STREAM_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_start_stream_encode(const sg_start_stream_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->persist);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_start_stream_decode(const uint8_t* in, uint8_t length, sg_start_stream_t* m) {
-    if (length != 1) return false;
-    uint8_t n = 0;
-    m->persist = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// STOP_STREAM (host_to_device): ACK (value 0). Sampling and counters go on; only the sending stops.
 #define SG_STOP_STREAM_SIZE 1u
 #define SG_STOP_STREAM_MAX_SIZE 1u
-struct sg_stop_stream_t {
-    uint8_t persist;  // 1: also stay quiet at boot (kept in EEPROM)
-};
-// Writes the payload into out (room for SG_STOP_STREAM_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_stop_stream_encode(const sg_stop_stream_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->persist);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_stop_stream_decode(const uint8_t* in, uint8_t length, sg_stop_stream_t* m) {
-    if (length != 1) return false;
-    uint8_t n = 0;
-    m->persist = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// SET_RATE (host_to_device): ACK with value = rate in millihertz actually set; NACK out_of_range outside min..max.
 #define SG_SET_RATE_SIZE 3u
 #define SG_SET_RATE_MAX_SIZE 3u
-struct sg_set_rate_t {
-    uint16_t rate_hz;
-    uint8_t persist;  // 1: also keep as the boot default in EEPROM
-};
-// Writes the payload into out (room for SG_SET_RATE_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_set_rate_encode(const sg_set_rate_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u16(out + n, m->rate_hz);
-    n += sg_put_u8(out + n, m->persist);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_set_rate_decode(const uint8_t* in, uint8_t length, sg_set_rate_t* m) {
-    if (length != 3) return false;
-    uint8_t n = 0;
-    m->rate_hz = sg_get_u16(in + n); n += 2;
-    m->persist = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// TARE (host_to_device): Average the next `samples` conversions (0 = tare_default_samples) into tare_counts, store it, then ACK with value = tare_counts.
 #define SG_TARE_SIZE 1u
 #define SG_TARE_MAX_SIZE 1u
-struct sg_tare_t {
-    uint8_t samples;
-};
-// Writes the payload into out (room for SG_TARE_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_tare_encode(const sg_tare_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->samples);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_tare_decode(const uint8_t* in, uint8_t length, sg_tare_t* m) {
-    if (length != 1) return false;
-    uint8_t n = 0;
-    m->samples = sg_get_u8(in + n); n += 1;
-    return true;
-}
-
-// GET_CALIBRATION (host_to_device): ACK (value = record CRC), then CALIBRATION.
 #define SG_GET_CALIBRATION_SIZE 0u
 #define SG_GET_CALIBRATION_MAX_SIZE 0u
-struct sg_get_calibration_t {
-    uint8_t unused;
-};
-// Writes the payload into out (room for SG_GET_CALIBRATION_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_get_calibration_encode(const sg_get_calibration_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    (void)m; (void)out;
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_get_calibration_decode(const uint8_t* in, uint8_t length, sg_get_calibration_t* m) {
-    if (length != 0) return false;
-    uint8_t n = 0;
-    (void)in; (void)m; (void)n;
-    return true;
-}
-
-// SET_CALIBRATION (host_to_device): Write, read back and verify the record in EEPROM; ACK with value = new record CRC.
 #define SG_SET_CALIBRATION_SIZE 27u
 #define SG_SET_CALIBRATION_MAX_SIZE 27u
-struct sg_set_calibration_t {
-    uint8_t model;
-    uint16_t tare_counts;
-    float c0;
-    float c1;
-    float c2;
-    float c3;
-    uint32_t sensor_id;
-    uint32_t created_unix;
-};
-// Writes the payload into out (room for SG_SET_CALIBRATION_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_set_calibration_encode(const sg_set_calibration_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->model);
-    n += sg_put_u16(out + n, m->tare_counts);
-    n += sg_put_f32(out + n, m->c0);
-    n += sg_put_f32(out + n, m->c1);
-    n += sg_put_f32(out + n, m->c2);
-    n += sg_put_f32(out + n, m->c3);
-    n += sg_put_u32(out + n, m->sensor_id);
-    n += sg_put_u32(out + n, m->created_unix);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_set_calibration_decode(const uint8_t* in, uint8_t length, sg_set_calibration_t* m) {
-    if (length != 27) return false;
-    uint8_t n = 0;
-    m->model = sg_get_u8(in + n); n += 1;
-    m->tare_counts = sg_get_u16(in + n); n += 2;
-    m->c0 = sg_get_f32(in + n); n += 4;
-    m->c1 = sg_get_f32(in + n); n += 4;
-    m->c2 = sg_get_f32(in + n); n += 4;
-    m->c3 = sg_get_f32(in + n); n += 4;
-    m->sensor_id = sg_get_u32(in + n); n += 4;
-    m->created_unix = sg_get_u32(in + n); n += 4;
-    return true;
-}
-
-// RESET_COUNTERS (host_to_device): Zero every STATUS counter except uptime; ACK (value 0).
 #define SG_RESET_COUNTERS_SIZE 0u
 #define SG_RESET_COUNTERS_MAX_SIZE 0u
-struct sg_reset_counters_t {
-    uint8_t unused;
-};
-// Writes the payload into out (room for SG_RESET_COUNTERS_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_reset_counters_encode(const sg_reset_counters_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    (void)m; (void)out;
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_reset_counters_decode(const uint8_t* in, uint8_t length, sg_reset_counters_t* m) {
-    if (length != 0) return false;
-    uint8_t n = 0;
-    (void)in; (void)m; (void)n;
-    return true;
-}
-
-// CLEAR_CALIBRATION (host_to_device): Erase the calibration record; the board reports itself uncalibrated. ACK (value 0).
 #define SG_CLEAR_CALIBRATION_SIZE 0u
 #define SG_CLEAR_CALIBRATION_MAX_SIZE 0u
-struct sg_clear_calibration_t {
-    uint8_t unused;
-};
-// Writes the payload into out (room for SG_CLEAR_CALIBRATION_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_clear_calibration_encode(const sg_clear_calibration_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    (void)m; (void)out;
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_clear_calibration_decode(const uint8_t* in, uint8_t length, sg_clear_calibration_t* m) {
-    if (length != 0) return false;
-    uint8_t n = 0;
-    (void)in; (void)m; (void)n;
-    return true;
-}
 
-// EEPROM record calibration_record: version byte, fields, crc16.
+// EEPROM records: version byte, fields, crc16 (FIELDS_SIZE counts the fields).
 #define SG_CALIBRATION_RECORD_VERSION 1u
 #define SG_CALIBRATION_RECORD_ADDRESS 0u
 #define SG_CALIBRATION_RECORD_FIELDS_SIZE 27u
 #define SG_CALIBRATION_RECORD_SIZE 30u
-#define SG_CALIBRATION_RECORD_MAX_SIZE 27u
-struct sg_calibration_record_t {
-    uint8_t model;
-    uint16_t tare_counts;
-    float c0;
-    float c1;
-    float c2;
-    float c3;
-    uint32_t sensor_id;
-    uint32_t created_unix;
-};
-// Writes the payload into out (room for SG_CALIBRATION_RECORD_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_calibration_record_encode(const sg_calibration_record_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u8(out + n, m->model);
-    n += sg_put_u16(out + n, m->tare_counts);
-    n += sg_put_f32(out + n, m->c0);
-    n += sg_put_f32(out + n, m->c1);
-    n += sg_put_f32(out + n, m->c2);
-    n += sg_put_f32(out + n, m->c3);
-    n += sg_put_u32(out + n, m->sensor_id);
-    n += sg_put_u32(out + n, m->created_unix);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_calibration_record_decode(const uint8_t* in, uint8_t length, sg_calibration_record_t* m) {
-    if (length != 27) return false;
-    uint8_t n = 0;
-    m->model = sg_get_u8(in + n); n += 1;
-    m->tare_counts = sg_get_u16(in + n); n += 2;
-    m->c0 = sg_get_f32(in + n); n += 4;
-    m->c1 = sg_get_f32(in + n); n += 4;
-    m->c2 = sg_get_f32(in + n); n += 4;
-    m->c3 = sg_get_f32(in + n); n += 4;
-    m->sensor_id = sg_get_u32(in + n); n += 4;
-    m->created_unix = sg_get_u32(in + n); n += 4;
-    return true;
-}
-
-// EEPROM record settings_record: version byte, fields, crc16.
 #define SG_SETTINGS_RECORD_VERSION 1u
 #define SG_SETTINGS_RECORD_ADDRESS 64u
 #define SG_SETTINGS_RECORD_FIELDS_SIZE 3u
 #define SG_SETTINGS_RECORD_SIZE 6u
-#define SG_SETTINGS_RECORD_MAX_SIZE 3u
-struct sg_settings_record_t {
-    uint16_t rate_hz;
-    uint8_t stream_at_boot;
-};
-// Writes the payload into out (room for SG_SETTINGS_RECORD_MAX_SIZE bytes); returns its length.
-static inline uint8_t sg_settings_record_encode(const sg_settings_record_t* m, uint8_t* out) {
-    uint8_t n = 0;
-    n += sg_put_u16(out + n, m->rate_hz);
-    n += sg_put_u8(out + n, m->stream_at_boot);
-    return n;
-}
-// Reads a payload; returns false when its length does not match the definition.
-static inline bool sg_settings_record_decode(const uint8_t* in, uint8_t length, sg_settings_record_t* m) {
-    if (length != 3) return false;
-    uint8_t n = 0;
-    m->rate_hz = sg_get_u16(in + n); n += 2;
-    m->stream_at_boot = sg_get_u8(in + n); n += 1;
-    return true;
-}
+
+#include "sg_wire.h"
+
+// HELLO (device_to_host): Sent at boot and in answer to HELLO_REQUEST. Announces who is talking.
+//   schema_hash: hash of this spec; must equal the host's
+//   board: a [[boards]] id
+//   streaming: 1 when FORCE_SAMPLE frames are being sent
+//   calibration_valid: 1 when the EEPROM calibration record passed its CRC
+//   calibration_crc: CRC of the calibration record (0 when invalid)
+//   reset_cause: MCUSR at boot: 1 power-on, 2 external, 4 brown-out, 8 watchdog
+#define SG_HELLO_FIELDS(X) X(u8, protocol_version) X(u32, schema_hash) X(u8, firmware_major) X(u8, firmware_minor) X(u8, firmware_patch) X(u8, board) X(u16, sample_rate_hz) X(u32, baud) X(u8, streaming) X(u8, calibration_valid) X(u16, calibration_crc) X(u8, reset_cause)
+SG_PAYLOAD(sg_hello, SG_HELLO_FIELDS, SG_NO_TAIL, SG_HELLO_SIZE, SG_HELLO_MAX_SIZE)
+
+// FORCE_SAMPLE (device_to_host): One ADC sample. t_us is the scheduled sampling instant on the MCU clock.
+//   t_us: MCU time in microseconds, wraps every 2^32 us (71.6 min)
+//   raw_counts: 10-bit ADC reading, 0..1023
+//   force_mn: calibrated force in millinewtons; INT32_MIN when invalid
+#define SG_FORCE_SAMPLE_FIELDS(X) X(u32, t_us) X(u16, raw_counts) X(i32, force_mn)
+SG_PAYLOAD(sg_force_sample, SG_FORCE_SAMPLE_FIELDS, SG_NO_TAIL, SG_FORCE_SAMPLE_SIZE, SG_FORCE_SAMPLE_MAX_SIZE)
+
+// STATUS (device_to_host): Heartbeat every status_period_ms, streaming or not.
+//   samples_taken: conversions completed since boot or RESET_COUNTERS
+//   samples_dropped_tx: samples not sent because the transmit buffer was full
+//   sample_overruns: samples lost because the ISR-to-loop ring was full
+//   rx_frames_rejected: bad CRC, bad COBS, oversize, empty, unknown id, bad length
+//   rx_overflows: received bytes lost because the receive ring was full
+//   adc_saturations: samples at 0 or 1023 counts
+//   control_overflows: ACK/NACK/HELLO/STATUS frames lost because the control queue was full
+#define SG_STATUS_FIELDS(X) X(u32, uptime_ms) X(u32, samples_taken) X(u32, samples_dropped_tx) X(u32, sample_overruns) X(u32, rx_frames_ok) X(u32, rx_frames_rejected) X(u32, rx_overflows) X(u32, adc_saturations) X(u32, control_overflows) X(u16, sample_rate_hz) X(u8, streaming) X(u8, calibration_valid)
+SG_PAYLOAD(sg_status, SG_STATUS_FIELDS, SG_NO_TAIL, SG_STATUS_SIZE, SG_STATUS_MAX_SIZE)
+
+// ACK (device_to_host): A command succeeded. value is command-specific (see PROTOCOL.md).
+//   command: msg_id of the command
+//   command_seq: seq of the command frame
+#define SG_ACK_FIELDS(X) X(u8, command) X(u8, command_seq) X(u32, value)
+SG_PAYLOAD(sg_ack, SG_ACK_FIELDS, SG_NO_TAIL, SG_ACK_SIZE, SG_ACK_MAX_SIZE)
+
+// NACK (device_to_host): A command or frame was refused.
+//   command: msg_id of the refused frame (0 when it could not be read)
+//   result: a [[results]] code
+#define SG_NACK_FIELDS(X) X(u8, command) X(u8, command_seq) X(u8, result)
+SG_PAYLOAD(sg_nack, SG_NACK_FIELDS, SG_NO_TAIL, SG_NACK_SIZE, SG_NACK_MAX_SIZE)
+
+// CALIBRATION (device_to_host): The calibration record, sent after the ACK of GET_CALIBRATION.
+//   model: a [[calibration_models]] id
+//   c0: newtons
+//   c1: newtons per unit of x
+//   c2: newtons per unit of x^2
+//   c3: newtons per unit of x^3
+//   created_unix: seconds since 1970, set by the host
+#define SG_CALIBRATION_FIELDS(X) X(u8, valid) X(u16, crc) X(u8, model) X(u16, tare_counts) X(f32, c0) X(f32, c1) X(f32, c2) X(f32, c3) X(u32, sensor_id) X(u32, created_unix)
+SG_PAYLOAD(sg_calibration, SG_CALIBRATION_FIELDS, SG_NO_TAIL, SG_CALIBRATION_SIZE, SG_CALIBRATION_MAX_SIZE)
+
+// HELLO_REQUEST (host_to_device): ACK (value 0), then HELLO.
+#define SG_HELLO_REQUEST_FIELDS(X)
+SG_PAYLOAD(sg_hello_request, SG_HELLO_REQUEST_FIELDS, SG_NO_TAIL, SG_HELLO_REQUEST_SIZE, SG_HELLO_REQUEST_MAX_SIZE)
+
+// PING (host_to_device): ACK with value = number of data bytes received. data is opaque.
+#define SG_PING_FIELDS(X)
+#define SG_PING_TAIL(X) X(data)
+SG_PAYLOAD(sg_ping, SG_PING_FIELDS, SG_PING_TAIL, SG_PING_SIZE, SG_PING_MAX_SIZE)
+
+// START_STREAM (host_to_device): ACK (value = sample rate in Hz); FORCE_SAMPLE frames follow.
+//   persist: 1: also stream at boot (kept in EEPROM)
+#define SG_START_STREAM_FIELDS(X) X(u8, persist)
+SG_PAYLOAD(sg_start_stream, SG_START_STREAM_FIELDS, SG_NO_TAIL, SG_START_STREAM_SIZE, SG_START_STREAM_MAX_SIZE)
+
+// STOP_STREAM (host_to_device): ACK (value 0). Sampling and counters go on; only the sending stops.
+//   persist: 1: also stay quiet at boot (kept in EEPROM)
+#define SG_STOP_STREAM_FIELDS(X) X(u8, persist)
+SG_PAYLOAD(sg_stop_stream, SG_STOP_STREAM_FIELDS, SG_NO_TAIL, SG_STOP_STREAM_SIZE, SG_STOP_STREAM_MAX_SIZE)
+
+// SET_RATE (host_to_device): ACK with value = rate in millihertz actually set; NACK out_of_range outside min..max.
+//   persist: 1: also keep as the boot default in EEPROM
+#define SG_SET_RATE_FIELDS(X) X(u16, rate_hz) X(u8, persist)
+SG_PAYLOAD(sg_set_rate, SG_SET_RATE_FIELDS, SG_NO_TAIL, SG_SET_RATE_SIZE, SG_SET_RATE_MAX_SIZE)
+
+// TARE (host_to_device): Average the next `samples` conversions (0 = tare_default_samples) into tare_counts, store it, then ACK with value = tare_counts.
+#define SG_TARE_FIELDS(X) X(u8, samples)
+SG_PAYLOAD(sg_tare, SG_TARE_FIELDS, SG_NO_TAIL, SG_TARE_SIZE, SG_TARE_MAX_SIZE)
+
+// GET_CALIBRATION (host_to_device): ACK (value = record CRC), then CALIBRATION.
+#define SG_GET_CALIBRATION_FIELDS(X)
+SG_PAYLOAD(sg_get_calibration, SG_GET_CALIBRATION_FIELDS, SG_NO_TAIL, SG_GET_CALIBRATION_SIZE, SG_GET_CALIBRATION_MAX_SIZE)
+
+// SET_CALIBRATION (host_to_device): Write, read back and verify the record in EEPROM; ACK with value = new record CRC.
+#define SG_SET_CALIBRATION_FIELDS(X) X(u8, model) X(u16, tare_counts) X(f32, c0) X(f32, c1) X(f32, c2) X(f32, c3) X(u32, sensor_id) X(u32, created_unix)
+SG_PAYLOAD(sg_set_calibration, SG_SET_CALIBRATION_FIELDS, SG_NO_TAIL, SG_SET_CALIBRATION_SIZE, SG_SET_CALIBRATION_MAX_SIZE)
+
+// RESET_COUNTERS (host_to_device): Zero every STATUS counter except uptime; ACK (value 0).
+#define SG_RESET_COUNTERS_FIELDS(X)
+SG_PAYLOAD(sg_reset_counters, SG_RESET_COUNTERS_FIELDS, SG_NO_TAIL, SG_RESET_COUNTERS_SIZE, SG_RESET_COUNTERS_MAX_SIZE)
+
+// CLEAR_CALIBRATION (host_to_device): Erase the calibration record; the board reports itself uncalibrated. ACK (value 0).
+#define SG_CLEAR_CALIBRATION_FIELDS(X)
+SG_PAYLOAD(sg_clear_calibration, SG_CLEAR_CALIBRATION_FIELDS, SG_NO_TAIL, SG_CLEAR_CALIBRATION_SIZE, SG_CLEAR_CALIBRATION_MAX_SIZE)
+
+// EEPROM record calibration_record.
+#define SG_CALIBRATION_RECORD_FIELDS(X) SG_SET_CALIBRATION_FIELDS(X)
+SG_PAYLOAD(sg_calibration_record, SG_CALIBRATION_RECORD_FIELDS, SG_NO_TAIL, SG_CALIBRATION_RECORD_FIELDS_SIZE, SG_CALIBRATION_RECORD_FIELDS_SIZE)
+
+// EEPROM record settings_record.
+#define SG_SETTINGS_RECORD_FIELDS(X) X(u16, rate_hz) X(u8, stream_at_boot)
+SG_PAYLOAD(sg_settings_record, SG_SETTINGS_RECORD_FIELDS, SG_NO_TAIL, SG_SETTINGS_RECORD_FIELDS_SIZE, SG_SETTINGS_RECORD_FIELDS_SIZE)

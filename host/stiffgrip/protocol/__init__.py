@@ -1,4 +1,5 @@
-"""The wire protocol: spec loading, codec and framing, and the C++ header generator."""
+"""The wire protocol: spec loading, codec and framing, the sample period rule, and the C++
+header generator."""
 
 from .codec import (
     INT32_MIN,
@@ -10,7 +11,8 @@ from .codec import (
     StreamDecoder,
     crc16,
 )
-from .spec import ProtocolSpec, SpecError, load_spec, version_text
+from .sampler import Timer1Setting, sample_rate_millihertz, timer1_period_cycles, timer1_setting
+from .spec import ProtocolSpec, SamplerTiming, SpecError, load_spec, version_text
 
 __all__ = [
     "INT32_MIN",
@@ -20,9 +22,14 @@ __all__ = [
     "FrameRejected",
     "ProtocolError",
     "ProtocolSpec",
+    "SamplerTiming",
     "SpecError",
     "StreamDecoder",
+    "Timer1Setting",
     "crc16",
     "load_spec",
+    "sample_rate_millihertz",
+    "timer1_period_cycles",
+    "timer1_setting",
     "version_text",
 ]

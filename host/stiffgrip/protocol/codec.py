@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 
 from cobs import cobs
 
-from .spec import BYTES_TYPE, Message, ProtocolSpec, Record
+from .spec import Message, ProtocolSpec, Record
 
 CRC_INIT = 0xFFFF
 DELIMITER = b"\x00"
@@ -219,16 +219,3 @@ class StreamDecoder:
     def _reject(self, rejection: FrameRejected) -> FrameRejected:
         self.rejected[rejection.reason] += 1
         return rejection
-
-
-__all__ = [
-    "BYTES_TYPE",
-    "INT32_MIN",
-    "REJECT_REASONS",
-    "Codec",
-    "Frame",
-    "FrameRejected",
-    "ProtocolError",
-    "StreamDecoder",
-    "crc16",
-]

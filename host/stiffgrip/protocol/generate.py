@@ -3,9 +3,9 @@
     python -m stiffgrip.protocol.generate            # write firmware/core/protocol_generated.h
     python -m stiffgrip.protocol.generate --check    # exit 1 when the committed header is stale
 
-The header holds every constant and id, and for each message and EEPROM record a plain struct
-with explicit little-endian encode/decode functions (no packed-struct casts, so it is the same on
-AVR and on the host).
+The header holds every constant and id, and for each message and EEPROM record its field list,
+which the hand-written firmware/core/sg_wire.h expands into a plain struct with explicit
+little-endian encode/decode functions.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import re
 import sys
 from pathlib import Path
 
-from .spec import BYTES_TYPE, FIELD_CPP_TYPES, Field, ProtocolSpec, load_spec
+from .spec import BYTES_TYPE, Field, ProtocolSpec, load_spec
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 DEFAULT_HEADER = REPO_ROOT / "firmware" / "core" / "protocol_generated.h"
@@ -28,99 +28,41 @@ def _snake(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
 
 
-def _struct_block(type_name: str, fields: tuple[Field, ...], max_payload: int) -> list[str]:
-    lines = [f"struct {type_name} {{"]
-    for field in fields:
-        comment = f"  // {field.doc}" if field.doc else ""
-        if field.type == BYTES_TYPE:
-            lines.append(f"    uint8_t {field.name}_length;")
-            lines.append(f"    uint8_t {field.name}[{max_payload}];{comment}")
-        else:
-            lines.append(f"    {FIELD_CPP_TYPES[field.type]} {field.name};{comment}")
-    if not fields:
-        lines.append("    uint8_t unused;")
-    lines.append("};")
+def _payload_block(prefix: str, doc: str, fields: tuple[Field, ...], sizes: tuple[str, str],
+                   field_lists: dict[tuple[Field, ...], str]) -> list[str]:
+    """One message or record: its field list as an X-macro, then SG_PAYLOAD (sg_wire.h), which
+    expands that into the struct and the encode/decode functions. A field list equal to an
+    earlier one is written as that one's name."""
+    upper = prefix.upper()
+    fixed = tuple(f for f in fields if f.type != BYTES_TYPE)
+    tail = [f.name for f in fields if f.type == BYTES_TYPE]
+    lines = [f"// {doc}"] + [f"//   {f.name}: {f.doc}" for f in fields if f.doc]
+    same = field_lists.get(fixed)
+    if same is not None:
+        lines.append(f"#define {upper}_FIELDS(X) {same}(X)")
+    else:
+        items = " ".join(f"X({f.type}, {f.name})" for f in fixed)
+        lines.append(f"#define {upper}_FIELDS(X) {items}".rstrip())
+        if fixed:
+            field_lists[fixed] = f"{upper}_FIELDS"
+    tail_list = "SG_NO_TAIL"
+    if tail:
+        tail_list = f"{upper}_TAIL"
+        lines.append(f"#define {tail_list}(X) X({tail[0]})")
+    lines.append(f"SG_PAYLOAD({prefix}, {upper}_FIELDS, {tail_list}, {sizes[0]}, {sizes[1]})")
     return lines
-
-
-def _encode_block(prefix: str, type_name: str, fields: tuple[Field, ...]) -> list[str]:
-    lines = [
-        f"// Writes the payload into out (room for {prefix.upper()}_MAX_SIZE bytes);"
-        " returns its length.",
-        f"static inline uint8_t {prefix}_encode(const {type_name}* m, uint8_t* out) {{",
-        "    uint8_t n = 0;",
-    ]
-    if not fields:
-        lines.append("    (void)m; (void)out;")
-    for field in fields:
-        if field.type == BYTES_TYPE:
-            lines.append(f"    for (uint8_t i = 0; i < m->{field.name}_length; ++i) "
-                         f"out[n++] = m->{field.name}[i];")
-        else:
-            lines.append(f"    n += sg_put_{field.type}(out + n, m->{field.name});")
-    lines += ["    return n;", "}"]
-    return lines
-
-
-def _decode_block(prefix: str, type_name: str, fields: tuple[Field, ...], fixed: int) -> list[str]:
-    has_tail = bool(fields) and fields[-1].type == BYTES_TYPE
-    condition = f"length < {fixed}" if has_tail else f"length != {fixed}"
-    lines = [
-        "// Reads a payload; returns false when its length does not match the definition.",
-        f"static inline bool {prefix}_decode(const uint8_t* in, uint8_t length, {type_name}* m) {{",
-    ]
-    if not (has_tail and fixed == 0):
-        lines.append(f"    if ({condition}) return false;")
-    lines.append("    uint8_t n = 0;")
-    if not fields:
-        lines.append("    (void)in; (void)m; (void)n;")
-    for field in fields:
-        if field.type == BYTES_TYPE:
-            lines.append(f"    m->{field.name}_length = (uint8_t)(length - n);")
-            lines.append(f"    for (uint8_t i = 0; i < m->{field.name}_length; ++i) "
-                         f"m->{field.name}[i] = in[n + i];")
-        else:
-            lines.append(f"    m->{field.name} = sg_get_{field.type}(in + n); "
-                         f"n += {field.size};")
-    lines += ["    return true;", "}"]
-    return lines
-
-
-HELPERS = """\
-static inline uint8_t sg_put_u8(uint8_t* p, uint8_t v) { p[0] = v; return 1; }
-static inline uint8_t sg_put_u16(uint8_t* p, uint16_t v) {
-    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); return 2;
-}
-static inline uint8_t sg_put_u32(uint8_t* p, uint32_t v) {
-    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8);
-    p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
-    return 4;
-}
-static inline uint8_t sg_put_i32(uint8_t* p, int32_t v) { return sg_put_u32(p, (uint32_t)v); }
-static inline uint8_t sg_put_f32(uint8_t* p, float v) {
-    uint32_t bits; memcpy(&bits, &v, 4); return sg_put_u32(p, bits);
-}
-static inline uint8_t sg_get_u8(const uint8_t* p) { return p[0]; }
-static inline uint16_t sg_get_u16(const uint8_t* p) {
-    return (uint16_t)(p[0] | ((uint16_t)p[1] << 8));
-}
-static inline uint32_t sg_get_u32(const uint8_t* p) {
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-}
-static inline int32_t sg_get_i32(const uint8_t* p) { return (int32_t)sg_get_u32(p); }
-static inline float sg_get_f32(const uint8_t* p) {
-    uint32_t bits = sg_get_u32(p); float v; memcpy(&v, &bits, 4); return v;
-}
-"""
 
 
 def render_header(spec: ProtocolSpec) -> str:
+    sampler = spec.sampler
     out = [
         "// GENERATED from protocol/messages.toml by `python -m stiffgrip.protocol.generate`.",
         "// Do not edit: change the spec and regenerate. A test fails when this file is stale.",
+        "// Each message and EEPROM record is a field list, X(type, name) per field in wire order,",
+        "// which SG_PAYLOAD (sg_wire.h) turns into sg_<name>_t, sg_<name>_encode and",
+        "// sg_<name>_decode. PROTOCOL.md lists every field with its meaning.",
         "#pragma once",
         "#include <stdint.h>",
-        "#include <string.h>",
         "",
         f"#define SG_PROTOCOL_VERSION {spec.version}u",
         f"#define SG_SCHEMA_HASH 0x{spec.schema_hash:08X}ul",
@@ -136,6 +78,15 @@ def render_header(spec: ProtocolSpec) -> str:
         f"#define SG_STATUS_PERIOD_MS {spec.status_period_ms}u",
         f"#define SG_DEFAULT_BAUD {spec.default_baud}ul",
         f"#define SG_TARE_DEFAULT_SAMPLES {spec.tare_default_samples}u",
+        "",
+        "// The MCU clock and Timer1 ([sampler]); sg_sampler_configure applies the period rule.",
+        f"#define SG_F_CPU_HZ {sampler.f_cpu_hz}ul",
+        "#define SG_TIMER1_PRESCALERS " + ", ".join(f"{p}u" for p in sampler.timer1_prescalers),
+        f"#define SG_TIMER1_PRESCALER_COUNT {len(sampler.timer1_prescalers)}u",
+        f"#define SG_TIMER1_MAX_COUNT {sampler.timer1_max_count}ul",
+        "// The bounded output buffers ([buffers]).",
+        f"#define SG_TX_RING_BYTES {spec.tx_ring_bytes}u",
+        f"#define SG_CONTROL_QUEUE_LENGTH {spec.control_queue_length}u",
         "",
         "// Highest rate SET_RATE accepts for the baud the firmware is built for.",
         "#define SG_MAX_RATE_FOR_BAUD(baud) ( \\",
@@ -154,32 +105,35 @@ def render_header(spec: ProtocolSpec) -> str:
     out.append("")
     for message in spec.messages:
         out.append(f"#define SG_MSG_{message.name} 0x{message.id:02X}u")
-    out += ["", HELPERS]
+    out.append("")
+    # The sizes stand together, away from the field lists: one place to look them up.
+    out.append("// Payload bytes of each message: the fixed fields, and the most it may carry.")
     for message in spec.messages:
-        prefix = f"sg_{message.name.lower()}"
-        type_name = f"{prefix}_t"
-        size = message.fixed_size
-        out.append(f"// {message.name} ({message.direction}): {message.doc}")
-        out.append(f"#define {prefix.upper()}_SIZE {size}u")
-        max_size = spec.max_payload if message.has_bytes_tail else size
-        out.append(f"#define {prefix.upper()}_MAX_SIZE {max_size}u")
-        out += _struct_block(type_name, message.fields, spec.max_payload)
-        out += _encode_block(prefix, type_name, message.fields)
-        out += _decode_block(prefix, type_name, message.fields, size)
+        upper = f"SG_{message.name}"
+        max_size = spec.max_payload if message.has_bytes_tail else message.fixed_size
+        out.append(f"#define {upper}_SIZE {message.fixed_size}u")
+        out.append(f"#define {upper}_MAX_SIZE {max_size}u")
+    out.append("")
+    out.append("// EEPROM records: version byte, fields, crc16 (FIELDS_SIZE counts the fields).")
+    for record in spec.records:
+        upper = f"SG_{record.name.upper()}"
+        out.append(f"#define {upper}_VERSION {record.version}u")
+        out.append(f"#define {upper}_ADDRESS {record.eeprom_address}u")
+        out.append(f"#define {upper}_FIELDS_SIZE {sum(f.size for f in record.fields)}u")
+        out.append(f"#define {upper}_SIZE {record.size}u")
+    out += ["", '#include "sg_wire.h"', ""]
+    field_lists: dict[tuple[Field, ...], str] = {}
+    for message in spec.messages:
+        upper = f"SG_{message.name}"
+        out += _payload_block(f"sg_{message.name.lower()}",
+                              f"{message.name} ({message.direction}): {message.doc}",
+                              message.fields, (f"{upper}_SIZE", f"{upper}_MAX_SIZE"), field_lists)
         out.append("")
     for record in spec.records:
-        prefix = f"sg_{record.name}"
-        type_name = f"{prefix}_t"
-        payload = sum(f.size for f in record.fields)
-        out.append(f"// EEPROM record {record.name}: version byte, fields, crc16.")
-        out.append(f"#define {prefix.upper()}_VERSION {record.version}u")
-        out.append(f"#define {prefix.upper()}_ADDRESS {record.eeprom_address}u")
-        out.append(f"#define {prefix.upper()}_FIELDS_SIZE {payload}u")
-        out.append(f"#define {prefix.upper()}_SIZE {record.size}u")
-        out.append(f"#define {prefix.upper()}_MAX_SIZE {payload}u")
-        out += _struct_block(type_name, record.fields, spec.max_payload)
-        out += _encode_block(prefix, type_name, record.fields)
-        out += _decode_block(prefix, type_name, record.fields, payload)
+        upper = f"SG_{record.name.upper()}"
+        out += _payload_block(f"sg_{record.name}", f"EEPROM record {record.name}.",
+                              record.fields, (f"{upper}_FIELDS_SIZE", f"{upper}_FIELDS_SIZE"),
+                              field_lists)
         out.append("")
     return "\n".join(out).rstrip() + "\n"
 

@@ -15,13 +15,6 @@ from pathlib import Path
 from ..toml_files import tomllib
 
 FIELD_FORMATS: dict[str, str] = {"u8": "B", "u16": "H", "u32": "I", "i32": "i", "f32": "f"}
-FIELD_CPP_TYPES: dict[str, str] = {
-    "u8": "uint8_t",
-    "u16": "uint16_t",
-    "u32": "uint32_t",
-    "i32": "int32_t",
-    "f32": "float",
-}
 BYTES_TYPE = "bytes"
 FRAME_OVERHEAD = 4  # msg_id, seq, crc16
 
@@ -110,6 +103,9 @@ class ProtocolSpec:
     records: tuple[Record, ...]
     schema_hash: int
     firmware_version: tuple[int, int, int]
+    sampler: SamplerTiming
+    tx_ring_bytes: int  # the firmware's UART transmit ring (one slot stays empty)
+    control_queue_length: int  # control frames (ACK, NACK, HELLO, ...) waiting for that ring
 
     @property
     def max_body(self) -> int:
@@ -145,6 +141,19 @@ class ProtocolSpec:
         except KeyError:
             known = ", ".join(str(b) for b in sorted(self.max_rate_by_baud))
             raise SpecError(f"baud {baud} has no entry in the spec; known: {known}") from None
+
+
+@dataclass(frozen=True)
+class SamplerTiming:
+    """The board's MCU clock and Timer1, as [sampler] in the spec gives them."""
+
+    f_cpu_hz: int
+    timer1_prescalers: tuple[int, ...]
+    timer1_max_count: int
+
+    @property
+    def cycles_per_us(self) -> int:
+        return self.f_cpu_hz // 1_000_000
 
 
 def default_spec_path() -> Path:
@@ -196,6 +205,7 @@ def canonical_text(data: dict) -> str:
 
 def parse_spec(data: dict, origin: str = "<spec>") -> ProtocolSpec:
     protocol = _require(data, "protocol", origin)
+    buffers = _require(data, "buffers", origin)
     messages = []
     for entry in _require(data, "messages", origin):
         where = f"{origin}: message {entry.get('name', '?')}"
@@ -242,6 +252,21 @@ def parse_spec(data: dict, origin: str = "<spec>") -> ProtocolSpec:
         records=records,
         schema_hash=binascii.crc32(canonical_text(data).encode()),
         firmware_version=_parse_version(_require(data, "firmware", origin)["version"], origin),
+        sampler=_parse_sampler(_require(data, "sampler", origin), f"{origin}: [sampler]"),
+        tx_ring_bytes=int(_require(buffers, "tx_ring_bytes", f"{origin}: [buffers]")),
+        control_queue_length=int(
+            _require(buffers, "control_queue_length", f"{origin}: [buffers]")),
+    )
+
+
+def _parse_sampler(table: dict, where: str) -> SamplerTiming:
+    prescalers = tuple(int(p) for p in _require(table, "timer1_prescalers", where))
+    if not prescalers or list(prescalers) != sorted(set(prescalers)) or prescalers[0] < 1:
+        raise SpecError(f"{where}: timer1_prescalers must be rising and positive")
+    return SamplerTiming(
+        f_cpu_hz=int(_require(table, "f_cpu_hz", where)),
+        timer1_prescalers=prescalers,
+        timer1_max_count=int(_require(table, "timer1_max_count", where)),
     )
 
 
