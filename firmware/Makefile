@@ -103,10 +103,12 @@ size-check: $(BUILD)/firmware.elf
 # -ffp-contract=off: no FMA, so float results match the ATmega's separate multiply and add.
 HOST_CXXFLAGS := -std=c++17 -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all \
                  -ffp-contract=off -Wall -Wextra -Werror -Icore
+# The harness: the portable core plus test/ (the harness and its encoder for arbitrary frames).
+HOST_SOURCES := $(wildcard core/*.cpp) $(wildcard test/*.cpp)
 host: $(HOST_BUILD)/sg_harness
-$(HOST_BUILD)/sg_harness: $(wildcard core/*.cpp) test/sg_harness.cpp $(wildcard core/*.h) Makefile
+$(HOST_BUILD)/sg_harness: $(HOST_SOURCES) $(wildcard core/*.h) $(wildcard test/*.h) Makefile
 	@mkdir -p $(dir $@)
-	g++ $(HOST_CXXFLAGS) $(wildcard core/*.cpp) test/sg_harness.cpp -o $@
+	g++ $(HOST_CXXFLAGS) -Itest $(HOST_SOURCES) -o $@
 
 sim:
 	$(MAKE) -C sim

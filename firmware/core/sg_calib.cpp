@@ -4,7 +4,6 @@
 #include <string.h>
 
 #include "sg_config.h"
-#include "sg_crc.h"
 
 #ifdef __AVR__
 #include <avr/pgmspace.h>
@@ -108,37 +107,4 @@ int32_t sg_calib_force_mn_tared(const sg_calibration_record_t* record, uint16_t 
     f = f * x;
     f = f + record->c0;
     return sg_calib_newtons_to_mn(f);
-}
-
-uint16_t sg_calib_record_image(const sg_calibration_record_t* record, uint8_t* image) {
-    image[0] = SG_CALIBRATION_RECORD_VERSION;
-    sg_calibration_record_encode(record, image + 1);
-    const uint16_t crc = sg_crc16(image, 1u + SG_CALIBRATION_RECORD_FIELDS_SIZE);
-    sg_put_u16(image + 1 + SG_CALIBRATION_RECORD_FIELDS_SIZE, crc);
-    return crc;
-}
-
-bool sg_calib_record_parse(const uint8_t* image, sg_calibration_record_t* record, uint16_t* crc) {
-    if (image[0] != SG_CALIBRATION_RECORD_VERSION) return false;
-    const uint16_t stored = sg_get_u16(image + 1 + SG_CALIBRATION_RECORD_FIELDS_SIZE);
-    if (sg_crc16(image, 1u + SG_CALIBRATION_RECORD_FIELDS_SIZE) != stored) return false;
-    sg_calibration_record_decode(image + 1, SG_CALIBRATION_RECORD_FIELDS_SIZE, record);
-    *crc = stored;
-    return true;
-}
-
-uint16_t sg_settings_record_image(const sg_settings_record_t* record, uint8_t* image) {
-    image[0] = SG_SETTINGS_RECORD_VERSION;
-    sg_settings_record_encode(record, image + 1);
-    const uint16_t crc = sg_crc16(image, 1u + SG_SETTINGS_RECORD_FIELDS_SIZE);
-    sg_put_u16(image + 1 + SG_SETTINGS_RECORD_FIELDS_SIZE, crc);
-    return crc;
-}
-
-bool sg_settings_record_parse(const uint8_t* image, sg_settings_record_t* record) {
-    if (image[0] != SG_SETTINGS_RECORD_VERSION) return false;
-    const uint16_t stored = sg_get_u16(image + 1 + SG_SETTINGS_RECORD_FIELDS_SIZE);
-    if (sg_crc16(image, 1u + SG_SETTINGS_RECORD_FIELDS_SIZE) != stored) return false;
-    sg_settings_record_decode(image + 1, SG_SETTINGS_RECORD_FIELDS_SIZE, record);
-    return true;
 }

@@ -1,4 +1,5 @@
-// Calibration math and the EEPROM record images (PROTOCOL.md section 3, "Calibration").
+// Calibration math: counts to millinewtons (PROTOCOL.md section 3, "Calibration"). The record
+// itself is kept in EEPROM by sg_settings.
 #pragma once
 #include <stdint.h>
 
@@ -17,7 +18,7 @@ int32_t sg_calib_force_mn_tared(const sg_calibration_record_t* record, uint16_t 
 // its RC filter moves a few counts per millisecond, so at kHz rates most samples repeat a recent
 // count, and a hit costs ~30 cycles instead of ~1,000 for the float Horner cubic. The memo only
 // replays what sg_calib_force_mn_tared returned, so results stay bit-identical; whoever changes
-// the record or tare_conductance must clear it (sg_device does, in set/invalidate_calibration).
+// the record or tare_conductance must clear it (sg_settings does, whenever it changes them).
 #ifndef SG_CALIB_MEMO_SIZE
 #define SG_CALIB_MEMO_SIZE 32  // 192 bytes; slot = counts % size, key = the whole count
 #endif
@@ -58,12 +59,3 @@ int32_t sg_calib_newtons_to_mn(float force_n);
 // A record the firmware may put in force: a known, non-`none` model, finite coefficients and a
 // tare inside the ADC range.
 bool sg_calib_usable(const sg_calibration_record_t* record);
-
-// EEPROM images: version byte, packed fields, crc16 (little-endian) over both.
-// Returns the image's CRC. `image` holds SG_CALIBRATION_RECORD_SIZE bytes.
-uint16_t sg_calib_record_image(const sg_calibration_record_t* record, uint8_t* image);
-// Parses an image; false (record untouched) on a wrong version or CRC.
-bool sg_calib_record_parse(const uint8_t* image, sg_calibration_record_t* record, uint16_t* crc);
-
-uint16_t sg_settings_record_image(const sg_settings_record_t* record, uint8_t* image);
-bool sg_settings_record_parse(const uint8_t* image, sg_settings_record_t* record);

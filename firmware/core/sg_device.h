@@ -1,24 +1,30 @@
 // The board's behaviour (PROTOCOL.md section 3) as a pure state machine: bytes, samples and
 // milliseconds in, frames out. It owns no hardware; the AVR glue (firmware/src) and the host
 // harness (firmware/test) supply the few operations below, so the same code runs on both.
+//
+// This file holds the device's state, its public API and the poll loop (sg_device.cpp). The
+// jobs the loop hands work to, each in its own file as grbl splits them:
+//   sg_commands   received bytes -> frames -> commands, and TARE's averaging;
+//   sg_settings   the EEPROM records: boot load, byte-per-pass write jobs, read-back;
+//   sg_tx_queue   frames into the TX ring in seq order, the control queue ahead of samples.
 #pragma once
 #include <stdint.h>
 
 #include "protocol_generated.h"
 #include "sg_calib.h"
+#include "sg_commands.h"
 #include "sg_config.h"
 #include "sg_frame.h"
 #include "sg_ring.h"
 #include "sg_sampler.h"
+#include "sg_settings.h"
+#include "sg_tx_queue.h"
 
 #ifndef SG_SAMPLE_RING_SIZE
 #define SG_SAMPLE_RING_SIZE 16  // 15 samples: 3 ms of slack at 5 kHz
 #endif
 #ifndef SG_RX_RING_SIZE
 #define SG_RX_RING_SIZE 64      // 63 bytes: 630 us of input at 1 Mbaud
-#endif
-#ifndef SG_CONTROL_QUEUE_SIZE
-#define SG_CONTROL_QUEUE_SIZE 8
 #endif
 
 struct sg_sample_t {
@@ -49,52 +55,6 @@ struct sg_counters_t {
     uint32_t control_overflows;
 };
 
-// A queued control frame. HELLO, STATUS and CALIBRATION payloads are built when the frame is
-// written, which keeps an entry at 7 bytes instead of 42 (a STATUS payload is 40).
-struct sg_control_entry_t {
-    uint8_t msg_id;
-    uint8_t command;
-    uint8_t command_seq;
-    uint32_t value;  // ACK value, or NACK result code
-};
-
-enum sg_eeprom_job_kind_t : uint8_t {
-    SG_JOB_NONE = 0,
-    SG_JOB_SET_CALIBRATION,
-    SG_JOB_TARE,
-    SG_JOB_CLEAR_CALIBRATION,
-    SG_JOB_SETTINGS,
-};
-
-// EEPROM writes take 3.4 ms a byte on the ATmega328P; a 30-byte record written in one go would
-// stall loop() for 100 ms and overflow the sample ring. So a record is written one byte per
-// loop pass, only when the EEPROM is idle, then read back and compared before it counts.
-struct sg_eeprom_job_t {
-    sg_eeprom_job_kind_t kind;
-    uint8_t length;
-    uint8_t index;
-    uint16_t address;
-    uint8_t image[SG_CALIBRATION_RECORD_SIZE];
-    uint8_t command;
-    uint8_t command_seq;
-    uint32_t ack_value;
-};
-
-struct sg_tare_state_t {
-    bool active;
-    uint8_t target;
-    uint8_t taken;
-    uint32_t sum;
-    uint8_t command_seq;
-};
-
-// Optional direct transmit: the glue's 256-byte TX ring, whose producer the device then is. A
-// frame is encoded straight into the free slots after `head` (sg_frame_encode_at), published
-// with one head update, and `kick` tells the glue there is output (the AVR glue switches the
-// UDRE interrupt on). Without it, frames go out byte by byte through hw->tx_put.
-typedef sg_ring<uint8_t, 256> sg_tx_ring_t;
-typedef void (*sg_tx_kick_fn)(void* context);
-
 struct sg_device_t {
     const sg_device_hw_t* hw;
     sg_tx_ring_t* tx_ring;    // null: byte by byte through hw->tx_put
@@ -108,7 +68,7 @@ struct sg_device_t {
     volatile uint8_t wake;
 
     sg_frame_decoder_t decoder;
-    sg_control_entry_t control[SG_CONTROL_QUEUE_SIZE];
+    sg_control_entry_t control[SG_CONTROL_QUEUE_LENGTH];  // a ring: head, count
     uint8_t control_head;
     uint8_t control_count;
     uint8_t tx_seq;
@@ -152,5 +112,10 @@ static inline bool sg_device_has_work(const sg_device_t* d, uint32_t now_ms) {
 // For the glue's ISRs, after a push.
 static SG_ALWAYS_INLINE void sg_device_wake(sg_device_t* d) { d->wake = 1; }
 
-// True when a TARE or an EEPROM write is still running (the harness uses it to settle).
+// True when a TARE or an EEPROM write is still running: the commands that start either answer
+// busy meanwhile (and the harness uses it to settle).
 bool sg_device_busy(const sg_device_t* device);
+
+// For the core's own files (sg_commands, sg_device_start): sets the sampling rate now and tells
+// the glue; the caller has checked sg_sampler_rate_allowed.
+void sg_device_apply_rate(sg_device_t* device, uint16_t rate_hz);

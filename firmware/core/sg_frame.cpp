@@ -1,5 +1,6 @@
 #include "sg_frame.h"
 
+#include "sg_cobs.h"
 #include "sg_config.h"
 #include "sg_crc.h"
 
@@ -100,72 +101,43 @@ sg_frame_result_t sg_frame_decoder_feed(sg_frame_decoder_t* decoder, uint8_t byt
     return check_body(decoder->buffer, length);
 }
 
+namespace {
+
+// COBS on the fly: a zero closes the current block, whose code byte was held back until now; any
+// other byte is copied. The uint8_t indices wrap modulo 256 by design (see the header).
+struct cobs_writer_t {
+    uint8_t* out;
+    uint8_t code_at;  // where the current block's code byte goes, once it is known
+    uint8_t next;
+    uint8_t code;
+
+    SG_ALWAYS_INLINE void put(uint8_t byte) {
+        if (byte == 0) {
+            out[code_at] = code;
+            code_at = next++;
+            code = 1;
+        } else {
+            out[next++] = byte;
+            ++code;
+        }
+    }
+};
+
+}  // namespace
+
 uint8_t sg_frame_encode_at(const uint8_t* body, uint8_t body_length, uint8_t* out, uint8_t at) {
     // Below 254 body bytes no block reaches 254 bytes, so no code byte is 0xFF and 8-bit
-    // counts do. The indices wrap modulo 256 by design (see the header).
-    uint8_t code_at = at;  // where the current block's code byte goes, once it is known
-    uint8_t next = (uint8_t)(at + 1u);
-    uint8_t code = 1;
+    // counts do.
+    cobs_writer_t writer = {out, at, (uint8_t)(at + 1u), 1};
     uint16_t crc = SG_CRC16_INIT;
     for (uint8_t n = body_length; n > 0; --n) {
         const uint8_t byte = *body++;
         crc = sg_crc16_update(crc, byte);
-        if (byte == 0) {
-            out[code_at] = code;
-            code_at = next++;
-            code = 1;
-        } else {
-            out[next++] = byte;
-            ++code;
-        }
+        writer.put(byte);
     }
-    // The CRC, little-endian, through the same two branches.
-    for (uint8_t k = 0; k < 2; ++k) {
-        const uint8_t byte = (uint8_t)crc;
-        crc = (uint16_t)(crc >> 8);
-        if (byte == 0) {
-            out[code_at] = code;
-            code_at = next++;
-            code = 1;
-        } else {
-            out[next++] = byte;
-            ++code;
-        }
-    }
-    out[code_at] = code;
-    out[next++] = 0;
-    return next;
-}
-
-uint16_t sg_frame_encode_body(uint8_t* body, uint8_t payload_length, uint8_t* wire) {
-    const uint16_t length = (uint16_t)(payload_length + 2u);
-    const uint16_t crc = sg_crc16(body, length);
-    sg_put_u16(body + length, crc);  // the caller's body gets the CRC, as documented
-    if (length <= SG_FRAME_SMALL_BODY_MAX) return sg_frame_encode_at(body, (uint8_t)length, wire, 0);
-    const uint16_t written = sg_cobs_encode(body, (uint16_t)(length + 2u), wire);
-    wire[written] = 0;
-    return (uint16_t)(written + 1u);
-}
-
-uint16_t sg_frame_encode(uint8_t msg_id, uint8_t seq, const uint8_t* payload,
-                         uint8_t payload_length, const sg_sink_t* sink) {
-    uint8_t body[SG_MAX_BODY];
-    body[0] = msg_id;
-    body[1] = seq;
-    for (uint8_t i = 0; i < payload_length; ++i) body[2u + i] = payload[i];
-    const uint16_t length = (uint16_t)(payload_length + 2u);
-    if (length <= SG_FRAME_SMALL_BODY_MAX) {
-        // Through a 256-byte ring, starting near its end so that every frame longer than a few
-        // bytes wraps: the host harness checks the TX ring path this way, wrap included.
-        uint8_t ring[256];
-        const uint8_t start = 250u;
-        const uint8_t end = sg_frame_encode_at(body, (uint8_t)length, ring, start);
-        uint16_t written = 0;
-        for (uint8_t i = start; i != end; ++i, ++written) sink->put(sink->context, ring[i]);
-        return written;
-    }
-    uint8_t wire[SG_MAX_ENCODED + 1u];
-    const uint16_t written = sg_frame_encode_body(body, payload_length, wire);
-    for (uint16_t i = 0; i < written; ++i) sink->put(sink->context, wire[i]);
-    return written;
+    writer.put((uint8_t)crc);  // the CRC, little-endian
+    writer.put((uint8_t)(crc >> 8));
+    out[writer.code_at] = writer.code;
+    out[writer.next++] = 0;
+    return writer.next;
 }

@@ -3,7 +3,6 @@
 #include <stdint.h>
 
 #include "protocol_generated.h"
-#include "sg_cobs.h"
 
 // Outcome of feeding one byte. The reject names match stiffgrip.protocol.codec REJECT_*.
 enum sg_frame_result_t : uint8_t {
@@ -37,19 +36,8 @@ void sg_frame_decoder_init(sg_frame_decoder_t* decoder);
 sg_frame_result_t sg_frame_decoder_feed(sg_frame_decoder_t* decoder, uint8_t byte,
                                         uint16_t* body_length);
 
-// Frame view over a decoded body.
-static inline uint8_t sg_frame_msg_id(const uint8_t* body) { return body[0]; }
-static inline uint8_t sg_frame_seq(const uint8_t* body) { return body[1]; }
+// The payload of a decoded body (msg_id and seq are body[0] and body[1]).
 static inline const uint8_t* sg_frame_payload(const uint8_t* body) { return body + 2; }
-
-// Wire bytes (COBS + delimiter) of a frame with `payload_length` bytes of payload: an upper
-// bound that is exact below 250 payload bytes, which covers every device-to-host message.
-static inline uint16_t sg_frame_wire_size(uint16_t payload_length) {
-    // Below 250 payload bytes a body has no 254-byte block: one code byte, one delimiter. The
-    // shortcut keeps avr-gcc from calling a 16-bit division (~190 cycles) for every frame.
-    if (payload_length < 250u) return (uint16_t)(payload_length + 6u);
-    return (uint16_t)(sg_cobs_max_encoded((uint16_t)(payload_length + 4u)) + 1u);
-}
 
 // The largest body sg_frame_encode_at takes: COBS of a body below 254 bytes needs no second
 // code byte, so a frame is body + CRC + 2 bytes and fits a 256-byte ring with room to spare.
@@ -62,12 +50,3 @@ static inline uint16_t sg_frame_wire_size(uint16_t payload_length) {
 // buffer with at + body_length + 4 bytes. Returns the index after the delimiter (at + bytes
 // written, modulo 256).
 uint8_t sg_frame_encode_at(const uint8_t* body, uint8_t body_length, uint8_t* out, uint8_t at);
-
-// Completes a body in place and encodes it: `body` holds msg_id, seq and payload_length payload
-// bytes, and room for 2 more, where the CRC goes. Writes COBS(body) 0x00 to `wire`, which needs
-// sg_frame_wire_size(payload_length) bytes; returns the bytes written.
-uint16_t sg_frame_encode_body(uint8_t* body, uint8_t payload_length, uint8_t* wire);
-
-// Writes COBS(msg_id | seq | payload | crc) 0x00 into sink; returns the bytes written.
-uint16_t sg_frame_encode(uint8_t msg_id, uint8_t seq, const uint8_t* payload,
-                         uint8_t payload_length, const sg_sink_t* sink);

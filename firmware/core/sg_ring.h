@@ -41,22 +41,6 @@ struct sg_ring {
         head = next;
         return true;
     }
-    // Copies n items in and publishes them with one head update; refused and counted as one
-    // overflow when they do not all fit (the caller normally checked free_slots first).
-    SG_ALWAYS_INLINE bool push_block(const T* block, uint8_t n) {
-        uint8_t h = head;
-        if (n > (uint8_t)(capacity() - ((uint8_t)(h - tail) & kMask))) {
-            overflows = (uint8_t)(overflows + 1u);
-            return false;
-        }
-        for (; n > 0; --n) {
-            items[h] = *block++;
-            h = (uint8_t)((h + 1u) & kMask);
-        }
-        SG_BARRIER();  // the items must be in place before the consumer can see them
-        head = h;
-        return true;
-    }
     // In place: the producer may write the free slots items[head], items[head + 1], ...
     // (modulo N) directly, then hand them over with one head update.
     SG_ALWAYS_INLINE void publish(uint8_t new_head) {

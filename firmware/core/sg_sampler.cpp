@@ -1,14 +1,17 @@
 #include "sg_sampler.h"
 
+static_assert(SG_F_CPU_HZ == F_CPU, "the spec's f_cpu_hz is the clock this build is for");
+
 bool sg_sampler_configure(uint16_t rate_hz, sg_sampler_config_t* cfg) {
-    static const uint16_t kPrescalers[5] = {1, 8, 64, 256, 1024};
+    static const uint16_t kPrescalers[SG_TIMER1_PRESCALER_COUNT] = {SG_TIMER1_PRESCALERS};
     if (rate_hz == 0) return false;
     const uint32_t cycles = F_CPU / rate_hz;
-    for (uint8_t i = 0; i < 5; ++i) {
+    for (uint8_t i = 0; i < SG_TIMER1_PRESCALER_COUNT; ++i) {
         const uint32_t ticks = cycles / kPrescalers[i];
-        if (ticks <= 65536ul) {
+        if (ticks <= SG_TIMER1_MAX_COUNT) {
             cfg->prescaler = kPrescalers[i];
-            cfg->clock_select = (uint8_t)(i + 1u);  // CS1 = 1..5 selects 1, 8, 64, 256, 1024
+            // The spec lists the prescalers in the ATmega's order: CS1 = 1..5 selects them.
+            cfg->clock_select = (uint8_t)(i + 1u);
             cfg->period_cycles = ticks * kPrescalers[i];
             cfg->ocr = (uint16_t)(ticks - 1u);
             return true;

@@ -7,13 +7,20 @@
 
 struct sg_sampler_config_t {
     uint32_t period_cycles;  // p * floor(F_CPU / rate / p)
-    uint16_t prescaler;      // 1, 8, 64, 256 or 1024
+    uint16_t prescaler;      // one of the spec's SG_TIMER1_PRESCALERS
     uint8_t clock_select;    // Timer1 CS1[2:0] bits for that prescaler
     uint16_t ocr;            // OCR1A = period_cycles / p - 1 (CTC counts 0..OCR1A)
 };
 
-// Fills cfg for rate_hz (> 0); false when no prescaler reaches (never for rate_hz >= 1).
+// Fills cfg for rate_hz (> 0) by the spec's period rule ([sampler] in protocol/messages.toml;
+// stiffgrip.protocol.timer1_setting is the same rule in Python): the first prescaler p whose
+// floor(floor(F_CPU / rate_hz) / p) ticks fit Timer1. False when none does (never for >= 1 Hz).
 bool sg_sampler_configure(uint16_t rate_hz, sg_sampler_config_t* cfg);
+
+// The rates SET_RATE and the boot settings may set: the spec's minimum to this build's ceiling.
+static inline bool sg_sampler_rate_allowed(uint16_t rate_hz) {
+    return rate_hz >= SG_MIN_RATE_HZ && rate_hz <= SG_MAX_RATE_HZ;
+}
 
 // round(16e9 / period_cycles): the rate actually set, in millihertz (the SET_RATE ACK value).
 uint32_t sg_sampler_millihertz(uint32_t period_cycles);

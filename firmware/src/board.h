@@ -62,4 +62,3 @@
 #error "SG_BAUD cannot be generated within 2.5% at this F_CPU"
 #endif
 
-#define SG_TX_RING_SIZE 256  // 255 bytes: 2.5 ms of output at 1 Mbaud

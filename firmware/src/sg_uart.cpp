@@ -7,8 +7,7 @@
 #include "sg_glue.h"
 
 namespace {
-sg_tx_ring_t s_tx;  // the device's frames are encoded straight into it
-static_assert(SG_TX_RING_SIZE == 256, "sg_tx_ring_t: frames are encoded into it with uint8_t indices");
+sg_tx_ring_t s_tx;  // the device's frames are encoded straight into it (sg_tx_queue.h)
 }  // namespace
 
 void sg_uart_init(sg_device_t* device) {

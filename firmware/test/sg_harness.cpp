@@ -22,7 +22,7 @@
 //                           (HELLO queued, sampler started). The harness starts reset with cause 1.
 //   adc <counts>            ADC value for the following conversions
 //   advance <us>            run: Timer1 compares produce (t_us, counts) at the configured period,
-//                           the UART drains the 255-byte TX ring at baud/10 bytes/s, EEPROM writes
+//                           the UART drains the TX ring (255 bytes) at baud/10 bytes/s, EEPROM writes
 //                           take 3.4 ms; loop() (sg_device_poll) runs after every event
 //   stall <us>              the same, but loop() does not run (to overflow the rings)
 //   rx <hex>                deliver bytes one at a time, loop() running after each
@@ -44,10 +44,10 @@
 #include <vector>
 
 #include "sg_calib.h"
-#include "sg_cobs.h"
 #include "sg_crc.h"
 #include "sg_device.h"
 #include "sg_frame.h"
+#include "sg_frame_encode.h"
 #include "sg_sampler.h"
 
 namespace {
@@ -83,11 +83,6 @@ bool from_hex(const std::string& text, std::vector<uint8_t>* out) {
     return true;
 }
 
-struct vector_sink {
-    std::vector<uint8_t> bytes;
-    static void put(void* context, uint8_t byte) { static_cast<vector_sink*>(context)->bytes.push_back(byte); }
-};
-
 // ------------------------------------------------------------------ fake board
 struct fake_board {
     uint64_t now = 0;  // cycles since reset
@@ -97,7 +92,7 @@ struct fake_board {
     int stuck_address = -1;
     uint8_t stuck_value = 0;
 
-    sg_ring<uint8_t, 256> tx;  // the same ring and capacity as the AVR glue
+    sg_tx_ring_t tx;  // the same ring and capacity as the AVR glue
     uint64_t tx_next_done = 0;  // when the byte being shifted out leaves the wire
     bool tx_shifting = false;
     std::vector<uint8_t> wire;
@@ -244,10 +239,9 @@ void command(const std::vector<std::string>& a) {
         reply("crc " + std::to_string(sg_crc16(bytes.data(), bytes.size())));
     } else if (op == "encode" && a.size() == 4 && parse_u(a[1], &n0) && parse_u(a[2], &n1) &&
                from_hex(a[3], &bytes) && bytes.size() <= SG_MAX_PAYLOAD) {
-        vector_sink out;
-        const sg_sink_t sink = {vector_sink::put, &out};
-        sg_frame_encode((uint8_t)n0, (uint8_t)n1, bytes.data(), (uint8_t)bytes.size(), &sink);
-        reply("wire " + to_hex(out.bytes.data(), out.bytes.size()));
+        const std::vector<uint8_t> wire =
+            sg_frame_encode((uint8_t)n0, (uint8_t)n1, bytes.data(), (uint8_t)bytes.size());
+        reply("wire " + to_hex(wire.data(), wire.size()));
     } else if (op == "decode" && a.size() == 2 && from_hex(a[1], &bytes)) {
         static sg_frame_decoder_t decoder;
         sg_frame_decoder_init(&decoder);
