@@ -53,13 +53,19 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from stiffgrip.protocol import Codec, FrameRejected, StreamDecoder, load_spec
+from stiffgrip.protocol import (
+    Codec,
+    FrameRejected,
+    StreamDecoder,
+    load_spec,
+    timer1_period_cycles,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 RUNNER = REPO / "firmware" / "build" / "sim" / "sg_simavr"
 ELF = REPO / "firmware" / "build" / "uno" / "firmware.elf"
 UNLOCKED_ELF = REPO / "firmware" / "build" / "uno-unlocked" / "firmware.elf"
-F_CPU = 16_000_000
+F_CPU = load_spec().sampler.f_cpu_hz
 INPUT_MV = 2000
 # Plausible coefficients for each model (newtons); tare below the 2000 mV reading (409 counts).
 CALIBRATIONS: dict[str, dict | None] = {
@@ -75,15 +81,6 @@ VCC_MV = 5000
 NOISE_MV = 5.0
 SEED = 1234
 CALIB_H = REPO / "firmware" / "core" / "sg_calib.h"
-
-
-def period_cycles(rate_hz: int) -> int:
-    """PROTOCOL.md section 3: the smallest prescaler that reaches, floor of the ticks."""
-    for prescaler in (1, 8, 64, 256, 1024):
-        ticks = F_CPU // rate_hz // prescaler
-        if ticks <= 65536:
-            return ticks * prescaler
-    raise ValueError(rate_hz)
 
 
 def eeprom_image(codec: Codec, rate_hz: int, calibration: dict | None) -> bytes:
@@ -150,8 +147,10 @@ def run_unpaced(elf: Path, codec: Codec, rate_hz: int, seconds: float,
         eeprom = Path(folder) / "eeprom.bin"
         eeprom.write_bytes(eeprom_image(codec, rate_hz, calibration))
         log = Path(folder) / "uart.bin"
+        # Nothing here opens the pty; --no-reset-on-open keeps a stranger that does (a port
+        # scan) from resetting the board mid-run.
         command = [str(RUNNER), "--elf", str(elf), "--unpaced", "--run-for", str(seconds),
-                   "--eeprom", str(eeprom), "--uart-log", str(log)]
+                   "--eeprom", str(eeprom), "--uart-log", str(log), "--no-reset-on-open"]
         wave_text = waveform(kind, seconds, rate_hz)
         if wave_text is not None:
             wave = Path(folder) / "wave.txt"
@@ -175,7 +174,7 @@ def run_unpaced(elf: Path, codec: Codec, rate_hz: int, seconds: float,
             counts.append(item.fields["raw_counts"])
         elif item.name == "STATUS":
             statuses.append(item.fields)
-    period = period_cycles(rate_hz)
+    period = timer1_period_cycles(rate_hz)
     # t_us steps by period/16 us with the fraction carried: a gap of k periods means k-1 lost.
     lost_in_gaps = sum(max(0, round(((b - a) % 2**32) * 16 / period) - 1)
                        for a, b in itertools.pairwise(times))

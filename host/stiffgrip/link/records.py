@@ -3,23 +3,16 @@ board's sample period, as PROTOCOL.md defines it."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-F_CPU_HZ = 16_000_000
-TIMER1_PRESCALERS = (1, 8, 64, 256, 1024)
-TIMER1_MAX_COUNT = 65536
+from ..protocol import shipped_sampler, timer1_period_cycles
 
 
-def sample_period_us(rate_hz: float) -> float:
-    """The board's sample period at `rate_hz`, in microseconds, as PROTOCOL.md defines it:
-    Timer1 counts whole cycles with the smallest prescaler that fits."""
-    cycles_per_sample = F_CPU_HZ / rate_hz
-    for prescaler in TIMER1_PRESCALERS:
-        if cycles_per_sample / prescaler <= TIMER1_MAX_COUNT:
-            return prescaler * math.floor(cycles_per_sample / prescaler) / 16.0
-    raise ValueError(f"rate {rate_hz} Hz is below what Timer1 can count")
+def sample_period_us(rate_hz: int) -> float:
+    """The board's sample period at `rate_hz` (Hz), in microseconds, as PROTOCOL.md defines it:
+    Timer1 counts whole cycles with the first prescaler that fits (stiffgrip.protocol)."""
+    return timer1_period_cycles(rate_hz) / shipped_sampler().cycles_per_us
 
 
 class ForceSample(NamedTuple):

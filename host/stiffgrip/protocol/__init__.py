@@ -11,7 +11,13 @@ from .codec import (
     StreamDecoder,
     crc16,
 )
-from .sampler import Timer1Setting, sample_rate_millihertz, timer1_period_cycles, timer1_setting
+from .sampler import (
+    Timer1Setting,
+    sample_rate_millihertz,
+    shipped_sampler,
+    timer1_period_cycles,
+    timer1_setting,
+)
 from .spec import ProtocolSpec, SamplerTiming, SpecError, load_spec, version_text
 
 __all__ = [
@@ -29,6 +35,7 @@ __all__ = [
     "crc16",
     "load_spec",
     "sample_rate_millihertz",
+    "shipped_sampler",
     "timer1_period_cycles",
     "timer1_setting",
     "version_text",

@@ -30,8 +30,9 @@ class Timer1Setting(NamedTuple):
 
 
 @functools.cache
-def _shipped_sampler() -> SamplerTiming:
-    # The spec shipped with the package never changes while the process runs.
+def shipped_sampler() -> SamplerTiming:
+    """[sampler] of the spec shipped with the package, read once: it cannot change while the
+    process runs."""
     return load_spec().sampler
 
 
@@ -39,7 +40,7 @@ def timer1_setting(rate_hz: int, sampler: SamplerTiming | None = None) -> Timer1
     """Timer1's prescaler and tick count for `rate_hz` (Hz, >= 1): the first prescaler whose
     whole ticks, floor(floor(f_cpu / rate) / p), fit the counter. `sampler` defaults to the
     shipped spec's."""
-    timing = sampler or _shipped_sampler()
+    timing = sampler or shipped_sampler()
     if rate_hz < 1:
         raise ValueError(f"rate {rate_hz} Hz: the sampler needs at least 1 Hz")
     cycles = timing.f_cpu_hz // rate_hz
@@ -57,5 +58,5 @@ def timer1_period_cycles(rate_hz: int, sampler: SamplerTiming | None = None) -> 
 
 def sample_rate_millihertz(period_cycles: int, sampler: SamplerTiming | None = None) -> int:
     """The rate a period gives, in millihertz, rounded half up: the SET_RATE ACK value."""
-    timing = sampler or _shipped_sampler()
+    timing = sampler or shipped_sampler()
     return (timing.f_cpu_hz * 1000 + period_cycles // 2) // period_cycles
