@@ -103,11 +103,13 @@ bool sg_device_poll(sg_device_t* device);
 // After sg_device_init (which clears it). `ring` must not be written by anyone else.
 void sg_device_set_tx_ring(sg_device_t* device, sg_tx_ring_t* ring, sg_tx_kick_fn kick);
 
-// True when sg_device_poll would have anything to do at `now_ms`. The glue calls this with
-// interrupts off after every wake-up (16 UDRE interrupts per sample at 1 Mbaud), so a wake with
-// nothing to do costs a few dozen cycles instead of a full poll pass.
-static inline bool sg_device_has_work(const sg_device_t* d, uint32_t now_ms) {
-    return d->wake != 0 || (uint32_t)(now_ms - d->last_status_ms) >= SG_STATUS_PERIOD_MS;
+// True when sg_device_poll would have anything to do at `now_ms` (the low 16 bits of the
+// millisecond clock are enough: the STATUS period is far below 65 s, and poll keeps
+// last_status_ms within a period of now). The glue calls this with interrupts off after every
+// wake-up (16 UDRE interrupts per sample at 1 Mbaud), so a wake with nothing to do costs a few
+// dozen cycles instead of a full poll pass, and 16-bit arithmetic keeps them few.
+static inline bool sg_device_has_work(const sg_device_t* d, uint16_t now_ms) {
+    return d->wake != 0 || (uint16_t)(now_ms - (uint16_t)d->last_status_ms) >= SG_STATUS_PERIOD_MS;
 }
 // For the glue's ISRs, after a push.
 static SG_ALWAYS_INLINE void sg_device_wake(sg_device_t* d) { d->wake = 1; }

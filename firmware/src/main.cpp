@@ -14,6 +14,15 @@
 
 sg_device_t g_sg_device;
 
+// The Arduino core's millisecond count (wiring.c), updated by the Timer0 overflow interrupt. The
+// sleep check reads its low half directly, with interrupts already off: millis() would save and
+// restore SREG around a 4-byte read, on every one of the ~16 wake-ups per sample.
+extern volatile unsigned long timer0_millis;
+static inline uint16_t millis_low_with_interrupts_off() {
+    const volatile uint8_t* bytes = reinterpret_cast<const volatile uint8_t*>(&timer0_millis);
+    return (uint16_t)(bytes[0] | (bytes[1] << 8));  // AVR is little-endian
+}
+
 namespace {
 
 uint16_t hw_tx_free(void*) { return sg_uart_tx_free(); }
@@ -58,7 +67,7 @@ void loop() {
     // instruction, so sei+sleep cannot lose a wake-up. This is sleep_mode() split around it.
     for (;;) {
         cli();
-        if (sg_device_has_work(&g_sg_device, millis())) break;
+        if (sg_device_has_work(&g_sg_device, millis_low_with_interrupts_off())) break;
         sleep_enable();
         sei();
         sleep_cpu();
