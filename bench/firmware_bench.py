@@ -53,13 +53,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from stiffgrip.protocol import (
-    Codec,
-    FrameRejected,
-    StreamDecoder,
-    load_spec,
-    timer1_period_cycles,
-)
+from stiffgrip.protocol import Codec, FrameRejected, StreamDecoder, load_spec, timer1_period_cycles
 
 REPO = Path(__file__).resolve().parents[1]
 RUNNER = REPO / "firmware" / "build" / "sim" / "sg_simavr"

@@ -24,12 +24,12 @@ from conformance_backends import BACKENDS, DeviceUnderTest, open_backend
 from device_client import calibration_fields, expected_force_mn, gaps_us, samples
 from stiffgrip.link import TransportClosed
 from stiffgrip.protocol import INT32_MIN, Codec, crc16, load_spec
+from stiffgrip.protocol.sampler import sample_rate_millihertz, timer1_period_cycles
 
 SPEC = load_spec()
 CODEC = Codec(SPEC)
 RESULT = {r.name: r.code for r in SPEC.results}
 MSG = {m.name: m.id for m in SPEC.messages}
-CYCLES_PER_S = 16_000_000
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
@@ -68,13 +68,6 @@ def _factory_settings(device: DeviceUnderTest) -> None:
     assert client.command("CLEAR_CALIBRATION").name == "ACK"
     device.set_voltage_mv(2500)
     device.reboot()
-
-
-def _period_cycles(rate_hz: int) -> int:
-    for prescaler in (1, 8, 64, 256, 1024):
-        if CYCLES_PER_S // rate_hz // prescaler <= 65536:
-            return prescaler * (CYCLES_PER_S // rate_hz // prescaler)
-    raise AssertionError("rate too low for Timer1")
 
 
 # ------------------------------------------------------------------------- handshake
@@ -165,9 +158,9 @@ def test_stop_and_start(fresh: DeviceUnderTest) -> None:
 def test_set_rate_spacing_and_ack(fresh: DeviceUnderTest, rate_hz: int) -> None:
     client = fresh.client
     ack = client.command("SET_RATE", rate_hz=rate_hz, persist=0)
-    period_cycles = _period_cycles(rate_hz)
+    period_cycles = timer1_period_cycles(rate_hz)
     assert ack.name == "ACK"
-    assert ack.fields["value"] == (16_000_000_000 + period_cycles // 2) // period_cycles
+    assert ack.fields["value"] == sample_rate_millihertz(period_cycles)
     client.collect(0.05)
     streamed = samples(client.collect(max(0.5, 30 / rate_hz)))
     assert len(streamed) >= 3

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from conftest import REPO_ROOT, require_tools
 from stiffgrip.protocol import Codec, Frame, FrameRejected, StreamDecoder, load_spec
+from stiffgrip.protocol.sampler import sample_rate_millihertz, timer1_setting
 
 pytestmark = pytest.mark.native
 
@@ -298,10 +299,10 @@ def test_force_invalid_without_usable_record(harness):
 
 @pytest.mark.parametrize("rate", [10, 100, 244, 245, 977, 1000, 3000, 5000, 9999])
 def test_sample_period_follows_protocol(harness, rate):
-    for prescaler in (1, 8, 64, 256, 1024):
-        if 16_000_000 // rate // prescaler <= 65536:
-            break
-    period = prescaler * (16_000_000 // rate // prescaler)
-    millihertz = (16_000_000_000 * 2 + period) // (2 * period)  # round half up
-    ocr = period // prescaler - 1
-    assert harness.call(f"period {rate}") == [f"period {period} {prescaler} {ocr} {millihertz}"]
+    # The prescaler boundaries by hand (at 16 MHz, /1 counts 245 Hz and up, /8 31 Hz and up),
+    # the rest from the spec's rule; test_protocol_sampler compares that rule at every rate.
+    setting = timer1_setting(rate)
+    assert setting.prescaler == (1 if rate >= 245 else 8 if rate >= 31 else 64)
+    millihertz = sample_rate_millihertz(setting.period_cycles)
+    assert harness.call(f"period {rate}") == [
+        f"period {setting.period_cycles} {setting.prescaler} {setting.ocr} {millihertz}"]

@@ -12,6 +12,7 @@ import math
 import pytest
 
 from stiffgrip.protocol import INT32_MIN, FrameRejected, StreamDecoder
+from stiffgrip.protocol.sampler import sample_rate_millihertz, timer1_period_cycles
 from test_firmware_codec import CODEC, SPEC, Harness, _bits, build_harness
 
 pytestmark = pytest.mark.native
@@ -113,11 +114,11 @@ def test_set_rate_ack_in_millihertz_and_spacing(board):
     seq = board.send("SET_RATE", rate_hz=3000, persist=0)
     frames = board.frames(50_000)
     ack = next(f for f in frames if f.name == "ACK")
-    period = 16_000_000 // 3000
+    period = timer1_period_cycles(3000)
     assert ack.fields == {
         "command": MSG["SET_RATE"],
         "command_seq": seq,
-        "value": round(16e9 / period),
+        "value": sample_rate_millihertz(period),
     }
     t = [f.fields["t_us"] for f in frames if f.name == "FORCE_SAMPLE"][-20:]
     steps = {b - a for a, b in itertools.pairwise(t)}
@@ -385,3 +386,17 @@ def test_force_memo_matches_uncached_for_every_count(board):
     (ack,) = _settle(board, 5)
     assert ack.name == "ACK"
     _check(board, tared, _sweep(board, sequence), sequence)
+
+
+@pytest.mark.parametrize("extra", [0, 1])
+def test_control_queue_holds_the_spec_length(board, extra):
+    """PINGs that arrive in one loop pass queue one ACK each: the spec's control_queue_length
+    of them fit, the next is counted as a control overflow."""
+    quiet(board)
+    count = SPEC.control_queue_length + extra
+    pings = b"".join(CODEC.encode("PING", seq, data=b"") for seq in range(count))
+    assert len(pings) < 63, "the burst must fit the RX ring to arrive in one pass"
+    board.h.call("rxburst " + pings.hex())
+    acks = [f for f in board.frames() if f.name == "ACK"]
+    assert [a.fields["command_seq"] for a in acks] == list(range(SPEC.control_queue_length))
+    assert board.counters()["control_overflows"] == extra

@@ -10,13 +10,8 @@ import pytest
 
 from conftest import REPO_ROOT
 from stiffgrip.link.records import sample_period_us
-from stiffgrip.protocol import (
-    SpecError,
-    load_spec,
-    sample_rate_millihertz,
-    timer1_period_cycles,
-    timer1_setting,
-)
+from stiffgrip.protocol import SpecError, load_spec
+from stiffgrip.protocol.sampler import sample_rate_millihertz, timer1_period_cycles, timer1_setting
 from stiffgrip.protocol.spec import parse_spec, tomllib
 from test_firmware_codec import build_harness
 

@@ -835,47 +835,57 @@ static bool sg_service(const char **why)
 /* ------------------------------------------------------------------------------------------ */
 /* setup */
 
+enum { O_ELF = 256, O_MCU, O_FREQ, O_VCC, O_VOLT, O_WAVE, O_EEPROM, O_LOG, O_UNPACED,
+	O_RUNFOR, O_EOF, O_NORESET };
+
+/* Each option once: getopt's id (a character for the short ones), the long name, the argument's
+ * name (NULL: none) and the --help line, so the help and the parser cannot drift apart. */
+static const struct sg_option {
+	int id;
+	const char *name;
+	const char *arg;
+	const char *help;
+} sg_options[] = {
+	{ O_ELF, "elf", "FILE", "AVR ELF to run (required)" },
+	{ O_MCU, "mcu", "NAME", "MCU (default: the ELF's .mmcu, else atmega328p)" },
+	{ O_FREQ, "freq", "HZ", "clock (default: the ELF's .mmcu, else 16000000)" },
+	{ O_VCC, "vcc-mv", "MV", "VCC = AVCC = AREF in millivolts (default 5000)" },
+	{ O_VOLT, "voltage-mv", "MV", "constant ADC0 input in millivolts (default 0)" },
+	{ O_WAVE, "waveform", "FILE", "ADC0 input from 't_seconds millivolts' lines (piecewise constant)" },
+	{ O_EEPROM, "eeprom", "FILE", "load EEPROM at start, save it on every change and at exit" },
+	{ O_LOG, "uart-log", "FILE", "also write every byte the firmware sends to FILE" },
+	{ O_UNPACED, "unpaced", NULL, "run as fast as possible (default: paced to the wall clock)" },
+	{ O_RUNFOR, "run-for", "SECONDS", "stop after this much simulated time, print final stats" },
+	{ O_EOF, "exit-on-eof", NULL, "stop when stdin reaches EOF (default: keep running)" },
+	{ O_NORESET, "no-reset-on-open", NULL, "do not reset the MCU when a program opens the pty" },
+	{ 'v', "verbose", NULL, "more simavr log on stderr (repeat for more)" },
+	{ 'h', "help", NULL, "this text" },
+};
+#define SG_OPTION_COUNT (sizeof sg_options / sizeof sg_options[0])
+
 static void sg_usage(FILE *f)
 {
-	fputs("usage: sg_simavr --elf FILE [options]\n"
-		"  --elf FILE          AVR ELF to run (required)\n"
-		"  --mcu NAME          MCU (default: the ELF's .mmcu, else atmega328p)\n"
-		"  --freq HZ           clock (default: the ELF's .mmcu, else 16000000)\n"
-		"  --vcc-mv MV         VCC = AVCC = AREF in millivolts (default 5000)\n"
-		"  --voltage-mv MV     constant ADC0 input in millivolts (default 0)\n"
-		"  --waveform FILE     ADC0 input from 't_seconds millivolts' lines (piecewise constant)\n"
-		"  --eeprom FILE       load EEPROM at start, save it on every change and at exit\n"
-		"  --uart-log FILE     also write every byte the firmware sends to FILE\n"
-		"  --unpaced           run as fast as possible (default: paced to the wall clock)\n"
-		"  --run-for SECONDS   stop after this much simulated time, print final stats\n"
-		"  --exit-on-eof       stop when stdin reaches EOF (default: keep running)\n"
-		"  --no-reset-on-open  do not reset the MCU when a program opens the pty\n"
-		"  -v, --verbose       more simavr log on stderr (repeat for more)\n"
-		"stdout line 1 is the pty path. stdin commands (one JSON line answers each):\n"
+	fputs("usage: sg_simavr --elf FILE [options]\n", f);
+	for (size_t i = 0; i < SG_OPTION_COUNT; ++i) {
+		const struct sg_option *o = &sg_options[i];
+		char left[40];
+		if (o->id < 256) /* the short ones take no argument */
+			snprintf(left, sizeof left, "-%c, --%s", o->id, o->name);
+		else
+			snprintf(left, sizeof left, "--%s%s%s", o->name, o->arg ? " " : "",
+					o->arg ? o->arg : "");
+		fprintf(f, "  %-18s  %s\n", left, o->help);
+	}
+	fputs("stdout line 1 is the pty path. stdin commands (one JSON line answers each):\n"
 		"  mv <millivolts> | reset | stats | eeprom | quit\n", f);
 }
 
 static void sg_parse_args(int argc, char **argv, bool *mcu_given, bool *freq_given)
 {
-	enum { O_ELF = 256, O_MCU, O_FREQ, O_VCC, O_VOLT, O_WAVE, O_EEPROM, O_LOG, O_UNPACED,
-		O_RUNFOR, O_EOF, O_NORESET };
-	static const struct option opts[] = {
-		{ "elf", required_argument, NULL, O_ELF },
-		{ "mcu", required_argument, NULL, O_MCU },
-		{ "freq", required_argument, NULL, O_FREQ },
-		{ "vcc-mv", required_argument, NULL, O_VCC },
-		{ "voltage-mv", required_argument, NULL, O_VOLT },
-		{ "waveform", required_argument, NULL, O_WAVE },
-		{ "eeprom", required_argument, NULL, O_EEPROM },
-		{ "uart-log", required_argument, NULL, O_LOG },
-		{ "unpaced", no_argument, NULL, O_UNPACED },
-		{ "run-for", required_argument, NULL, O_RUNFOR },
-		{ "exit-on-eof", no_argument, NULL, O_EOF },
-		{ "no-reset-on-open", no_argument, NULL, O_NORESET },
-		{ "verbose", no_argument, NULL, 'v' },
-		{ "help", no_argument, NULL, 'h' },
-		{ 0 },
-	};
+	static struct option opts[SG_OPTION_COUNT + 1];
+	for (size_t i = 0; i < SG_OPTION_COUNT; ++i)
+		opts[i] = (struct option){ sg_options[i].name,
+				sg_options[i].arg ? required_argument : no_argument, NULL, sg_options[i].id };
 	g.mcu = "atmega328p";
 	g.freq_hz = 16000000;
 	g.vcc_mv = 5000;
