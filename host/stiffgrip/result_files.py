@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,13 @@ def write_result(out_dir: Path, name: str, result: dict[str, Any]) -> Path:
     path = prepare_output_dir(out_dir) / f"{name}.json"
     path.write_text(json.dumps(_plain(result), indent=2, sort_keys=True) + "\n")
     return path
+
+
+def write_result_and_plot(out_dir: Path, name: str, result: dict[str, Any],
+                          plot: Callable[[Path], object]) -> None:
+    """`<name>.json` (`write_result`) and `<name>.png`, drawn by plot(path)."""
+    write_result(out_dir, name, result)
+    plot(out_dir / f"{name}.png")
 
 
 def save_figure(figure: plt.Figure, path: Path) -> Path:

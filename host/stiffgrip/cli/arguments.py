@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -61,3 +62,16 @@ def add_command(subparsers: argparse._SubParsersAction, name: str,
     """A subcommand whose --help shows its description (the module's docstring) as written."""
     return subparsers.add_parser(name, formatter_class=argparse.RawDescriptionHelpFormatter,
                                  **options)
+
+
+def add_run_folder(parser: argparse.ArgumentParser, holds: str, *, default: str | None = None,
+                   required: bool = False, overwrite_note: str = "",
+                   path_type: Callable[[str], Any] = str) -> None:
+    """--out DIR (the run folder, `holds` saying what goes in it; `default` says where it goes
+    without one) and --overwrite, for every command that writes a run folder
+    (host/docs/cli.md, "Run folders")."""
+    where = f" (default: {default})" if default else ""
+    parser.add_argument("--out", metavar="DIR", required=required, type=path_type,
+                        default=None, help=f"the run folder for {holds}{where}")
+    parser.add_argument("--overwrite", action="store_true",
+                        help=f"replace an --out that holds an earlier run, whole{overwrite_note}")

@@ -49,11 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="one camera's intrinsics from checkerboard images")
     camera.add_argument("--images", required=True, metavar="DIR", help="folder of board images")
     _common(camera)
-    camera.add_argument("--min-views", type=arguments.number(int, at_least=1), default=10,
-                        help="refuse with fewer good views (default 10)")
-    camera.add_argument("--max-view-error", type=arguments.number(above=0), default=1.0,
-                        metavar="PX",
-                        help="drop views reprojecting worse than this (default 1.0 px)")
+    _quality(camera, "view", 10, "reprojecting worse than this")
     camera.set_defaults(handler=run_camera)
 
     stereo = arguments.add_command(
@@ -64,12 +60,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     stereo.add_argument("--intrinsics-left", required=True, metavar="FILE")
     stereo.add_argument("--intrinsics-right", required=True, metavar="FILE")
     _common(stereo)
-    stereo.add_argument("--min-pairs", type=arguments.number(int, at_least=1), default=5,
-                        help="refuse with fewer good pairs (default 5)")
-    stereo.add_argument("--max-pair-error", type=arguments.number(above=0), default=1.0,
-                        metavar="PX",
-                        help="drop pairs with a worse epipolar error (default 1.0 px)")
+    _quality(stereo, "pair", 5, "with a worse epipolar error")
     stereo.set_defaults(handler=run_stereo)
+
+
+def _quality(parser: argparse.ArgumentParser, item: str, least: int, worse: str) -> None:
+    """--min-<item>s (refuse with fewer good ones) and --max-<item>-error (px: drop the ones
+    `worse`), the two ways a calibration judges its input."""
+    parser.add_argument(f"--min-{item}s", type=arguments.number(int, at_least=1), default=least,
+                        help=f"refuse with fewer good {item}s (default {least})")
+    parser.add_argument(f"--max-{item}-error", type=arguments.number(above=0), default=1.0,
+                        metavar="PX", help=f"drop {item}s {worse} (default 1.0 px)")
 
 
 def _board(args: argparse.Namespace) -> BoardSpec:

@@ -70,12 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--serial", type=lambda t: int(t, 0), default=None,
                         help="the sensor's serial number, stored in EEPROM "
                              "(default: a CRC-32 of --label)")
-    parser.add_argument("--out", default=None, metavar="DIR",
-                        help="the run folder for calibration.json, report.txt and "
-                             "calibration.png, or verify.json (default: a new "
-                             "runs/force-<time>); see host/docs/cli.md, \"Run folders\"")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an --out that holds an earlier run, whole")
+    arguments.add_run_folder(parser, "calibration.json, report.txt and calibration.png, or "
+                             "verify.json", default="a new runs/force-<time>")
     parser.add_argument("--cycles", type=arguments.number(int, at_least=0), default=5,
                         help="conditioning cycles (default 5)")
     parser.add_argument("--samples", type=arguments.number(int, at_least=1), default=None,

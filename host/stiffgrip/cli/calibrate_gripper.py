@@ -71,11 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="the front webcam's index (optional; checks the block is rigid)")
     parser.add_argument("--config", required=True, type=Path, metavar="FILE",
                         help="the rig/estimation TOML to write k_g_n_per_cm into")
-    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
-                        help="the run folder for gripper_calibration.json and .png "
-                             "(host/docs/cli.md, \"Run folders\")")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an --out that holds an earlier run, whole")
+    arguments.add_run_folder(parser, "gripper_calibration.json and .png", required=True,
+                             path_type=Path)
     parser.add_argument("--max-force", type=arguments.number(above=0), default=15.0, metavar="N",
                         help="squeeze up to this force (default 15 N)")
     parser.add_argument("--contact-force", type=arguments.number(above=0), default=0.3, metavar="N",

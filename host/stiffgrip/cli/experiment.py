@@ -66,11 +66,9 @@ def _experiment_parser(group: argparse._SubParsersAction, module: Any,
     """A sub-command with the options every experiment takes: --seed, --out, --overwrite."""
     parser = arguments.add_command(group, module.NAME, help=help_text, description=module.__doc__)
     parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=None,
-                        help=f"the run folder (default {DEFAULT_PARENT / module.NAME}, or "
-                        "-2, -3 ... when taken)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an --out that holds an earlier run, whole")
+    arguments.add_run_folder(parser, f"{module.NAME}.json and its plots",
+                             default=f"{DEFAULT_PARENT / module.NAME}, or -2, -3 ... when taken",
+                             path_type=Path)
     return parser
 
 

@@ -31,12 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         subparsers, "replay", description=__doc__,
         help="re-run a session's estimation off-line from its MCAP log")
     arguments.add_log_file(parser)
-    parser.add_argument("--out", metavar="DIR",
-                        help="write the run folder here (default: a new timestamped folder "
-                             "under runs/)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an --out that holds an earlier run, whole (never the "
-                             "log's own folder)")
+    arguments.add_run_folder(parser, "the replayed session",
+                             default="a new timestamped folder under runs/",
+                             overwrite_note=" (never the log's own folder)")
     parser.add_argument("--config", metavar="FILE",
                         help="an estimation TOML to replay with instead of the log's settings")
     parser.set_defaults(handler=run)

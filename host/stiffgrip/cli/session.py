@@ -120,13 +120,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--firmware", choices=("twin", "simavr"), default=None,
                         help="the simulated force board: the Python firmware twin (default) "
                              "or the real firmware ELF under simavr (real-time mode only)")
-    parser.add_argument("--out", metavar="DIR",
-                        help="the run folder: session.mcap (every raw stream), summary.json, "
-                             "report.html and session.npz (default: a new timestamped folder "
-                             "under runs/)")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace an --out that holds an earlier run, whole, when this "
-                             "one ends (without it such an --out is refused)")
+    arguments.add_run_folder(parser, "session.mcap (every raw stream), summary.json, "
+                             "report.html and session.npz",
+                             default="a new timestamped folder under runs/",
+                             overwrite_note=", when this one ends (without it such an --out is "
+                                            "refused)")
     parser.add_argument("--soften-at", type=arguments.number(at_least=0), metavar="S", default=None,
                         help="simulated rigs: the object softens (damage) at S seconds on "
                              "the rig's clock (the squeeze begins about 5 s in; 6 s with --fast)")

@@ -26,7 +26,7 @@ from stiffgrip.estimation.models import encoder_slope
 from stiffgrip.gripper_model import angle_to_jaw
 from stiffgrip.result_files import (
     save_figure,
-    write_result,
+    write_result_and_plot,
 )
 from stiffgrip.sim.fusion_gripper import GaussianSensors
 
@@ -103,8 +103,7 @@ def run_fusion(runs: int = 200, seed: int = 0, config: EstimationConfig | None =
     }
     result["fused_over_pcrb"] = result["rmse_fused_m"] / result["pcrb_rmse_m"]
     if out_dir is not None:
-        write_result(out_dir, NAME, result)
-        _plot(result, errors, out_dir / f"{NAME}.png")
+        write_result_and_plot(out_dir, NAME, result, lambda path: _plot(result, errors, path))
     return result
 
 

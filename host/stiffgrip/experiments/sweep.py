@@ -28,7 +28,7 @@ from stiffgrip.estimation.config import EstimationConfig
 from stiffgrip.estimation.estimators import make_jaw_estimator
 from stiffgrip.result_files import (
     save_figure,
-    write_result,
+    write_result_and_plot,
 )
 from stiffgrip.sim.fusion_gripper import GripperWorld, WorldParams, servo_step_sigma_m
 
@@ -121,8 +121,7 @@ def run_sweep(runs: int = 50, seed: int = 0, config: EstimationConfig | None = N
     result["best_variant"] = best_variant
     result["best_variant_over_best_single_sensor"] = result[f"rmse_{best_variant}_m"] / best_single
     if out_dir is not None:
-        write_result(out_dir, NAME, result)
-        _plot(result, errors, out_dir / f"{NAME}.png")
+        write_result_and_plot(out_dir, NAME, result, lambda path: _plot(result, errors, path))
     return result
 
 
