@@ -18,35 +18,27 @@ from stiffgrip.vision import (
     calibrate_intrinsics,
     calibrate_stereo,
     fit_rigid_transform,
+    synthetic,
 )
 from stiffgrip.vision.detection import RedBlobDetector
-from stiffgrip.vision.synthetic import (
-    Box,
-    Clutter,
-    Disc,
-    ImagingEffects,
-    Scene,
-    SyntheticCamera,
-    random_board_poses,
-)
 from stiffgrip.vision.synthetic_rig import render_boards, stereo_cameras
 
 BOARD = BoardSpec((9, 6), 0.025)
-EFFECTS = ImagingEffects(noise_sigma_dn=2.5, blur_sigma_px=0.6)
+EFFECTS = synthetic.ImagingEffects(noise_sigma_dn=2.5, blur_sigma_px=0.6)
 BLOCK_SIZE_M = (0.025, 0.025, 0.025)
 
 
 @dataclass
 class CalibratedRig:
-    left: SyntheticCamera
-    right: SyntheticCamera
+    left: synthetic.SyntheticCamera
+    right: synthetic.SyntheticCamera
     left_estimate: CameraIntrinsics
     right_estimate: CameraIntrinsics
     stereo: StereoCalibration
 
 
-def board_views(camera: SyntheticCamera, count: int, rng: np.random.Generator):
-    frames = render_boards(camera, random_board_poses([camera], count, rng), rng)
+def board_views(camera: synthetic.SyntheticCamera, count: int, rng: np.random.Generator):
+    frames = render_boards(camera, synthetic.random_board_poses([camera], count, rng), rng)
     return [(f"view{i:02d}.png", frame.image) for i, frame in enumerate(frames)]
 
 
@@ -56,9 +48,9 @@ def rig() -> CalibratedRig:
     left, right = stereo_cameras(EFFECTS)
     left_estimate = calibrate_intrinsics(board_views(left, 18, rng), BOARD).intrinsics
     right_estimate = calibrate_intrinsics(board_views(right, 18, rng), BOARD).intrinsics
-    boards = random_board_poses([left, right], 12, rng, distance_range_m=(0.35, 0.55))
-    pairs = [(f"pair{i:02d}", left.render(Scene((b,)), rng).image,
-              right.render(Scene((b,)), rng).image) for i, b in enumerate(boards)]
+    boards = synthetic.random_board_poses([left, right], 12, rng, distance_range_m=(0.35, 0.55))
+    pairs = [(f"pair{i:02d}", left.render(synthetic.Scene((b,)), rng).image,
+              right.render(synthetic.Scene((b,)), rng).image) for i, b in enumerate(boards)]
     stereo = calibrate_stereo(pairs, BOARD, left_estimate, right_estimate)
     return CalibratedRig(left, right, left_estimate, right_estimate, stereo)
 
@@ -98,7 +90,7 @@ def test_too_few_good_views_are_refused_with_reasons():
     rng = np.random.default_rng(12)
     left, _ = stereo_cameras(EFFECTS)
     views = board_views(left, 6, rng)
-    views += [(f"empty{i}.png", left.render(Scene(()), rng).image) for i in range(4)]
+    views += [(f"empty{i}.png", left.render(synthetic.Scene(()), rng).image) for i in range(4)]
     views.append(("broken.png", None))
     with pytest.raises(CalibrationError) as caught:
         calibrate_intrinsics(views, BOARD, min_views=10)
@@ -146,7 +138,7 @@ def test_stereo_pose_and_epipolar_error(rig, tmp_path):
     assert loaded.epipolar_rms_px == pytest.approx(rig.stereo.epipolar_rms_px)
 
 
-def points_in_view(camera: SyntheticCamera, rng: np.random.Generator, count: int,
+def points_in_view(camera: synthetic.SyntheticCamera, rng: np.random.Generator, count: int,
                    distance_m: tuple[float, float] = (0.30, 0.50)) -> np.ndarray:
     """World points 30-50 cm in front of `camera`, in the middle of its view."""
     world_from_camera = camera.camera_from_world.inverse()
@@ -213,7 +205,8 @@ def test_detected_targets_in_the_base_frame_under_2_mm_rms(rig):
                       [0.22, 0.0, 0], [0.38, 0.02, 0]])
     seen = []
     for spot in spots:
-        scene = Scene((Disc("sticker", tuple(spot), (0, 0, 1), 0.008),), Clutter())
+        sticker = synthetic.Disc("sticker", tuple(spot), (0, 0, 1), 0.008)
+        scene = synthetic.Scene((sticker,), synthetic.Clutter())
         left_hit = detector.detect(rig.left.render(scene, rng).image)
         right_hit = detector.detect(rig.right.render(scene, rng).image)
         seen.append(StereoTriangulator(rig.stereo).triangulate(left_hit.uv_px,
@@ -223,7 +216,8 @@ def test_detected_targets_in_the_base_frame_under_2_mm_rms(rig):
     triangulator = StereoTriangulator(rig.stereo, base_from_left=fit.transform)
     errors = []
     for centre in points_in_view(rig.left, rng, 25):
-        scene = Scene((Box("target", tuple(centre), BLOCK_SIZE_M),), Clutter())
+        target = synthetic.Box("target", tuple(centre), BLOCK_SIZE_M)
+        scene = synthetic.Scene((target,), synthetic.Clutter())
         left_hit = detector.detect(rig.left.render(scene, rng).image)
         right_hit = detector.detect(rig.right.render(scene, rng).image)
         assert left_hit.found and right_hit.found
