@@ -1,10 +1,15 @@
 """The Python twin of the force-board firmware: a pure, clocked DeviceCore (PROTOCOL.md section 3).
 
 It speaks the wire protocol byte for byte and keeps the firmware's state machine: boot and
-HELLO, a Timer1 sampler on an exact integer MCU cycle clock, a bounded control queue served before
-samples, a UART that drains its 256-byte transmit buffer at baud/10 bytes per second (and
-delivers received bytes one byte time apart), the receive/NACK rules, every command, and
-EEPROM records with version and CRC.
+HELLO, a Timer1 sampler on an exact integer MCU cycle clock, every command, and EEPROM records
+with version and CRC. Its parts, each in its own module:
+
+- `uart_line.UartLine`: bytes crossing the UART at baud/10 bytes per second, both ways;
+- `twin_transmit.Transmitter`: the bounded control queue served before samples, the seq, and
+  the 256-byte transmit buffer (a bounded UartLine);
+- `twin_receive.CommandReceiver`: received frames through the host's StreamDecoder, and the one
+  reject-to-NACK table of the firmware's handle_byte;
+- `twin_calibration`: the EEPROM records and the calibration math.
 
 Time. `advance(now_s)` runs the MCU up to host time now_s. The MCU clock starts (cycle 0) at the
 first `advance` after construction or `reset()`, which is when the board boots and sends HELLO.
@@ -20,17 +25,16 @@ from __future__ import annotations
 
 import math
 import struct
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from cobs import cobs
-
-from stiffgrip.protocol import Codec, ProtocolSpec, crc16, load_spec
-from stiffgrip.protocol.spec import Message
+from stiffgrip.protocol import Codec, Frame, ProtocolSpec, load_spec
 from stiffgrip.sim.force_sensor import SensorChain, adc_counts
 
 from .twin_calibration import RecordStore, calibration_usable, force_table_mn
+from .twin_receive import CommandReceiver
+from .twin_transmit import Transmitter
+from .uart_line import UartLine
 
 F_CPU_HZ = 16_000_000
 CYCLES_PER_US = F_CPU_HZ // 1_000_000
@@ -40,7 +44,6 @@ UNLOCKED_MAX_RATE_HZ = 10_000  # the firmware's UNLOCK_RATE benchmark build
 EEPROM_SIZE = 1024
 TX_BUFFER_BYTES = 256
 CONTROL_QUEUE_FRAMES = 8
-BITS_PER_BYTE = 10  # start, 8 data, stop
 U32_MASK = 0xFFFFFFFF
 RESET_POWER_ON = 1
 RESET_EXTERNAL = 2
@@ -118,7 +121,6 @@ class FirmwareTwin:
         self.avcc_mv = avcc_mv
         self.control_queue_frames = control_queue_frames
         self.tx_buffer_bytes = tx_buffer_bytes
-        self._byte_time = BITS_PER_BYTE * F_CPU_HZ  # one byte on the wire, in baud-cycles
         status = self.spec.message("STATUS")
         self._counter_names = tuple(
             f.name for f in status.fields
@@ -180,15 +182,15 @@ class FirmwareTwin:
         self._cycle = 0
         self._seq = 0
         self._counters = dict.fromkeys(self._counter_names, 0)
-        self._control: deque[tuple[str, dict[str, Any]]] = deque()
-        self._tx_pending = bytearray()
-        self._tx_head_done = 0  # baud-cycle at which the first pending byte has left the wire
-        self._out = bytearray()
-        self._rx_bytes = bytearray()
-        self._rx_line = bytearray()  # on the wire, not yet arrived
-        self._rx_line_head_done = 0  # baud-cycle at which the first of them has arrived
-        self._rx_frame = bytearray()
-        self._rx_discarding = False
+        self._tx = Transmitter(
+            self.codec, UartLine(self.baud, F_CPU_HZ, self.tx_buffer_bytes),
+            self.control_queue_frames,
+        )
+        self._rx_bytes = bytearray()  # handed to receive(), not yet on the wire
+        # Bytes handed to receive() arrive one byte time apart, as on the wire, so a burst from
+        # the host is parsed (and answered) at the pace a real UART would deliver it.
+        self._rx_line = UartLine(self.baud, F_CPU_HZ)
+        self._receiver = CommandReceiver(self.codec)
         self._tare: dict[str, int] | None = None
         self._pending_sample: tuple[int, int] | None = None
         # Until boot (the first advance) nothing is scheduled.
@@ -242,40 +244,40 @@ class FirmwareTwin:
             self._boot(self._boot_at_s)
         target = max(self._cycle, int((now_s - self._boot_s) * F_CPU_HZ + CYCLE_EPSILON))
         if self._rx_bytes:
-            self._rx_line_put(bytes(self._rx_bytes))
+            self._rx_line.put(bytes(self._rx_bytes), self._cycle)
             self._rx_bytes.clear()
-        self._serve_control()
+        self._tx.serve(self._cycle)
         while True:
             next_event = min(
                 self._next_sample, self._next_status, self._next_rx_frame_cycle(),
-                self._control_room_cycle(),
+                self._tx.room_cycle(),
             )
             if next_event > target:
                 break
             self._cycle = int(next_event)
             self._run_events()
         self._cycle = target
-        self._rx_line_deliver_arrived()
-        self._drain_tx()
-        out = bytes(self._out)
-        self._out.clear()
-        return out
+        # Bytes already on board that hold no delimiter are parsed too, so the line stays short.
+        self._receive_bytes(self._rx_line.take_crossed(target))
+        self._tx.drain(target)
+        return self._tx.take_sent()
 
     def _run_events(self) -> None:
         """What loop() does at one cycle, in the firmware's order: received frames, the
         sample (after any waiting control frame), then the heartbeat."""
-        if self._cycle == self._next_rx_frame_cycle():
-            self._rx_line_deliver_frame()
-        self._serve_control()
-        if self._cycle == self._next_sample:
+        cycle = self._cycle
+        if cycle == self._next_rx_frame_cycle():
+            self._receive_bytes(self._rx_line.take(self._rx_line.find(0) + 1))
+        self._tx.serve(cycle)
+        if cycle == self._next_sample:
             self._sample()
-            self._serve_control()
+            self._tx.serve(cycle)
             if self._pending_sample is not None:
                 self._send_sample()
-        if self._cycle == self._next_status:
+        if cycle == self._next_status:
             self._next_status += self._status_period_cycles
             self._queue("STATUS", self._status_fields())
-            self._serve_control()
+            self._tx.serve(cycle)
 
     # ------------------------------------------------------------------ boot
     def _boot(self, now_s: float) -> None:
@@ -290,7 +292,7 @@ class FirmwareTwin:
         self._load_calibration()
         # A lone delimiter first, as the firmware sends: a host that saw half a frame before
         # the reset drops that part instead of gluing it to HELLO.
-        self._tx_write(b"\x00", takes_seq=False)
+        self._tx.send_delimiter(self._cycle)
         self._queue("HELLO", self._hello_fields())
         self._next_status = self._status_period_cycles
         self._start_sampler(self._rate_hz)
@@ -331,149 +333,29 @@ class FirmwareTwin:
         t_us, counts = self._pending_sample  # type: ignore[misc]
         self._pending_sample = None
         # Control frames go first: while one waits for room, samples are dropped.
-        if not self._control:
-            frame = self.codec.encode(
-                "FORCE_SAMPLE", self._seq, t_us=t_us, raw_counts=counts,
-                force_mn=self._force_mn[counts],
-            )
-            if self._tx_fits(frame):
-                self._tx_write(frame)
-                return
-        self._counters["samples_dropped_tx"] += 1
+        if not self._tx.send_sample(self._cycle, t_us, counts, self._force_mn[counts]):
+            self._counters["samples_dropped_tx"] += 1
 
-    # ------------------------------------------------------------------ UART transmit
     def _queue(self, name: str, fields: dict[str, Any]) -> None:
-        if len(self._control) >= self.control_queue_frames:
+        if not self._tx.queue(name, fields):
             self._counters["control_overflows"] += 1
-            return
-        self._control.append((name, fields))
-
-    def _encode_control_head(self) -> bytes:
-        name, fields = self._control[0]
-        return self.codec.encode(name, self._seq, **fields)
-
-    def _serve_control(self) -> None:
-        self._drain_tx()
-        while self._control:
-            frame = self._encode_control_head()
-            if not self._tx_fits(frame):
-                return
-            self._control.popleft()
-            self._tx_write(frame)
-
-    def _control_room_cycle(self) -> float:
-        """The cycle at which the waiting control frame fits in the transmit buffer."""
-        if not self._control:
-            return NEVER
-        must_leave = len(self._tx_pending) + len(self._encode_control_head()) - self.tx_buffer_bytes
-        done = self._tx_head_done + (must_leave - 1) * self._byte_time
-        return -(-done // self.baud)
-
-    def _tx_fits(self, frame: bytes) -> bool:
-        return len(self._tx_pending) + len(frame) <= self.tx_buffer_bytes
-
-    def _tx_write(self, frame: bytes, takes_seq: bool = True) -> None:
-        if not self._tx_pending:
-            self._tx_head_done = self._cycle * self.baud + self._byte_time
-        self._tx_pending += frame
-        if takes_seq:
-            self._seq = (self._seq + 1) & 0xFF
-
-    def _drain_tx(self) -> None:
-        """Move the bytes that have finished leaving the UART by now into the output."""
-        now = self._cycle * self.baud
-        if not self._tx_pending or now < self._tx_head_done:
-            return
-        count = min(len(self._tx_pending), (now - self._tx_head_done) // self._byte_time + 1)
-        self._out += self._tx_pending[:count]
-        del self._tx_pending[:count]
-        self._tx_head_done += count * self._byte_time
 
     # ------------------------------------------------------------------ UART receive
-    # Bytes handed to receive() arrive one byte time apart, as on the wire, so a burst from the
-    # host is parsed (and answered) at the pace a real UART would deliver it.
-    def _rx_line_put(self, data: bytes) -> None:
-        if not self._rx_line:
-            self._rx_line_head_done = self._cycle * self.baud + self._byte_time
-        self._rx_line += data
-
     def _next_rx_frame_cycle(self) -> float:
         """The cycle at which the next delimiter has fully arrived."""
         index = self._rx_line.find(0)
-        if index < 0:
-            return NEVER
-        arrived = self._rx_line_head_done + index * self._byte_time
-        return -(-arrived // self.baud)
-
-    def _rx_line_deliver_frame(self) -> None:
-        count = self._rx_line.index(0) + 1
-        data = bytes(self._rx_line[:count])
-        del self._rx_line[:count]
-        self._rx_line_head_done += count * self._byte_time
-        self._receive_bytes(data)
-
-    def _rx_line_deliver_arrived(self) -> None:
-        """Parse bytes already on board that hold no delimiter, so the line stays short."""
-        now = self._cycle * self.baud
-        if not self._rx_line or now < self._rx_line_head_done:
-            return
-        count = min(len(self._rx_line), (now - self._rx_line_head_done) // self._byte_time + 1)
-        data = bytes(self._rx_line[:count])
-        del self._rx_line[:count]
-        self._rx_line_head_done += count * self._byte_time
-        self._receive_bytes(data)
+        return NEVER if index < 0 else self._rx_line.crossed_cycle(index)
 
     def _receive_bytes(self, data: bytes) -> None:
-        limit = self.codec.max_encoded
-        pieces = data.split(b"\x00")
-        unfinished = pieces.pop()
-        for piece in pieces:
-            oversize = self._rx_discarding or len(self._rx_frame) + len(piece) > limit
-            encoded = bytes(self._rx_frame) + piece
-            self._rx_frame.clear()
-            self._rx_discarding = False
-            self._receive_frame(encoded, oversize)
-        if not self._rx_discarding:
-            self._rx_frame += unfinished
-            if len(self._rx_frame) > limit:
-                # The rest is discarded up to the next delimiter, which then rejects the run.
-                self._rx_frame.clear()
-                self._rx_discarding = True
-
-    def _receive_frame(self, encoded: bytes, oversize: bool) -> None:
-        if oversize or not encoded:
-            self._reject(0, 0, "frame_error")
+        if not data:
             return
-        try:
-            body = cobs.decode(encoded)
-        except cobs.DecodeError:
-            self._reject(0, 0, "frame_error")
-            return
-        if len(body) < 4 or crc16(body[:-2]) != struct.unpack_from("<H", body, len(body) - 2)[0]:
-            self._reject(body[0] if body else 0, body[1] if len(body) > 1 else 0, "bad_crc")
-            return
-        message_id, seq = body[0], body[1]
-        message = self.spec.message_by_id(message_id)
-        if message is None:
-            self._reject(message_id, seq, "unknown_message")
-        elif message.direction != "host_to_device":
-            self._reject(message_id, seq, "not_a_command")
-        elif not self._length_ok(message, len(body) - 4):
-            self._reject(message_id, seq, "bad_length")
-        else:
-            self._counters["rx_frames_ok"] += 1
-            fields = self.codec.decode_body(body).fields
-            self._handlers[message.name](seq, fields)
-
-    @staticmethod
-    def _length_ok(message: Message, payload_length: int) -> bool:
-        if message.has_bytes_tail:
-            return payload_length >= message.fixed_size
-        return payload_length == message.fixed_size
-
-    def _reject(self, command: int, seq: int, result: str) -> None:
-        self._counters["rx_frames_rejected"] += 1
-        self._nack(command, seq, result)
+        for item in self._receiver.feed(data):
+            if isinstance(item, Frame):
+                self._counters["rx_frames_ok"] += 1
+                self._handlers[item.name](item.seq, item.fields)
+            else:
+                self._counters["rx_frames_rejected"] += 1
+                self._nack(item.command, item.seq, item.result)
 
     def _ack(self, command: str, seq: int, value: int) -> None:
         command_id = self.spec.message(command).id

@@ -45,11 +45,24 @@ class ProtocolError(ValueError):
 
 
 class FrameRejected(ValueError):
-    """A received frame failed validation; `reason` is one of REJECT_REASONS."""
+    """A received frame failed validation; `reason` is one of REJECT_REASONS.
 
-    def __init__(self, reason: str, detail: str = "") -> None:
+    message_id and seq are the body's first two bytes when the rejection came after COBS
+    decoding (0 where the body is shorter, or was never recovered), so that a device can
+    address its NACK as the firmware does.
+    """
+
+    def __init__(self, reason: str, detail: str = "", *, message_id: int = 0, seq: int = 0) -> None:
         super().__init__(f"{reason}: {detail}" if detail else reason)
         self.reason = reason
+        self.message_id = message_id
+        self.seq = seq
+
+
+def _body_rejected(reason: str, detail: str, body: bytes) -> FrameRejected:
+    return FrameRejected(
+        reason, detail, message_id=body[0] if body else 0, seq=body[1] if len(body) > 1 else 0
+    )
 
 
 class Frame(NamedTuple):
@@ -123,23 +136,27 @@ class Codec:
     # ------------------------------------------------------------------ decode
     def decode_body(self, body: bytes) -> Frame:
         if len(body) < 4:
-            raise FrameRejected(REJECT_SHORT, f"{len(body)} bytes")
+            raise _body_rejected(REJECT_SHORT, f"{len(body)} bytes", body)
         if len(body) > self._max_body:
-            raise FrameRejected(REJECT_OVERSIZE, f"{len(body)} bytes")
+            raise _body_rejected(REJECT_OVERSIZE, f"{len(body)} bytes", body)
         if binascii.crc_hqx(body[:-2], CRC_INIT) != body[-2] | (body[-1] << 8):
-            raise FrameRejected(REJECT_CRC)
+            raise _body_rejected(REJECT_CRC, "", body)
         decoder = self._decoders.get(body[0])
         if decoder is None:
-            raise FrameRejected(REJECT_UNKNOWN_ID, f"id 0x{body[0]:02x}")
+            raise _body_rejected(REJECT_UNKNOWN_ID, f"id 0x{body[0]:02x}", body)
         message, layout, has_bytes_tail = decoder
         payload_length = len(body) - 4
         if has_bytes_tail:
             if payload_length < layout.size:
-                raise FrameRejected(REJECT_BAD_LENGTH, f"{message.name}: {payload_length} bytes")
+                raise _body_rejected(
+                    REJECT_BAD_LENGTH, f"{message.name}: {payload_length} bytes", body
+                )
             values = (*layout.unpack_from(body, 2), bytes(body[2 + layout.size : -2]))
         else:
             if payload_length != layout.size:
-                raise FrameRejected(REJECT_BAD_LENGTH, f"{message.name}: {payload_length} bytes")
+                raise _body_rejected(
+                    REJECT_BAD_LENGTH, f"{message.name}: {payload_length} bytes", body
+                )
             values = layout.unpack_from(body, 2)
         return Frame(message, body[1], values)
 

@@ -1,0 +1,100 @@
+"""The twin's transmit side: a bounded control queue served before samples, the frame seq, and
+the UART's transmit buffer (a `UartLine` with the ring's capacity) draining onto the wire.
+
+As in the firmware (send_body, flush_control_queue in firmware/core/sg_device.cpp): a frame
+enters the buffer whole or not at all; it takes its seq when it enters, so frames dropped
+before that leave no seq gap; a control frame that does not fit waits, and while one waits no
+sample is sent.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+from stiffgrip.protocol import Codec
+
+from .uart_line import UartLine
+
+NEVER = math.inf
+DELIMITER = b"\x00"
+
+
+class Transmitter:
+    """Frames to the host, paced by `line`; every time is an integer MCU cycle.
+
+    control_queue_frames: how many control frames (ACK, NACK, HELLO, STATUS, CALIBRATION) may
+    wait for room in the buffer.
+    """
+
+    def __init__(self, codec: Codec, line: UartLine, control_queue_frames: int) -> None:
+        self.codec = codec
+        self.line = line
+        self.control_queue_frames = control_queue_frames
+        self.seq = 0
+        self._control: deque[tuple[str, dict[str, Any]]] = deque()
+        self._sent = bytearray()  # off the wire, not yet handed out
+
+    @property
+    def control_waiting(self) -> bool:
+        return bool(self._control)
+
+    def queue(self, name: str, fields: dict[str, Any]) -> bool:
+        """Queue a control frame (its fields as of now); False when the queue is full."""
+        if len(self._control) >= self.control_queue_frames:
+            return False
+        self._control.append((name, fields))
+        return True
+
+    def serve(self, cycle: int) -> None:
+        """Move what has left the wire by `cycle` out, then as many control frames in as fit."""
+        self.drain(cycle)
+        control = self._control
+        while control:
+            frame = self._encode_control_head()
+            if not self.line.fits(len(frame)):
+                return
+            control.popleft()
+            self._write(frame, cycle)
+
+    def room_cycle(self) -> float:
+        """The cycle at which the waiting control frame fits (NEVER when none waits); valid
+        after `serve`."""
+        if not self._control:
+            return NEVER
+        return self.line.room_cycle(len(self._encode_control_head()))
+
+    def send_sample(self, cycle: int, t_us: int, raw_counts: int, force_mn: int) -> bool:
+        """Send a FORCE_SAMPLE now if no control frame waits and it fits; False if dropped.
+        Call it right after `serve` at the same cycle."""
+        if self._control:
+            return False
+        frame = self.codec.encode(
+            "FORCE_SAMPLE", self.seq, t_us=t_us, raw_counts=raw_counts, force_mn=force_mn
+        )
+        if not self.line.fits(len(frame)):
+            return False
+        self._write(frame, cycle)
+        return True
+
+    def send_delimiter(self, cycle: int) -> None:
+        """A lone 0x00 (no frame, no seq), as the firmware sends first at boot."""
+        self.line.put(DELIMITER, cycle)
+
+    def drain(self, cycle: int) -> None:
+        self._sent += self.line.take_crossed(cycle)
+
+    def take_sent(self) -> bytes:
+        """The bytes that have left the wire since the last call."""
+        data = bytes(self._sent)
+        self._sent.clear()
+        return data
+
+    def _encode_control_head(self) -> bytes:
+        name, fields = self._control[0]
+        return self.codec.encode(name, self.seq, **fields)
+
+    def _write(self, frame: bytes, cycle: int) -> None:
+        self.line.put(frame, cycle)
+        self.seq = (self.seq + 1) & 0xFF
