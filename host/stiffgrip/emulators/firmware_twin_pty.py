@@ -9,7 +9,7 @@ from typing import Any
 from stiffgrip.clock import Clock
 
 from .firmware_twin import FirmwareTwin
-from .pty_bridge import PtyBridge
+from .pty_bridge import BridgedPort, PtyBridge
 
 Source = float | Callable[[float], float]
 DEFAULT_BOOT_DELAY_S = 0.1  # a real Uno's bootloader waits longer; the link allows 2.5 s
@@ -18,13 +18,12 @@ DEFAULT_BOOT_DELAY_S = 0.1  # a real Uno's bootloader waits longer; the link all
 TWIN_POLL_INTERVAL_S = 0.001
 
 
-class TwinPort:
+class TwinPort(BridgedPort):
     """A running twin on a pty. `path` is the serial device; touch `twin` only under `lock`."""
 
     def __init__(self, twin: FirmwareTwin, bridge: PtyBridge) -> None:
+        super().__init__(bridge)
         self.twin = twin
-        self.bridge = bridge
-        self.path = bridge.path
 
     @property
     def lock(self) -> AbstractContextManager[Any]:
@@ -43,15 +42,6 @@ class TwinPort:
     def set_force_n(self, source: Source) -> None:
         with self.lock:
             self.twin.set_force_source(source)
-
-    def close(self) -> None:
-        self.bridge.close()
-
-    def __enter__(self) -> TwinPort:
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
 
 
 def open_twin_port(

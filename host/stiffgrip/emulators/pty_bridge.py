@@ -23,6 +23,7 @@ The bridge's thread runs from the constructor on: once `path` exists, the device
 
 from __future__ import annotations
 
+import enum
 import errno
 import os
 import select
@@ -30,6 +31,7 @@ import termios
 import threading
 import tty
 from collections.abc import Callable
+from typing import TypeVar
 
 from stiffgrip.clock import Clock, MonotonicClock
 
@@ -41,6 +43,16 @@ DISCONNECTED_POLL_S = 0.005  # with no client, look for one this often (its firs
 DEFAULT_MAX_PENDING_BYTES = 1 << 16
 READ_CHUNK_BYTES = 4096
 JOIN_TIMEOUT_S = 2.0
+
+Result = TypeVar("Result")
+Handle = TypeVar("Handle", bound="BridgedPort")
+
+
+class MasterState(enum.Enum):
+    """Why a call on the pty master gave no result."""
+
+    WOULD_BLOCK = enum.auto()
+    CLIENT_GONE = enum.auto()  # EIO: nobody has the slave open
 
 
 class PtyBridge:
@@ -163,35 +175,36 @@ class PtyBridge:
         if self._pending_out and (writable or outgoing):
             self._write_output()
 
+    def _on_master(
+        self, call: Callable[[int, Result], bytes | int], argument: Result
+    ) -> bytes | int | MasterState:
+        """call(master, argument), or why it gave nothing; a client gone leaves us disconnected."""
+        try:
+            return call(self._master, argument)
+        except BlockingIOError:
+            return MasterState.WOULD_BLOCK
+        except OSError as error:
+            if error.errno != errno.EIO:
+                raise
+            self._set_connected(False)
+            return MasterState.CLIENT_GONE
+
     def _read_input(self) -> bytes:
         data = bytearray()
         while True:
-            try:
-                chunk = os.read(self._master, READ_CHUNK_BYTES)
-            except BlockingIOError:
-                break
-            except OSError as error:
-                if error.errno != errno.EIO:
-                    raise
-                self._set_connected(False)
+            chunk = self._on_master(os.read, READ_CHUNK_BYTES)
+            if chunk is MasterState.CLIENT_GONE:
                 return b""
-            if not chunk:
+            if not isinstance(chunk, bytes) or not chunk:
                 break
             data += chunk
         self._set_connected(True)
         return bytes(data)
 
     def _write_output(self) -> None:
-        try:
-            written = os.write(self._master, self._pending_out)
-        except BlockingIOError:
-            return
-        except OSError as error:
-            if error.errno != errno.EIO:
-                raise
-            self._set_connected(False)
-            return
-        del self._pending_out[:written]
+        written = self._on_master(os.write, self._pending_out)
+        if isinstance(written, int):
+            del self._pending_out[:written]
 
     def _set_connected(self, connected: bool) -> None:
         if connected == self._connected:
@@ -217,3 +230,24 @@ class PtyBridge:
             termios.tcflush(slave, termios.TCIFLUSH)
         finally:
             os.close(slave)
+
+
+class BridgedPort:
+    """What an emulator served by a PtyBridge hands back: `path`, the serial device to open,
+    and `close()` (or the end of a `with` block), which stops the bridge."""
+
+    def __init__(self, bridge: PtyBridge) -> None:
+        self.bridge = bridge
+
+    @property
+    def path(self) -> str:
+        return self.bridge.path
+
+    def close(self) -> None:
+        self.bridge.close()
+
+    def __enter__(self: Handle) -> Handle:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()

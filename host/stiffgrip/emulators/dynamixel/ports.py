@@ -10,11 +10,10 @@ so a read costs what the wire would and a missing reply times out in a handful o
 from __future__ import annotations
 
 import errno
-from dataclasses import dataclass
 
 from stiffgrip.clock import Clock, SimulatedClock
 from stiffgrip.devices.dynamixel.port import LOW_LATENCY_TIMER_MS, LowLatencyPortHandler
-from stiffgrip.emulators.pty_bridge import PtyBridge
+from stiffgrip.emulators.pty_bridge import BridgedPort, PtyBridge
 
 from .bus import DynamixelBusCore
 
@@ -90,25 +89,12 @@ class InProcessPortHandler(LowLatencyPortHandler):
         self._pending += self.core.advance(self.clock.now())
 
 
-@dataclass
-class PtyBus:
+class PtyBus(BridgedPort):
     """A bus core served on a pty in real time; open `path` with the SDK's PortHandler."""
 
-    core: DynamixelBusCore
-    bridge: PtyBridge
-
-    @property
-    def path(self) -> str:
-        return self.bridge.path
-
-    def close(self) -> None:
-        self.bridge.close()
-
-    def __enter__(self) -> PtyBus:
-        return self
-
-    def __exit__(self, *exc_info: object) -> None:
-        self.close()
+    def __init__(self, core: DynamixelBusCore, bridge: PtyBridge) -> None:
+        super().__init__(bridge)
+        self.core = core
 
 
 def open_pty_bus(core: DynamixelBusCore, clock: Clock | None = None) -> PtyBus:
