@@ -2,14 +2,18 @@
 
 It speaks the wire protocol byte for byte and keeps the firmware's state machine: boot and
 HELLO, a Timer1 sampler on an exact integer MCU cycle clock, every command, and EEPROM records
-with version and CRC. Its parts, each in its own module:
+with version and CRC. This module keeps the clock, boot, the sampler and the heartbeat; the
+other parts each have their own:
 
 - `uart_line.UartLine`: bytes crossing the UART at baud/10 bytes per second, both ways;
 - `twin_transmit.Transmitter`: the bounded control queue served before samples, the seq, and
   the 256-byte transmit buffer (a bounded UartLine);
 - `twin_receive.CommandReceiver`: received frames through the host's StreamDecoder, and the one
   reject-to-NACK table of the firmware's handle_byte;
-- `twin_calibration`: the EEPROM records and the calibration math.
+- `twin_commands.CommandHandlers`: what each command does (the firmware's handle_command);
+- `twin_records.BoardRecords`: settings and calibration, written to EEPROM and verified;
+- `twin_calibration`: the record format and the calibration math;
+- `twin_timer1`: the MCU clock and the Timer1 period rule.
 
 Time. `advance(now_s)` runs the MCU up to host time now_s. The MCU clock starts (cycle 0) at the
 first `advance` after construction or `reset()`, which is when the board boots and sends HELLO.
@@ -24,27 +28,28 @@ are instantaneous.
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Callable
 from typing import Any
 
 from stiffgrip.protocol import Codec, Frame, ProtocolSpec, load_spec
 from stiffgrip.sim.force_sensor import SensorChain, adc_counts
 
-from .twin_calibration import RecordStore, calibration_usable, force_table_mn
+from .twin_commands import U32_MASK, CommandHandlers, Tare
 from .twin_receive import CommandReceiver
+from .twin_records import BoardRecords
+from .twin_timer1 import (
+    CYCLES_PER_US,
+    F_CPU_HZ,
+    actual_rate_mhz,
+    timer1_period_cycles,
+)
 from .twin_transmit import Transmitter
 from .uart_line import UartLine
 
-F_CPU_HZ = 16_000_000
-CYCLES_PER_US = F_CPU_HZ // 1_000_000
-TIMER1_PRESCALERS = (1, 8, 64, 256, 1024)
-TIMER1_MAX_COUNT = 65536
 UNLOCKED_MAX_RATE_HZ = 10_000  # the firmware's UNLOCK_RATE benchmark build
 EEPROM_SIZE = 1024
 TX_BUFFER_BYTES = 256
 CONTROL_QUEUE_FRAMES = 8
-U32_MASK = 0xFFFFFFFF
 RESET_POWER_ON = 1
 RESET_EXTERNAL = 2
 NEVER = math.inf
@@ -55,19 +60,6 @@ VoltageSource = Callable[[float], float]  # host time t_s -> millivolts at ADC0
 ForceSource = Callable[[float], float]  # host time t_s -> newtons on the FlexiForce
 
 
-def timer1_period_cycles(rate_hz: int) -> int:
-    """CPU cycles per sample at rate_hz, as Timer1 in CTC mode can count it (PROTOCOL.md 3)."""
-    for prescaler in TIMER1_PRESCALERS:
-        if TIMER1_MAX_COUNT * rate_hz * prescaler >= F_CPU_HZ:
-            return prescaler * (F_CPU_HZ // (rate_hz * prescaler))
-    raise ValueError(f"{rate_hz} Hz is too slow for Timer1 at 16 MHz")
-
-
-def actual_rate_mhz(period_cycles: int) -> int:
-    """The rate SET_RATE acknowledges, in millihertz: round(16e9 / period_cycles), half up."""
-    return (F_CPU_HZ * 1000 + period_cycles // 2) // period_cycles
-
-
 def _as_source(value: float | Callable[[float], float]) -> Callable[[float], float]:
     if callable(value):
         return value
@@ -75,7 +67,7 @@ def _as_source(value: float | Callable[[float], float]) -> Callable[[float], flo
     return lambda _t_s: constant
 
 
-class FirmwareTwin:
+class FirmwareTwin(CommandHandlers):
     """The firmware as a DeviceCore: `receive(bytes)`, `advance(now_s) -> bytes`.
 
     voltage_source: millivolts at ADC0, a constant or a callable of host time t_s (seconds).
@@ -110,9 +102,7 @@ class FirmwareTwin:
         if len(eeprom) != EEPROM_SIZE:
             raise ValueError(f"the EEPROM must be {EEPROM_SIZE} bytes, got {len(eeprom)}")
         self.eeprom = eeprom
-        self._store = RecordStore(self.codec, eeprom)
-        self._calibration_record = self.spec.record("calibration_record")
-        self._settings_record = self.spec.record("settings_record")
+        self._records = BoardRecords(self.codec, eeprom)
         self.baud = baud or self.spec.default_baud
         self.max_rate_hz = UNLOCKED_MAX_RATE_HZ if unlock_rate else self.spec.max_rate_hz(self.baud)
         # A baud too slow for the default rate boots at its own ceiling, as the firmware does
@@ -126,20 +116,8 @@ class FirmwareTwin:
             f.name for f in status.fields
             if f.name not in ("uptime_ms", "sample_rate_hz", "streaming", "calibration_valid")
         )
-        self._handlers: dict[str, Callable[[int, dict[str, Any]], None]] = {
-            "HELLO_REQUEST": self._on_hello_request,
-            "PING": self._on_ping,
-            "START_STREAM": self._on_start_stream,
-            "STOP_STREAM": self._on_stop_stream,
-            "SET_RATE": self._on_set_rate,
-            "TARE": self._on_tare,
-            "GET_CALIBRATION": self._on_get_calibration,
-            "SET_CALIBRATION": self._on_set_calibration,
-            "RESET_COUNTERS": self._on_reset_counters,
-            "CLEAR_CALIBRATION": self._on_clear_calibration,
-        }
+        self._handlers = self._command_handlers()
         self._result_codes = {r.name: r.code for r in self.spec.results}
-        self._corrupt_next_write = False
         self._source: VoltageSource = lambda _t_s: 0.0
         if voltage_source is not None and force_source is not None:
             raise ValueError("give a voltage source or a force source, not both")
@@ -166,7 +144,7 @@ class FirmwareTwin:
 
     def corrupt_next_eeprom_write(self) -> None:
         """Make the next verified EEPROM write (calibration, tare or settings) read back wrong."""
-        self._corrupt_next_write = True
+        self._records.corrupt_next_write()
 
     def reset(self, reset_cause: int = RESET_EXTERNAL, boot_delay_s: float = 0.0) -> None:
         """Reboot: RAM state is lost, the EEPROM is kept; HELLO (seq 0) at the next advance.
@@ -180,7 +158,6 @@ class FirmwareTwin:
         self._booted = False
         self._boot_s = 0.0
         self._cycle = 0
-        self._seq = 0
         self._counters = dict.fromkeys(self._counter_names, 0)
         self._tx = Transmitter(
             self.codec, UartLine(self.baud, F_CPU_HZ, self.tx_buffer_bytes),
@@ -191,7 +168,7 @@ class FirmwareTwin:
         # the host is parsed (and answered) at the pace a real UART would deliver it.
         self._rx_line = UartLine(self.baud, F_CPU_HZ)
         self._receiver = CommandReceiver(self.codec)
-        self._tare: dict[str, int] | None = None
+        self._tare: Tare | None = None
         self._pending_sample: tuple[int, int] | None = None
         # Until boot (the first advance) nothing is scheduled.
         self._next_sample: float = NEVER
@@ -200,8 +177,7 @@ class FirmwareTwin:
         self._rate_hz = self.spec.default_rate_hz
         self._period_cycles = timer1_period_cycles(self._rate_hz)
         self._streaming = False
-        self._settings: dict[str, int] = {}
-        self._set_calibration(None, 0)
+        self._records.forget()
 
     # ------------------------------------------------------------------ read-only views
     @property
@@ -224,7 +200,8 @@ class FirmwareTwin:
     @property
     def calibration(self) -> dict[str, Any] | None:
         """The calibration record in force (None when uncalibrated)."""
-        return dict(self._calibration) if self._calibration else None
+        calibration = self._records.calibration
+        return dict(calibration) if calibration else None
 
     @property
     def mcu_cycles(self) -> int:
@@ -283,31 +260,16 @@ class FirmwareTwin:
     def _boot(self, now_s: float) -> None:
         self._booted = True
         self._boot_s = now_s
-        settings = self._store.read(self._settings_record).fields
-        if settings is None or not self.spec.min_rate_hz <= settings["rate_hz"] <= self.max_rate_hz:
-            settings = {"rate_hz": self.boot_rate_hz, "stream_at_boot": 1}
-        self._settings = settings
-        self._rate_hz = settings["rate_hz"]
-        self._streaming = bool(settings["stream_at_boot"])
-        self._load_calibration()
+        records = self._records
+        records.load(self.spec.min_rate_hz, self.max_rate_hz, self.boot_rate_hz)
+        self._rate_hz = records.settings["rate_hz"]
+        self._streaming = bool(records.settings["stream_at_boot"])
         # A lone delimiter first, as the firmware sends: a host that saw half a frame before
         # the reset drops that part instead of gluing it to HELLO.
         self._tx.send_delimiter(self._cycle)
         self._queue("HELLO", self._hello_fields())
         self._next_status = self._status_period_cycles
         self._start_sampler(self._rate_hz)
-
-    def _load_calibration(self) -> None:
-        stored = self._store.read(self._calibration_record)
-        usable = stored.fields is not None and calibration_usable(
-            stored.fields, self.spec.calibration_models
-        )
-        self._set_calibration(stored.fields if usable else None, stored.crc if usable else 0)
-
-    def _set_calibration(self, fields: dict[str, Any] | None, crc: int) -> None:
-        self._calibration = fields
-        self._calibration_crc = crc
-        self._force_mn = force_table_mn(fields, self.spec.calibration_models)
 
     def _start_sampler(self, rate_hz: int) -> None:
         """Start Timer1 now: the first compare match is one period later."""
@@ -333,7 +295,7 @@ class FirmwareTwin:
         t_us, counts = self._pending_sample  # type: ignore[misc]
         self._pending_sample = None
         # Control frames go first: while one waits for room, samples are dropped.
-        if not self._tx.send_sample(self._cycle, t_us, counts, self._force_mn[counts]):
+        if not self._tx.send_sample(self._cycle, t_us, counts, self._records.force_mn[counts]):
             self._counters["samples_dropped_tx"] += 1
 
     def _queue(self, name: str, fields: dict[str, Any]) -> None:
@@ -357,17 +319,6 @@ class FirmwareTwin:
                 self._counters["rx_frames_rejected"] += 1
                 self._nack(item.command, item.seq, item.result)
 
-    def _ack(self, command: str, seq: int, value: int) -> None:
-        command_id = self.spec.message(command).id
-        self._queue("ACK", {"command": command_id, "command_seq": seq, "value": value & U32_MASK})
-
-    def _nack(self, command: int | str, seq: int, result: str) -> None:
-        command_id = self.spec.message(command).id if isinstance(command, str) else command
-        self._queue(
-            "NACK",
-            {"command": command_id, "command_seq": seq, "result": self._result_codes[result]},
-        )
-
     # ------------------------------------------------------------------ frames the board sends
     def _hello_fields(self) -> dict[str, Any]:
         major, minor, patch = self.spec.firmware_version
@@ -381,8 +332,8 @@ class FirmwareTwin:
             "sample_rate_hz": self._rate_hz,
             "baud": self.baud,
             "streaming": int(self._streaming),
-            "calibration_valid": int(self._calibration is not None),
-            "calibration_crc": self._calibration_crc,
+            "calibration_valid": int(self._records.calibration is not None),
+            "calibration_crc": self._records.calibration_crc,
             "reset_cause": self._reset_cause,
         }
 
@@ -392,153 +343,17 @@ class FirmwareTwin:
             uptime_ms=(self._cycle * 1000 // F_CPU_HZ) & U32_MASK,
             sample_rate_hz=self._rate_hz,
             streaming=int(self._streaming),
-            calibration_valid=int(self._calibration is not None),
+            calibration_valid=int(self._records.calibration is not None),
         )
         return fields
 
-    def _calibration_fields(self) -> dict[str, Any]:
-        record_fields = [f.name for f in self._calibration_record.fields]
-        if self._calibration is None:
-            fields: dict[str, Any] = dict.fromkeys(record_fields, 0)
-            fields.update(valid=0, crc=0)
-            return fields
-        return {**self._calibration, "valid": 1, "crc": self._calibration_crc}
 
-    # ------------------------------------------------------------------ EEPROM
-    def _write_verified(self, image: bytes, record_name: str) -> bool:
-        """Write a record image, read it back and compare (the fault hook corrupts one byte)."""
-        record = self.spec.record(record_name)
-        written = bytearray(image)
-        if self._corrupt_next_write:
-            self._corrupt_next_write = False
-            written[len(written) // 2] ^= 0x01
-        self._store.write(record, bytes(written))
-        start = record.eeprom_address
-        return bytes(self.eeprom[start : start + len(image)]) == image
-
-    def _persist_settings(self, **changes: int) -> bool:
-        settings = {**self._settings, **changes}
-        image = self._store.image(self._settings_record, settings)
-        if not self._write_verified(image, self._settings_record.name):
-            return False
-        self._settings = settings
-        return True
-
-    def _commit_calibration(self, fields: dict[str, Any]) -> int | None:
-        """Write, verify and only then put a calibration in force; its CRC, or None on failure."""
-        image = self._store.image(self._calibration_record, fields)
-        if not self._write_verified(image, self._calibration_record.name):
-            return None
-        crc = struct.unpack("<H", image[-2:])[0]
-        self._set_calibration(dict(fields), crc)
-        return crc
-
-    # ------------------------------------------------------------------ commands
-    def _on_hello_request(self, seq: int, _fields: dict[str, Any]) -> None:
-        self._ack("HELLO_REQUEST", seq, 0)
-        self._queue("HELLO", self._hello_fields())
-
-    def _on_ping(self, seq: int, fields: dict[str, Any]) -> None:
-        self._ack("PING", seq, len(fields["data"]))
-
-    def _refuse_persist(self, command: str, seq: int, persist: int) -> bool:
-        """NACK persist values other than 0/1, and EEPROM writes while a TARE runs."""
-        if persist > 1:
-            self._nack(command, seq, "out_of_range")
-        elif persist and self._tare is not None:
-            self._nack(command, seq, "busy")
-        else:
-            return False
-        return True
-
-    def _refuse_while_taring(self, command: str, seq: int) -> bool:
-        if self._tare is None:
-            return False
-        self._nack(command, seq, "busy")
-        return True
-
-    def _on_start_stream(self, seq: int, fields: dict[str, Any]) -> None:
-        if self._refuse_persist("START_STREAM", seq, fields["persist"]):
-            return
-        if fields["persist"] and not self._persist_settings(stream_at_boot=1):
-            self._nack("START_STREAM", seq, "eeprom_verify_failed")
-            return
-        self._streaming = True
-        self._ack("START_STREAM", seq, self._rate_hz)
-
-    def _on_stop_stream(self, seq: int, fields: dict[str, Any]) -> None:
-        if self._refuse_persist("STOP_STREAM", seq, fields["persist"]):
-            return
-        if fields["persist"] and not self._persist_settings(stream_at_boot=0):
-            self._nack("STOP_STREAM", seq, "eeprom_verify_failed")
-            return
-        self._streaming = False
-        self._ack("STOP_STREAM", seq, 0)
-
-    def _on_set_rate(self, seq: int, fields: dict[str, Any]) -> None:
-        rate_hz = fields["rate_hz"]
-        if not self.spec.min_rate_hz <= rate_hz <= self.max_rate_hz or fields["persist"] > 1:
-            self._nack("SET_RATE", seq, "out_of_range")
-            return
-        if self._refuse_persist("SET_RATE", seq, fields["persist"]):
-            return
-        if fields["persist"] and not self._persist_settings(rate_hz=rate_hz):
-            self._nack("SET_RATE", seq, "eeprom_verify_failed")
-            return
-        self._rate_hz = rate_hz
-        # Like the firmware, the new period starts at the next compare match, which keeps its
-        # old schedule: t_us stays the exact scheduled instant throughout.
-        self._period_cycles = timer1_period_cycles(rate_hz)
-        self._ack("SET_RATE", seq, actual_rate_mhz(self._period_cycles))
-
-    def _on_tare(self, seq: int, fields: dict[str, Any]) -> None:
-        if self._calibration is None:
-            self._nack("TARE", seq, "not_calibrated")
-        elif self._tare is not None:
-            self._nack("TARE", seq, "busy")
-        else:
-            wanted = fields["samples"] or self.spec.tare_default_samples
-            self._tare = {"seq": seq, "remaining": wanted, "count": wanted, "sum": 0}
-
-    def _tare_step(self, counts: int) -> None:
-        tare = self._tare
-        assert tare is not None
-        tare["sum"] += counts
-        tare["remaining"] -= 1
-        if tare["remaining"]:
-            return
-        self._tare = None
-        mean = (tare["sum"] + tare["count"] // 2) // tare["count"]
-        if self._calibration is None:  # cleared while the tare ran
-            self._nack("TARE", tare["seq"], "not_calibrated")
-        elif self._commit_calibration({**self._calibration, "tare_counts": mean}) is None:
-            self._nack("TARE", tare["seq"], "eeprom_verify_failed")
-        else:
-            self._ack("TARE", tare["seq"], mean)
-
-    def _on_get_calibration(self, seq: int, _fields: dict[str, Any]) -> None:
-        self._ack("GET_CALIBRATION", seq, self._calibration_crc)
-        self._queue("CALIBRATION", self._calibration_fields())
-
-    def _on_set_calibration(self, seq: int, fields: dict[str, Any]) -> None:
-        if not calibration_usable(fields, self.spec.calibration_models):
-            self._nack("SET_CALIBRATION", seq, "invalid_calibration")
-            return
-        if self._refuse_while_taring("SET_CALIBRATION", seq):
-            return
-        crc = self._commit_calibration(fields)
-        if crc is None:
-            self._nack("SET_CALIBRATION", seq, "eeprom_verify_failed")
-        else:
-            self._ack("SET_CALIBRATION", seq, crc)
-
-    def _on_reset_counters(self, seq: int, _fields: dict[str, Any]) -> None:
-        self._counters = dict.fromkeys(self._counter_names, 0)
-        self._ack("RESET_COUNTERS", seq, 0)
-
-    def _on_clear_calibration(self, seq: int, _fields: dict[str, Any]) -> None:
-        if self._refuse_while_taring("CLEAR_CALIBRATION", seq):
-            return
-        self._store.erase(self._calibration_record)
-        self._set_calibration(None, 0)
-        self._ack("CLEAR_CALIBRATION", seq, 0)
+__all__ = [
+    "CONTROL_QUEUE_FRAMES",
+    "EEPROM_SIZE",
+    "F_CPU_HZ",
+    "TX_BUFFER_BYTES",
+    "FirmwareTwin",
+    "actual_rate_mhz",
+    "timer1_period_cycles",
+]
