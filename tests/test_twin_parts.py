@@ -35,11 +35,9 @@ def test_frames_leave_at_the_line_pace_with_consecutive_seqs() -> None:
     tx.serve(cycle=0)
     assert tx.send_sample(0, t_us=1, raw_counts=2, force_mn=INT32_MIN)
     ack_bytes = len(CODEC.encode("ACK", 0, **_ack(5)))
-    tx.drain(ack_bytes * BYTE_CYCLES - 1)
-    first = tx.take_sent()
+    first = tx.take_sent(ack_bytes * BYTE_CYCLES - 1)
     assert len(first) == ack_bytes - 1  # the ACK's last byte is still on the wire
-    tx.drain(10**6)
-    sent = _frames(first + tx.take_sent())
+    sent = _frames(first + tx.take_sent(10**6))
     assert [(f.name, f.seq) for f in sent] == [("ACK", 0), ("FORCE_SAMPLE", 1)]
 
 
@@ -53,8 +51,7 @@ def test_a_waiting_control_frame_blocks_samples_until_room_comes() -> None:
     assert not tx.send_sample(0, t_us=1, raw_counts=2, force_mn=0)  # dropped: control first
     tx.serve(tx.room_cycle())
     assert not tx.control_waiting and tx.room_cycle() == NEVER
-    tx.drain(10**6)
-    assert [f.fields["value"] for f in _frames(tx.take_sent())] == [1, 2]
+    assert [f.fields["value"] for f in _frames(tx.take_sent(10**6))] == [1, 2]
 
 
 def test_a_full_control_queue_refuses_and_a_delimiter_takes_no_seq() -> None:
@@ -63,8 +60,7 @@ def test_a_full_control_queue_refuses_and_a_delimiter_takes_no_seq() -> None:
     assert not tx.queue("ACK", _ack(3))
     tx.send_delimiter(cycle=0)
     tx.serve(cycle=0)
-    tx.drain(10**6)
-    sent = tx.take_sent()
+    sent = tx.take_sent(10**6)
     assert sent[0] == 0 and [f.seq for f in _frames(sent)] == [0, 1]
     assert tx.seq == 2
 

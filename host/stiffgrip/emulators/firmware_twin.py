@@ -225,25 +225,26 @@ class FirmwareTwin(CommandHandlers):
             self._rx_bytes.clear()
         self._tx.serve(self._cycle)
         while True:
+            frame_arrives = self._rx_line.crossed_cycle_of(0)  # a frame's delimiter
             next_event = min(
-                self._next_sample, self._next_status, self._next_rx_frame_cycle(),
-                self._tx.room_cycle(),
+                self._next_sample, self._next_status, frame_arrives, self._tx.room_cycle()
             )
             if next_event > target:
                 break
             self._cycle = int(next_event)
-            self._run_events()
+            self._run_events(frame_arrived=next_event == frame_arrives)
         self._cycle = target
         # Bytes already on board that hold no delimiter are parsed too, so the line stays short.
-        self._receive_bytes(self._rx_line.take_crossed(target))
-        self._tx.drain(target)
-        return self._tx.take_sent()
+        arrived = self._rx_line.take_crossed(target)
+        if arrived:
+            self._receive_bytes(arrived)
+        return self._tx.take_sent(target)
 
-    def _run_events(self) -> None:
-        """What loop() does at one cycle, in the firmware's order: received frames, the
+    def _run_events(self, frame_arrived: bool) -> None:
+        """What loop() does at one cycle, in the firmware's order: a received frame, the
         sample (after any waiting control frame), then the heartbeat."""
         cycle = self._cycle
-        if cycle == self._next_rx_frame_cycle():
+        if frame_arrived:
             self._receive_bytes(self._rx_line.take(self._rx_line.find(0) + 1))
         self._tx.serve(cycle)
         if cycle == self._next_sample:
@@ -303,14 +304,7 @@ class FirmwareTwin(CommandHandlers):
             self._counters["control_overflows"] += 1
 
     # ------------------------------------------------------------------ UART receive
-    def _next_rx_frame_cycle(self) -> float:
-        """The cycle at which the next delimiter has fully arrived."""
-        index = self._rx_line.find(0)
-        return NEVER if index < 0 else self._rx_line.crossed_cycle(index)
-
     def _receive_bytes(self, data: bytes) -> None:
-        if not data:
-            return
         for item in self._receiver.feed(data):
             if isinstance(item, Frame):
                 self._counters["rx_frames_ok"] += 1

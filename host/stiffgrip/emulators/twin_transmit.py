@@ -34,7 +34,13 @@ class Transmitter:
         self.control_queue_frames = control_queue_frames
         self.seq = 0
         self._control: deque[tuple[str, dict[str, Any]]] = deque()
+        self._head_frame: bytes | None = None  # the first control frame, encoded with `seq`
         self._sent = bytearray()  # off the wire, not yet handed out
+        # A FORCE_SAMPLE body is far below 254 bytes, so its COBS frame always has this length:
+        # like the firmware, check for room before encoding a sample that may be dropped.
+        self._sample_wire_bytes = len(
+            codec.encode("FORCE_SAMPLE", 0, t_us=0, raw_counts=0, force_mn=0)
+        )
 
     @property
     def control_waiting(self) -> bool:
@@ -49,11 +55,12 @@ class Transmitter:
 
     def serve(self, cycle: int) -> None:
         """Move what has left the wire by `cycle` out, then as many control frames in as fit."""
-        self.drain(cycle)
+        line = self.line
+        self._sent += line.take_crossed(cycle)
         control = self._control
         while control:
             frame = self._encode_control_head()
-            if not self.line.fits(len(frame)):
+            if not line.fits(len(frame)):
                 return
             control.popleft()
             self._write(frame, cycle)
@@ -68,13 +75,11 @@ class Transmitter:
     def send_sample(self, cycle: int, t_us: int, raw_counts: int, force_mn: int) -> bool:
         """Send a FORCE_SAMPLE now if no control frame waits and it fits; False if dropped.
         Call it right after `serve` at the same cycle."""
-        if self._control:
+        if self._control or not self.line.fits(self._sample_wire_bytes):
             return False
         frame = self.codec.encode(
             "FORCE_SAMPLE", self.seq, t_us=t_us, raw_counts=raw_counts, force_mn=force_mn
         )
-        if not self.line.fits(len(frame)):
-            return False
         self._write(frame, cycle)
         return True
 
@@ -82,19 +87,21 @@ class Transmitter:
         """A lone 0x00 (no frame, no seq), as the firmware sends first at boot."""
         self.line.put(DELIMITER, cycle)
 
-    def drain(self, cycle: int) -> None:
-        self._sent += self.line.take_crossed(cycle)
-
-    def take_sent(self) -> bytes:
-        """The bytes that have left the wire since the last call."""
-        data = bytes(self._sent)
-        self._sent.clear()
+    def take_sent(self, cycle: int) -> bytes:
+        """The bytes that have left the wire by `cycle` and were not taken before."""
+        sent = self._sent
+        sent += self.line.take_crossed(cycle)
+        data = bytes(sent)
+        sent.clear()
         return data
 
     def _encode_control_head(self) -> bytes:
-        name, fields = self._control[0]
-        return self.codec.encode(name, self.seq, **fields)
+        if self._head_frame is None:
+            name, fields = self._control[0]
+            self._head_frame = self.codec.encode(name, self.seq, **fields)
+        return self._head_frame
 
     def _write(self, frame: bytes, cycle: int) -> None:
         self.line.put(frame, cycle)
         self.seq = (self.seq + 1) & 0xFF
+        self._head_frame = None  # the head, if any, is another frame now, or takes another seq

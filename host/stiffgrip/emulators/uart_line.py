@@ -14,6 +14,8 @@ None means no bound (the host's side of the receive wire).
 
 from __future__ import annotations
 
+import math
+
 BITS_PER_BYTE = 10  # start, 8 data, stop
 
 
@@ -58,6 +60,11 @@ class UartLine:
         """Index of the first held byte equal to `value` (0 is the oldest), or -1."""
         return self._held.find(value)
 
+    def crossed_cycle_of(self, value: int) -> float:
+        """The cycle by which the first held byte equal to `value` has crossed (inf if none)."""
+        index = self._held.find(value)
+        return math.inf if index < 0 else self.crossed_cycle(index)
+
     def crossed_cycle(self, index: int) -> int:
         """The cycle by which the held byte at `index` (0 is the oldest) has crossed."""
         crossed = self._head_crossed + index * self._byte_time
@@ -66,8 +73,7 @@ class UartLine:
     def room_cycle(self, count: int) -> int:
         """The cycle by which enough bytes have crossed for `count` more to fit (call it only
         when they do not fit now, and only if they are taken as they cross)."""
-        assert self.capacity is not None and not self.fits(count)
-        must_leave = len(self._held) + count - self.capacity
+        must_leave = len(self._held) + count - self.capacity  # type: ignore[operator]
         return self.crossed_cycle(must_leave - 1)
 
     def take(self, count: int) -> bytes:
@@ -80,6 +86,12 @@ class UartLine:
     def take_crossed(self, cycle: int) -> bytes:
         """Remove and return every held byte that has crossed by `cycle`."""
         now = cycle * self.baud
-        if not self._held or now < self._head_crossed:
+        held = self._held
+        if not held or now < self._head_crossed:
             return b""
-        return self.take(min(len(self._held), (now - self._head_crossed) // self._byte_time + 1))
+        # take(), inlined: this runs several times per sample.
+        count = min(len(held), (now - self._head_crossed) // self._byte_time + 1)
+        data = bytes(held[:count])
+        del held[:count]
+        self._head_crossed += count * self._byte_time
+        return data
