@@ -11,6 +11,7 @@ import struct
 from typing import Any
 
 from stiffgrip.protocol import Codec
+from stiffgrip.protocol.spec import Record
 
 from .twin_calibration import RecordStore, calibration_usable, force_table_mn
 
@@ -60,14 +61,14 @@ class BoardRecords:
     def persist_settings(self, **changes: int) -> bool:
         """Write the settings with `changes`; False (and the old ones kept) if it fails."""
         settings = {**self.settings, **changes}
-        if not self._write_verified(self._settings_record.name, settings):
+        if not self._write_verified(self._settings_record, settings):
             return False
         self.settings = settings
         return True
 
     def commit_calibration(self, fields: dict[str, Any]) -> int | None:
         """Write, verify and only then put a calibration in force; its CRC, or None on failure."""
-        image = self._write_verified(self._calibration_record.name, fields)
+        image = self._write_verified(self._calibration_record, fields)
         if not image:
             return None
         crc = struct.unpack("<H", image[-2:])[0]
@@ -78,10 +79,9 @@ class BoardRecords:
         self._store.erase(self._calibration_record)
         self._set_calibration(None, 0)
 
-    def _write_verified(self, record_name: str, fields: dict[str, Any]) -> bytes:
+    def _write_verified(self, record: Record, fields: dict[str, Any]) -> bytes:
         """Write a record, read it back and compare: its image, or b"" if it read back wrong
         (the fault hook corrupts one byte)."""
-        record = self.codec.spec.record(record_name)
         image = self._store.image(record, fields)
         written = bytearray(image)
         if self._corrupt_next_write:
