@@ -80,7 +80,9 @@ class Transmitter:
         frame = self.codec.encode(
             "FORCE_SAMPLE", self.seq, t_us=t_us, raw_counts=raw_counts, force_mn=force_mn
         )
-        self._write(frame, cycle)
+        # _write() without its control-head bookkeeping (no control frame waits): per sample.
+        self.line.put(frame, cycle)
+        self.seq = (self.seq + 1) & 0xFF
         return True
 
     def send_delimiter(self, cycle: int) -> None:

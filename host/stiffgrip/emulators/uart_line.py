@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 BITS_PER_BYTE = 10  # start, 8 data, stop
+NEVER = math.inf
 
 
 class UartLine:
@@ -63,7 +64,7 @@ class UartLine:
     def crossed_cycle_of(self, value: int) -> float:
         """The cycle by which the first held byte equal to `value` has crossed (inf if none)."""
         index = self._held.find(value)
-        return math.inf if index < 0 else self.crossed_cycle(index)
+        return NEVER if index < 0 else self.crossed_cycle(index)
 
     def crossed_cycle(self, index: int) -> int:
         """The cycle by which the held byte at `index` (0 is the oldest) has crossed."""
