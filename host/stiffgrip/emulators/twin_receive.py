@@ -19,7 +19,7 @@ NOT_A_COMMAND = "not_a_command"
 
 class NackRule(NamedTuple):
     """How a rejected frame is answered: the NACK's result, and whether the NACK names the
-    frame's id and seq (it does wherever the body was recovered, else it names 0 and 0)."""
+    frame's id and seq (a framing error, an oversize body included, names 0 and 0)."""
 
     result: str
     addressed: bool
