@@ -26,16 +26,12 @@ from device_client import (
     gaps_us,
     samples,
 )
-from stiffgrip.emulators.firmware_twin import (
-    EEPROM_SIZE,
-    FirmwareTwin,
-    actual_rate_mhz,
-    timer1_period_cycles,
-)
+from stiffgrip.emulators.firmware_twin import EEPROM_SIZE, FirmwareTwin
 from stiffgrip.emulators.firmware_twin_pty import open_twin_port
 from stiffgrip.emulators.inprocess import InProcessTransport
-from stiffgrip.protocol import INT32_MIN, Codec, Frame, StreamDecoder
+from stiffgrip.protocol import INT32_MIN, Codec, Frame, StreamDecoder, timer1_period_cycles
 from stiffgrip.protocol import load_spec as _load_spec
+from stiffgrip.protocol import sample_rate_millihertz as actual_rate_mhz
 from stiffgrip.sim.force_sensor import adc_counts, conductance_calibration, counts_for_force
 
 SPEC = _load_spec()
@@ -552,3 +548,13 @@ def test_cli_refuses_an_eeprom_of_the_wrong_size(tmp_path: Path) -> None:
     with pytest.raises(CliError, match="10 bytes"):
         load_eeprom(wrong)
     assert load_eeprom(tmp_path / "new.bin") == bytearray(b"\xff" * EEPROM_SIZE)
+
+
+def test_the_twin_takes_its_clock_and_buffer_sizes_from_the_spec() -> None:
+    """[sampler] and [buffers] of messages.toml, as the firmware's generated header has them;
+    a test may still shrink the buffers."""
+    spec = _load_spec()
+    twin = FirmwareTwin()
+    assert twin.tx_buffer_bytes == spec.tx_ring_bytes
+    assert twin.control_queue_frames == spec.control_queue_length
+    assert FirmwareTwin(tx_buffer_bytes=64, control_queue_frames=2).tx_buffer_bytes == 64
