@@ -66,12 +66,14 @@ def add_command(subparsers: argparse._SubParsersAction, name: str,
 
 def add_run_folder(parser: argparse.ArgumentParser, holds: str, *, default: str | None = None,
                    required: bool = False, overwrite_note: str = "",
-                   path_type: Callable[[str], Any] = str) -> None:
-    """--out DIR (the run folder, `holds` saying what goes in it; `default` says where it goes
-    without one) and --overwrite, for every command that writes a run folder
+                   path_type: Callable[[str], Any] = str, option: str = "--out") -> None:
+    """--out DIR (or `option`: the run folder, `holds` saying what goes in it; `default` says
+    where it goes without one) and --overwrite, for every command that writes a run folder
     (host/docs/cli.md, "Run folders")."""
     where = f" (default: {default})" if default else ""
-    parser.add_argument("--out", metavar="DIR", required=required, type=path_type,
+    parser.add_argument(option, metavar="DIR", required=required, type=path_type,
                         default=None, help=f"the run folder for {holds}{where}")
+    article = "an" if option[2] in "aeiou" else "a"
     parser.add_argument("--overwrite", action="store_true",
-                        help=f"replace an --out that holds an earlier run, whole{overwrite_note}")
+                        help=f"replace {article} {option} that holds an earlier run, "
+                             f"whole{overwrite_note}")

@@ -33,10 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         subparsers, "export", description=__doc__,
         help="write a session's MCAP log as CSV files, one per topic")
     arguments.add_log_file(parser)
-    parser.add_argument("--csv", metavar="DIR", required=True,
-                        help="a new folder for the CSV files")
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace a --csv folder that holds files, whole")
+    arguments.add_run_folder(parser, "the CSV files, one per topic", required=True,
+                             option="--csv")
     parser.set_defaults(handler=run)
 
 
