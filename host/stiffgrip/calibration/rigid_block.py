@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..clock import SimulatedClock
+from ..clock import Deadline, SimulatedClock
 from ..devices.dynamixel import BusConfig, Gripper
 from ..emulators.inprocess_rig import open_force_board, open_servo_chain
 from ..estimation.config import EstimationConfig
@@ -130,8 +130,8 @@ class RigidBlockRig:
     # ------------------------------------------------------------------ time
     def sleep(self, seconds: float) -> None:
         """Let simulated time pass, servicing the force link as its reader would."""
-        end = self.clock.now() + max(seconds, 0.0)
-        while (remaining := end - self.clock.now()) > 1e-12:
+        deadline = Deadline(self.clock, seconds)
+        while (remaining := deadline.remaining()) > 1e-12:
             self._transport.advance(min(PUMP_STEP_S, remaining))
             self.link.poll(0.0)
 

@@ -7,7 +7,7 @@ same inputs always give the same bytes.
 
 from __future__ import annotations
 
-from stiffgrip.clock import SimulatedClock
+from stiffgrip.clock import Deadline, SimulatedClock
 from stiffgrip.link.transport import Transport
 
 from .core import DeviceCore
@@ -43,8 +43,8 @@ class InProcessTransport(Transport):
 
     def advance(self, seconds: float) -> None:
         """Let `seconds` of simulated time pass; what the core sends is kept for later reads."""
-        deadline = self.clock.now() + seconds
-        while (remaining := deadline - self.clock.now()) > 0:
+        deadline = Deadline(self.clock, seconds)
+        while (remaining := deadline.remaining()) > 0:
             self._step(min(self.step_s, remaining))
         self._step(0.0)
 
@@ -53,9 +53,9 @@ class InProcessTransport(Transport):
         self._received += self.core.advance(self.clock.now())
 
     def _read(self, max_bytes: int, timeout_s: float) -> bytes:
-        deadline = self.clock.now() + max(timeout_s, 0.0)
+        deadline = Deadline(self.clock, timeout_s)
         self._step(0.0)
-        while not self._received and (remaining := deadline - self.clock.now()) > 0:
+        while not self._received and (remaining := deadline.remaining()) > 0:
             self._step(min(self.step_s, remaining))
         data = bytes(self._received[:max_bytes])
         del self._received[:max_bytes]

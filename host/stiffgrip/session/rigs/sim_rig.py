@@ -34,7 +34,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ...clock import SimulatedClock
+from ...clock import Deadline, SimulatedClock
 from ...devices.dynamixel import BusConfig, Gripper
 from ...devices.dynamixel.arm import DynamixelArm, geometry_limits_from_chain
 from ...emulators.dynamixel import BusFaults, DynamixelBusCore
@@ -154,8 +154,8 @@ class SimRig(ChainRigReports):
     # ------------------------------------------------------------------ time and faults
     def sleep(self, seconds: float) -> None:
         """Let simulated time pass, servicing the force link as its reader would."""
-        end = self.clock.now() + max(seconds, 0.0)
-        while (remaining := end - self.clock.now()) > 1e-12:
+        deadline = Deadline(self.clock, seconds)
+        while (remaining := deadline.remaining()) > 1e-12:
             self._transport.advance(min(PUMP_STEP_S, remaining))
             if not self.link.closed:
                 with contextlib.suppress(TransportClosed):  # unplugged: the link is down,
