@@ -155,6 +155,20 @@ def test_a_guided_calibration_with_its_input_closed_says_so(tmp_path) -> None:
     assert not (tmp_path / "cal").exists()
 
 
+def test_a_guided_calibration_asks_for_the_loads_only_once_the_board_answers(tmp_path) -> None:
+    """No board on the port: that is said first, and the operator is never asked to type the
+    loads for it (the prompt comes after the port has opened)."""
+    done = subprocess.run(
+        [sys.executable, "-m", "stiffgrip.cli.main", "calibrate", "force", "--port",
+         str(tmp_path / "no-such-port"), "--out", str(tmp_path / "cal")],
+        input="200 500\n", capture_output=True, text=True, timeout=120,
+        env={"PYTHONPATH": str(REPO_ROOT / "host"), "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "cannot talk to the force board" in done.stderr.strip().splitlines()[-1]
+    assert "Known loads" not in done.stdout
+    assert not (tmp_path / "cal").exists()
+
+
 # ------------------------------------------------------------------------ config checks
 @pytest.mark.parametrize("servo_id", [-1, 300])
 def test_a_servo_id_off_the_bus_is_a_config_error(servo_id, tmp_path, capsys) -> None:

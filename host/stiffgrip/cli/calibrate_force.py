@@ -100,13 +100,18 @@ def _progress(quiet: bool) -> Any:
 
 
 def _plan(args: argparse.Namespace) -> LoadPlan | None:
+    """The loads from --points; None when --sim makes its own or a guided run will ask for
+    them (`_ask_loads`, once the board has answered)."""
     if args.points:
         return read_points(args.points)
     if args.non_interactive or (args.verify and not args.sim):
         raise PointsFileError("give the known loads with --points FILE (see "
                               "host/docs/calibration.md)")
-    if args.sim:
-        return None
+    return None
+
+
+def _ask_loads() -> LoadPlan:
+    """The known loads, typed by the operator of a guided run."""
     try:
         answer = input("Known loads in grams, separated by spaces (e.g. 200 500 1000 2000): ")
     except EOFError:
@@ -154,7 +159,6 @@ def run(args: argparse.Namespace) -> int:
         try:
             if args.sim:
                 return _run_sim(args, plan, staged)
-            assert plan is not None  # _plan asks for the loads when there is a real board
             return _run_port(args, plan, staged)
         except (PointsFileError, NoOperator) as error:
             raise CliError(f"{error}") from None
@@ -162,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"{error}", EXIT_REFUSED) from None
 
 
-def _run_port(args: argparse.Namespace, plan: LoadPlan, staged: StagedFolder) -> int:
+def _run_port(args: argparse.Namespace, plan: LoadPlan | None, staged: StagedFolder) -> int:
     rig = AnnouncingRig(args.place_time) if args.non_interactive else PromptRig()
     progress = _progress(args.quiet)
     try:
@@ -170,6 +174,8 @@ def _run_port(args: argparse.Namespace, plan: LoadPlan, staged: StagedFolder) ->
     except LinkError as error:
         raise CliError(f"cannot talk to the force board on {args.port}: {error}") from None
     with link:
+        # Asked only now: an operator should not type the loads for a board that is not there.
+        plan = plan or _ask_loads()
         link.start()
         if args.verify:
             points = verify(link, rig, plan, progress=progress)
