@@ -47,7 +47,8 @@ def _machine(root: Path, *, ports=("ttyACM0", "ttyUSB0"), videos=("video0", "vid
         groups = groups | {dialout} if in_dialout else groups - {dialout}
     except KeyError:
         pass
-    return Machine(paths=MachinePaths(dev=dev, usb_serial=sysfs),
+    return Machine(paths=MachinePaths(dev=dev, usb_serial=sysfs,
+                                      video4linux=root / "video4linux"),
                    list_ports=lambda: [SerialPortInfo(str(dev / "ttyACM0"), "Arduino Uno")]
                    if "ttyACM0" in ports else [],
                    group_ids=lambda: groups, is_root=lambda: False,
@@ -113,6 +114,26 @@ def test_cameras_that_give_no_frame_are_named(tmp_path) -> None:
     checks = _by_name(check_cameras(_machine(tmp_path), open_camera=lambda index: index == 0))
     assert checks["camera 0"].ok
     assert not checks["camera 1"].ok and checks["camera 1"].fix
+
+
+def test_a_webcams_metadata_node_is_no_camera_that_failed(tmp_path) -> None:
+    """A UVC webcam shows two nodes: video0 captures, video1 (sysfs index 1) carries its
+    metadata and never gives a frame. Only a capture node that gives none is a problem."""
+    machine = _machine(tmp_path, videos=("video0", "video1", "video2"))
+    for name, index in (("video0", 0), ("video1", 1), ("video2", 0)):
+        (tmp_path / "video4linux" / name).mkdir(parents=True)
+        (tmp_path / "video4linux" / name / "index").write_text(f"{index}\n")
+    asked = []
+
+    def gives_frame(index: int) -> bool:
+        asked.append(index)
+        return index == 0
+
+    checks = _by_name(check_cameras(machine, open_camera=gives_frame))
+    assert asked == [0, 2]  # the metadata node is not opened at all
+    assert checks["camera 0"].ok
+    assert checks["camera 1"].ok and "metadata" in checks["camera 1"].detail
+    assert not checks["camera 2"].ok and checks["camera 2"].fix
 
 
 def test_the_firmware_of_a_simulated_board_matches_the_spec() -> None:

@@ -45,10 +45,12 @@ class Check:
 
 @dataclass(frozen=True)
 class MachinePaths:
-    """Where the machine is looked at: the device folder and sysfs's usb-serial devices."""
+    """Where the machine is looked at: the device folder, sysfs's usb-serial devices and its
+    video4linux nodes."""
 
     dev: Path = Path("/dev")
     usb_serial: Path = Path("/sys/bus/usb-serial/devices")
+    video4linux: Path = Path("/sys/class/video4linux")
 
 
 @dataclass(frozen=True)
@@ -177,6 +179,12 @@ def check_cameras(machine: Machine,
             index = device.name.removeprefix("video")
             if not index.isdigit():
                 continue
+            if _node_index(machine, device.name) not in (None, 0):
+                # A UVC webcam shows a second node for its metadata, which never gives a
+                # frame: it is part of the camera before it, not a camera that failed.
+                checks.append(Check(f"camera {index}", True, "a webcam's second (metadata) "
+                                    "node, not a camera of its own"))
+                continue
             if open_camera(int(index)):
                 checks.append(Check(f"camera {index}", True, "gives frames"))
             else:
@@ -185,6 +193,15 @@ def check_cameras(machine: Machine,
                                     "close other camera programs; a webcam often shows two "
                                     "nodes, of which only the first gives frames"))
     return checks
+
+
+def _node_index(machine: Machine, name: str) -> int | None:
+    """Which node of its device /dev/<name> is (sysfs's `index`: 0 for a webcam's capture
+    node), or None where sysfs does not say."""
+    try:
+        return int((machine.paths.video4linux / name / "index").read_text().strip())
+    except (OSError, ValueError):
+        return None
 
 
 def opencv_gives_frame(index: int) -> bool:
