@@ -105,3 +105,31 @@ def test_flash_cli_reports_missing_pio(monkeypatch, tmp_path):
     with pytest.raises(errors.CliError, match="avrdude") as failure:
         args.handler(args)
     assert failure.value.exit_code == 1
+
+
+@pytest.mark.parametrize(("env", "expected"), [
+    ("uno", "make -C firmware BOARD=uno, then avrdude -p m328p -c arduino -b 115200 "
+            "-P /dev/ttyACM0 -U flash:w:firmware/build/uno/firmware.hex:i"),
+    ("nanoatmega328", "make -C firmware BOARD=nano, then avrdude -p m328p -c arduino -b 57600 "
+                      "-P /dev/ttyACM0 -U flash:w:firmware/build/nano/firmware.hex:i"),
+    ("megaatmega2560", "make -C firmware BOARD=mega2560, then avrdude -p m2560 -c wiring "
+                       "-b 115200 -D -P /dev/ttyACM0 "
+                       "-U flash:w:firmware/build/mega2560/firmware.hex:i"),
+])
+def test_a_failed_flash_says_how_to_flash_that_board_offline(monkeypatch, env, expected):
+    """PlatformIO cannot download its platform: the hint is for the board asked for, with the
+    port given, and names the hex file `make -C firmware BOARD=...` writes."""
+    import argparse
+
+    from stiffgrip.cli import errors, flash
+
+    parser = argparse.ArgumentParser()
+    flash.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["flash", "--env", env, "--port", "/dev/ttyACM0",
+                              "--project-dir", str(REPO_ROOT)])
+    monkeypatch.setattr(flash, "find_pio", lambda: "/opt/pio")
+    monkeypatch.setattr(flash.subprocess, "run",
+                        lambda cmd, **kw: subprocess.CompletedProcess(cmd, 1))
+    with pytest.raises(errors.CliError) as raised:
+        args.handler(args)
+    assert str(raised.value).endswith(expected)

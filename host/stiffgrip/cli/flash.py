@@ -11,10 +11,30 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 from .errors import CliError
 
-ENVS = ("uno", "nanoatmega328", "megaatmega2560")
+
+class OfflineUpload(NamedTuple):
+    """How one board is built with `make -C firmware` and uploaded with avrdude, without
+    PlatformIO: make's BOARD, avrdude's part, programmer and bootloader baud, and its extra
+    options (the Mega's stk500v2 bootloader erases as it writes, so -D)."""
+
+    board: str
+    part: str
+    programmer: str
+    baud: int
+    options: str = ""
+
+
+# One per platformio.ini environment: the bootloaders the boards ship with.
+OFFLINE_UPLOADS = {
+    "uno": OfflineUpload("uno", "m328p", "arduino", 115200),
+    "nanoatmega328": OfflineUpload("nano", "m328p", "arduino", 57600),
+    "megaatmega2560": OfflineUpload("mega2560", "m2560", "wiring", 115200, "-D "),
+}
+ENVS = tuple(OFFLINE_UPLOADS)
 REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
@@ -58,8 +78,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(
             f"`{' '.join(command[1:])}` failed (exit {returncode}); see PlatformIO's output above. "
             "It needs the network the first time, to download the atmelavr platform. Offline: "
-            "make -C firmware, then avrdude -p m328p -c arduino -b 115200 -P PORT "
-            "-U flash:w:firmware/build/uno/firmware.hex:i",
+            f"{offline_commands(args.env, args.port)}",
             exit_code=returncode,
         )
     return 0
+
+
+def offline_commands(env: str, port: str) -> str:
+    """The two commands that build and upload `env`'s firmware to `port` without PlatformIO."""
+    upload = OFFLINE_UPLOADS[env]
+    return (f"make -C firmware BOARD={upload.board}, then avrdude -p {upload.part} "
+            f"-c {upload.programmer} -b {upload.baud} {upload.options}-P {port} "
+            f"-U flash:w:firmware/build/{upload.board}/firmware.hex:i")
