@@ -2,55 +2,32 @@
 
 import-linter's contracts (pyproject.toml, run by tests/run) hold the layers; this test holds
 what they cannot say in general: that no chain of imports, however long, comes back to where it
-started. grimp is the graph builder import-linter itself uses.
+started. grimp is the graph builder import-linter itself uses; scipy finds the circles
+(strongly connected components).
 """
 
 from collections import defaultdict
 
 import grimp
+import numpy as np
 import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 def _cycles(edges: dict[str, set[str]]) -> list[list[str]]:
-    """The strongly connected components of more than one node (Tarjan's, iterative)."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    found: list[list[str]] = []
-    for root in list(edges):
-        if root in index:
-            continue
-        work = [(root, iter(sorted(edges[root])))]
-        index[root] = low[root] = len(index)
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            node, children = work[-1]
-            child = next(children, None)
-            if child is not None:
-                if child not in index:
-                    index[child] = low[child] = len(index)
-                    stack.append(child)
-                    on_stack.add(child)
-                    work.append((child, iter(sorted(edges[child]))))
-                elif child in on_stack:
-                    low[node] = min(low[node], index[child])
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[node])
-            if low[node] == index[node]:
-                component = []
-                while True:
-                    member = stack.pop()
-                    on_stack.discard(member)
-                    component.append(member)
-                    if member == node:
-                        break
-                if len(component) > 1:
-                    found.append(sorted(component))
-    return found
+    """The strongly connected components of more than one node: each is an import circle."""
+    names = sorted(set(edges) | {target for targets in edges.values() for target in targets})
+    number = {name: index for index, name in enumerate(names)}
+    pairs = [(number[source], number[target])
+             for source, targets in edges.items() for target in targets]
+    rows, columns = zip(*pairs, strict=True) if pairs else ((), ())
+    matrix = csr_matrix((np.ones(len(pairs)), (rows, columns)), shape=(len(names),) * 2)
+    _, labels = connected_components(matrix, directed=True, connection="strong")
+    members = defaultdict(list)
+    for name, label in zip(names, labels, strict=True):
+        members[label].append(name)
+    return sorted(group for group in members.values() if len(group) > 1)
 
 
 @pytest.fixture(scope="module")
