@@ -14,6 +14,7 @@ host/docs/estimation.md; `estimation.config` reads the TOML that overrides them.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -99,9 +100,9 @@ class CameraConfig:
     sigma_px: float = 2.0
     rate_hz: float = 30.0
 
-    @property
+    @functools.cached_property
     def marker_line(self) -> MarkerLine:
-        """This camera's eq. 2."""
+        """This camera's eq. 2 (made once: the pipeline asks for it at every camera frame)."""
         return MarkerLine(self.f_over_d_px_per_m, self.p0_px)
 
 
