@@ -11,9 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ..argument_types import number, seed
-from ..session.record.log_reader import SessionLogError, check_log_file
 from ..sim.rig_faults import Fault, FaultSpecError, parse_fault
-from .errors import CliError
 
 __all__ = ["fault", "number", "saved_file", "seed"]
 
@@ -41,20 +39,6 @@ def saved_file(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text} cannot be written (permissions); give "
                                          "another path")
     return path
-
-
-def add_log_file(parser: argparse.ArgumentParser) -> None:
-    """The positional FILE of the commands that read a session log."""
-    parser.add_argument("file", metavar="FILE", help="the session's MCAP log")
-
-
-def check_input_log(path: str) -> None:
-    """The log named on the command line is a file that can hold a session (CliError if not):
-    asked before anything is said about the output, so a wrong input is named first."""
-    try:
-        check_log_file(path)
-    except SessionLogError as error:
-        raise CliError(str(error)) from None
 
 
 def add_command(subparsers: argparse._SubParsersAction, name: str,

@@ -24,7 +24,7 @@ from ..session.record.log_reader import (
     read_session_log,
     require_usable,
 )
-from . import arguments
+from . import arguments, log_input
 from .errors import EXIT_DAMAGED_LOG, CliError
 
 
@@ -32,14 +32,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = arguments.add_command(
         subparsers, "export", description=__doc__,
         help="write a session's MCAP log as CSV files, one per topic")
-    arguments.add_log_file(parser)
+    log_input.add_log_file(parser)
     arguments.add_run_folder(parser, "the CSV files, one per topic", required=True,
                              option="--csv")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    arguments.check_input_log(args.file)
+    log_input.check_input_log(args.file)
     # The log itself is protected: a --csv that holds it would be replaced with it.
     staged = StagedFolder(args.csv, overwrite=args.overwrite, protect=[args.file],
                           option="--csv")

@@ -22,7 +22,7 @@ from ..estimation.config import ConfigError, load_config
 from ..run_folders import fresh_folder
 from ..session.record.log_reader import SessionLogError
 from ..session.record.replay import ReplayError, replay_session_log
-from . import arguments
+from . import arguments, log_input
 from .errors import EXIT_DAMAGED_LOG, CliError
 
 
@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = arguments.add_command(
         subparsers, "replay", description=__doc__,
         help="re-run a session's estimation off-line from its MCAP log")
-    arguments.add_log_file(parser)
+    log_input.add_log_file(parser)
     arguments.add_run_folder(parser, "the replayed session",
                              default="a new timestamped folder under runs/",
                              overwrite_note=" (never the log's own folder)")
@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    arguments.check_input_log(args.file)
+    log_input.check_input_log(args.file)
     estimation = None
     if args.config is not None:
         try:
