@@ -43,7 +43,6 @@ def calibrated_board(seed: int = 1) -> tuple[SimulatedBoard, int]:
 def assert_kept(board: SimulatedBoard, crc: int) -> None:
     """The board, rebooted from its EEPROM, still holds the previous record."""
     board.twin.reset()
-    board.unplugged = False
     fresh = open_twin_board(board.law, board.twin.eeprom)
     with fresh.link:
         assert fresh.link.board.calibration_valid

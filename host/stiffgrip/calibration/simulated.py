@@ -25,9 +25,10 @@ from typing import Any
 import numpy as np
 
 from ..clock import SimulatedClock
+from ..emulators.faults import FlakyPort
 from ..emulators.firmware_twin import FirmwareTwin
 from ..emulators.inprocess import InProcessTransport
-from ..link import ForceLink, PortUnavailable, Transport
+from ..link import ForceLink
 from ..sim.force_sensor import FlexiForceParams, SensorChain, SensorChainParams
 from .force import CalibrationOptions, CalibrationResult, calibrate, verify
 from .loads import KnownLoad, LoadPlan, plan_from_values
@@ -117,14 +118,11 @@ class SimulatedBoard:
     twin: FirmwareTwin
     clock: SimulatedClock
     law: HiddenLaw
-    unplugged: bool = False
+    port: FlakyPort  # the link's transport factory
 
     def unplug(self) -> None:
-        """The USB cable is pulled: the port closes and cannot be reopened."""
-        self.unplugged = True
-        transport = self.link._connection.transport
-        if transport is not None:
-            transport.close()
+        """The USB cable is pulled: the port vanishes and cannot be reopened."""
+        self.port.unplug()
 
 
 def open_twin_board(
@@ -134,19 +132,11 @@ def open_twin_board(
     clock = SimulatedClock()
     rig = SimulatedRig(law)
     twin = FirmwareTwin(force_source=rig.felt_n, sensor=SensorChain(law.chain), eeprom=eeprom)
-    holder: dict[str, SimulatedBoard] = {}
-
-    def factory() -> Transport:
-        if holder and holder["board"].unplugged:
-            raise PortUnavailable("sim: the board was unplugged")
-        return InProcessTransport(twin, clock, step_s=SIM_STEP_S)
-
-    link = ForceLink(factory, clock=clock, sleep=clock.advance, reconnect=False)
+    port = FlakyPort(lambda: InProcessTransport(twin, clock, step_s=SIM_STEP_S))
+    link = ForceLink(port, clock=clock, sleep=clock.advance, reconnect=False)
     link.open()
     link.set_rate(rate_hz)
-    board = SimulatedBoard(link, rig, twin, clock, law)
-    holder["board"] = board
-    return board
+    return SimulatedBoard(link, rig, twin, clock, law, port)
 
 
 @contextlib.contextmanager
