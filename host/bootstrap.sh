@@ -4,9 +4,10 @@
 STIFFGRIP_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 STIFFGRIP_VENV="${STIFFGRIP_VENV:-$STIFFGRIP_ROOT/.venv}"
 
-# Debian packages the firmware build, simavr runs, the C++ codec tests and the headless-browser
-# tests of the live view (chromium) need.
-STIFFGRIP_DEBIAN_PACKAGES="gcc-avr avr-libc binutils-avr arduino-core-avr simavr libsimavr-dev g++ make python3-venv chromium"
+# Debian packages the firmware build, its upload without PlatformIO (avrdude: `stiffgrip flash
+# --hex`), simavr runs, the C++ codec tests and the headless-browser tests of the live view
+# (chromium) need.
+STIFFGRIP_DEBIAN_PACKAGES="gcc-avr avr-libc binutils-avr arduino-core-avr avrdude simavr libsimavr-dev g++ make python3-venv chromium"
 
 stiffgrip_missing_debian_packages() {
     local missing="" package

@@ -34,3 +34,13 @@ def test_nothing_to_do_when_everything_is_installed(tmp_path) -> None:
     )
     result = subprocess.run(["bash", "-c", script], capture_output=True, text=True)
     assert result.returncode == 0 and result.stderr == ""
+
+
+def test_the_list_holds_what_flashing_without_platformio_needs() -> None:
+    """`make -C firmware` builds the hex and `stiffgrip flash --hex` uploads it with avrdude:
+    the set-up installs both (host/docs/setup.md's offline path)."""
+    script = f"source {REPO_ROOT / 'host' / 'bootstrap.sh'}; echo $STIFFGRIP_DEBIAN_PACKAGES"
+    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, check=True)
+    packages = result.stdout.split()
+    assert {"avrdude", "gcc-avr", "avr-libc", "arduino-core-avr", "make"} <= set(packages)
+    assert len(packages) == len(set(packages))
