@@ -87,3 +87,163 @@ def test_cli_prints_the_pty_first():
     finally:
         process.terminate()
         assert process.wait(timeout=5) == 0
+
+
+# ------------------------------------------------------------------ factory state (bring-up)
+PING, READ, WRITE, RESET = 0x01, 0x02, 0x03, 0x06
+
+
+def test_a_factory_chain_is_every_servo_at_id_1_at_its_shipped_baud():
+    core = DynamixelBusCore.factory(["AX-18A", "AX-18A", "MX-28"])
+    assert [servo.servo_id for servo in core.chain] == [1, 1, 1]
+    assert [servo.get("baud_rate") for servo in core.chain] == [1, 1, 34]
+    assert [servo.get("return_delay_time") for servo in core.chain] == [250, 250, 250]
+    assert core.chain[2].baud_bps == pytest.approx(2_000_000 / 35)  # 57143: "57600"
+    custom = DynamixelBusCore.factory(["AX-18A", "MX-28"], ids=[3, 7], bauds=[None, 1_000_000],
+                                      connected=[True, False])
+    assert [s.servo_id for s in custom.chain] == [3, 7] and custom.plugged == [True, False]
+    assert custom.chain[1].get("baud_rate") == 1
+    with pytest.raises(ValueError, match="3 entries for 2 servos"):
+        DynamixelBusCore.factory(["AX-18A", "MX-28"], ids=[1, 2, 3])
+
+
+def test_a_servo_hears_only_packets_at_its_own_baud():
+    core = DynamixelBusCore.factory(["MX-28"])  # 57600 as shipped
+    assert exchange(core, packet(1, PING), 0.0) == b""  # the line is at 1 Mbps
+    assert core.counters.unheard == 1
+    core.set_line_baud(57_600)  # within 1 % of the servo's 57143
+    assert exchange(core, packet(1, PING), 0.1) == status_packet(1, 0)
+    core.set_line_baud(115_200)
+    assert exchange(core, packet(1, PING), 0.2) == b""
+
+
+def test_a_baud_written_takes_effect_after_its_reply():
+    core = DynamixelBusCore.factory(["MX-28"], line_baud=57_600)
+    core.advance(0.0)
+    core.receive(packet(1, WRITE, 4, 1))  # Baud Rate 1: 1 Mbps
+    # The reply still goes out at 57600: the 8-byte write, the return delay, one byte.
+    assert core.next_output_time_s() == pytest.approx(8 * 10 / 57_600 + 500e-6 + 10 / 57_600)
+    assert core.advance(0.05) == status_packet(1, 0)
+    assert exchange(core, packet(1, PING), 0.1) == b""  # no longer at 57600
+    core.set_line_baud(1_000_000)
+    assert exchange(core, packet(1, PING), 0.2) == status_packet(1, 0)
+
+
+def test_an_id_written_renames_the_servo_at_once_and_reset_brings_back_id_1():
+    core = DynamixelBusCore({1: "AX-18A", 2: "MX-28"})
+    # The reply comes from the ID the packet was sent to, which the SDK takes as the answer.
+    assert exchange(core, packet(2, WRITE, 3, 9), 0.0) == status_packet(2, 0)
+    assert exchange(core, packet(2, PING), 0.1) == b""
+    assert exchange(core, packet(9, PING), 0.2) == status_packet(9, 0)
+    assert core.servo(9).model.name == "MX-28" and 2 not in core.servos
+    exchange(core, packet(9, WRITE, 5, 0), 0.3)  # return delay 0
+    assert exchange(core, packet(9, RESET), 0.4) == status_packet(9, 0)
+    reset = core.servo_at(1)
+    assert reset.servo_id == 1 and reset.get("return_delay_time") == 250
+    assert reset.get("baud_rate") == 34  # the MX-28's shipped 57600, once the reply is out
+    core.set_line_baud(57_600)
+    core.connect(0, False)  # the AX-18A is at ID 1 too
+    assert exchange(core, packet(1, PING), 0.5) == status_packet(1, 0)
+
+
+def test_two_servos_at_one_id_garble_each_others_reply():
+    core = DynamixelBusCore.factory(["AX-18A", "AX-18A"])
+    reply = exchange(core, packet(1, PING), 0.0)
+    assert core.counters.collisions == 1 and core.counters.replies == 2
+    assert reply and reply != status_packet(1, 0)
+    # What the host reads does not pass as a status packet: no header, or a bad checksum.
+    start = reply.find(b"\xff\xff")
+    assert start < 0 or checksum(reply[start + 2:-1]) != reply[-1]
+    # Both executed the write, as both heard it.
+    exchange(core, packet(1, WRITE, 25, 1), 0.1)
+    assert [servo.get("led") for servo in core.chain] == [1, 1]
+
+
+def test_replies_that_do_not_overlap_reach_the_host_whole_one_after_the_other():
+    core = DynamixelBusCore.factory(["AX-18A", "AX-18A"])
+    exchange(core, packet(1, WRITE, 5, 0), 0.0)  # both: return delay 0 (garbled reply)
+    core.chain[1].write(5, b"\x28")  # the second: 80 us, longer than a 6-byte reply (60)
+    assert exchange(core, packet(1, PING), 0.1) == status_packet(1, 0) * 2
+
+
+def test_the_open_collector_wire_ands_the_bit_streams():
+    from stiffgrip.emulators.dynamixel.bus import collide
+
+    bit = 1e-6
+    assert [byte for _t, byte in collide([(0.0, b"\x5a"), (0.0, b"\xa5")], bit)] == [0x00]
+    # Three bits late, the second start bit lands in the first byte's data: 0xFF reads 0xFB.
+    assert collide([(0.0, b"\xff"), (3e-6, b"\xff")], bit)[0][1] == 0xFB
+
+
+def test_unplugged_servos_are_not_there_and_come_back_powered_up():
+    core = DynamixelBusCore.factory(["AX-18A", "MX-28"], connected=[False, False])
+    assert core.servos == {}
+    with pytest.raises(KeyError, match="no plugged-in servo at ID 1"):
+        core.servo(1)
+    core.connect(0)
+    exchange(core, packet(1, WRITE, 24, 1), 0.0)  # torque on
+    assert exchange(core, packet(1, PING), 0.1) == status_packet(1, 0)
+    core.connect(0, False)
+    assert exchange(core, packet(1, PING), 0.2) == b""
+    core.connect(0)
+    assert core.servo(1).get("torque_enable") == 0  # a power cycle: RAM at its defaults
+    with pytest.raises(IndexError):
+        core.connect(2)
+
+
+def test_the_pty_line_baud_is_the_baud_the_client_set():
+    from stiffgrip.devices.dynamixel.port import LowLatencyPortHandler
+    from stiffgrip.emulators.dynamixel import open_pty_bus
+
+    core = DynamixelBusCore.factory(["AX-18A", "MX-28"], connected=[False, True])
+    with open_pty_bus(core) as bus:
+        port = LowLatencyPortHandler(bus.path, 1.0)
+        port.baudrate = 57_600
+        assert port.openPort()
+        assert _ping_with_retries(port, 1) == 29
+        assert core.line_baud == 57_600
+        port.change_baud(1_000_000)  # in place: the same client
+        assert _ping_with_retries(port, 1) is None  # the MX-28 hears garbage
+        with bus.bridge.lock:
+            core.connect(0)
+        assert _ping_with_retries(port, 1) == 18
+        assert core.line_baud == 1_000_000
+        port.closePort()
+
+
+def _ping_with_retries(port, servo_id: int) -> int | None:
+    """The model number, or None when nothing answers: through the driver, whose retries
+    cover the pty's thread being slow to notice a new client."""
+    from stiffgrip.devices.dynamixel import DynamixelBus, ServoTimeoutError
+
+    try:
+        return DynamixelBus(port, retries=4).ping(servo_id)
+    except ServoTimeoutError:
+        return None
+
+
+def test_cli_factory_mode_plugs_servos_in_from_stdin():
+    process = subprocess.Popen([sys.executable, "-m", "stiffgrip.cli.main", "emulate",
+                                "dynamixel", "--ids", "1,5", "--factory", "--connected", "2",
+                                "--control-stdin"], stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        path = process.stdout.readline().strip()
+        from stiffgrip.devices.dynamixel.port import LowLatencyPortHandler
+
+        port = LowLatencyPortHandler(path, 1.0)
+        port.baudrate = 57_600
+        assert port.openPort()
+        assert _ping_with_retries(port, 1) == 29  # the MX-28, at ID 1, 57600
+        port.change_baud(1_000_000)
+        assert _ping_with_retries(port, 1) is None  # the AX-18A is unplugged
+        process.stdin.write("connect 1\n")
+        process.stdin.flush()
+        banner = process.stderr.readline()
+        assert "AX-18A at ID 1, 1000000 baud" in banner and "MX-28 at ID 1, 57600" in banner
+        assert process.stderr.readline().strip() == "servo 1 connected"
+        assert _ping_with_retries(port, 1) == 18
+        port.closePort()
+    finally:
+        process.terminate()
+        assert process.wait(timeout=5) == 0

@@ -112,6 +112,12 @@ class PtyBridge:
         return self._connected
 
     @property
+    def master_fd(self) -> int:
+        """The pty's master side. On Linux its termios are the slave's: what the client set
+        (its baud included)."""
+        return self._master
+
+    @property
     def running(self) -> bool:
         return self._thread.is_alive()
 

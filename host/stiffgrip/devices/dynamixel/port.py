@@ -47,6 +47,14 @@ class LowLatencyPortHandler(PortHandler):
         self.packet_timeout = (self.tx_time_per_byte * packet_length
                                + 2.0 * self.latency_timer_ms + SDK_TIMEOUT_MARGIN_MS)
 
+    def change_baud(self, baud: int) -> None:
+        """Switch the open port to baud (bps) in place. The SDK's setBaudRate closes and
+        reopens the port, which a pty's emulator sees as the client leaving (it then drops
+        the replies until it notices the client is back)."""
+        self.ser.baudrate = baud  # pyserial reconfigures the open port
+        self.baudrate = baud
+        self.tx_time_per_byte = (1000.0 / baud) * 10.0
+
     def clearPort(self) -> None:
         super().clearPort()
         self.ser.reset_input_buffer()

@@ -104,6 +104,7 @@ class Model:
     max_speed_rad_s: no-load speed at 12 V, rad/s (moving speed 0 means this).
     stall_torque_nm: stall torque at 12 V, N m (load 1023 = this).
     table_size: bytes of control table (reads beyond it are a range error).
+    shipped_baud: the bus baud (bps) a new servo answers at, as the factory set it.
     """
 
     name: str
@@ -116,6 +117,7 @@ class Model:
     max_speed_rad_s: float
     stall_torque_nm: float
     table_size: int = 50
+    shipped_baud: int = 1_000_000
     defaults: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -147,13 +149,42 @@ AX_18A = Model(
 MX_28 = Model(
     name="MX-28", number=29, table=MX_TABLE, counts=4096, span_rad=math.radians(360.0),
     centre_count=2048, speed_unit_rad_s=0.114 * RPM, max_speed_rad_s=55.0 * RPM,
-    stall_torque_nm=2.5,
+    stall_torque_nm=2.5, shipped_baud=57_600,
     defaults={"model_number": 29, "ccw_angle_limit": 4095, "goal_position": 2048,
-              "firmware_version": 30},
+              "firmware_version": 30, "baud_rate": 34},  # 34: 57600 baud (57143, -0.8 %)
 )
 
 MODELS: dict[str, Model] = {model.name: model for model in (AX_18A, MX_28)}
 MODELS_BY_NUMBER: dict[int, Model] = {model.number: model for model in MODELS.values()}
+
+# A UART still reads bytes sent at a rate this far (a fraction) from its own; farther off, it
+# reads garbage. The servos' baud register gives only 2 Mbps / (value + 1), so 57600 is
+# really 57143 and 115200 is 117647: both within it.
+BAUD_TOLERANCE = 0.03
+BAUD_CLOCK_BPS = 2_000_000
+
+
+def baud_of_register(value: int) -> float:
+    """The bus baud (bps) a Baud Rate register value (address 4) sets: 2 Mbps / (value + 1)."""
+    return BAUD_CLOCK_BPS / (value + 1)
+
+
+def baud_register(baud: int) -> int:
+    """The Baud Rate register value for a baud (bps); ValueError when none comes within
+    BAUD_TOLERANCE of it."""
+    if baud <= 0:
+        raise ValueError(f"baud {baud}: must be positive")
+    value = min(max(round(BAUD_CLOCK_BPS / baud - 1), 0), 254)
+    if abs(baud_of_register(value) - baud) > BAUD_TOLERANCE * baud:
+        raise ValueError(f"baud {baud}: no Dynamixel baud register value gives it (2000000 / "
+                         "(value + 1), e.g. 1000000, 500000, 115200, 57600, 9600)")
+    return value
+
+
+def bauds_match(a: float, b: float) -> bool:
+    """Whether a UART at baud a reads what one at baud b sends (within BAUD_TOLERANCE)."""
+    return abs(a - b) <= BAUD_TOLERANCE * max(a, b)
+
 
 # The block one READ fetches each cycle: torque enable (24) to moving (46). Reading torque
 # enable with the state costs 17 bytes at 1 Mbps (~0.2 ms) and is how a power loss shows.

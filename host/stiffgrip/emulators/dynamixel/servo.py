@@ -12,6 +12,10 @@ Motion model (SI inside, counts only in the table):
   Present load reports tau_m; a servo that holds full torque without moving for
   `overload_trip_s` trips an overload: torque off, torque limit 0, the overload bit set until
   the torque limit is written again (the AX/MX behaviour).
+
+Baud: the servo listens and answers at `baud_bps`, which its Baud Rate register (EEPROM) sets
+at power-up; a write to that register takes effect once the write's status reply has gone out
+(`settle_baud`), as on a real servo, which answers the write at the old baud.
 """
 
 from __future__ import annotations
@@ -19,7 +23,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from stiffgrip.devices.dynamixel.tables import DIRECTION_BIT, Area, ErrorBit, Item, Model
+from stiffgrip.devices.dynamixel.tables import (
+    DIRECTION_BIT,
+    Area,
+    ErrorBit,
+    Item,
+    Model,
+    baud_of_register,
+)
 
 ExternalTorque = Callable[[float], float]  # angle (rad from centre) -> torque (N m, + = CCW)
 
@@ -54,6 +65,8 @@ class EmulatedServo:
         self._stalled_s = 0.0
         self.registered: tuple[int, bytes] | None = None
         self.time_s = 0.0
+        self.baud_bps = self.register_baud_bps()
+        self._baud_change: tuple[float, float] | None = None  # (from when, s; new baud)
         self.power_up()
 
     # ------------------------------------------------------------------ memory
@@ -78,7 +91,26 @@ class EmulatedServo:
         self.overload = False
         self.registered = None
         self._stalled_s = 0.0
+        self.baud_bps = self.register_baud_bps()
+        self._baud_change = None
         self._refresh_present()
+
+    def register_baud_bps(self) -> float:
+        """The baud (bps) the Baud Rate register holds (what the servo uses once it settles)."""
+        return baud_of_register(self.get("baud_rate"))
+
+    def baud_at(self, now_s: float) -> float:
+        """The baud (bps) the servo listens at, at now_s (s)."""
+        if self._baud_change is not None and now_s >= self._baud_change[0]:
+            self.baud_bps = self._baud_change[1]
+            self._baud_change = None
+        return self.baud_bps
+
+    def settle_baud(self, from_s: float) -> None:
+        """After an instruction: a Baud Rate register that now differs from the baud in use
+        takes effect at from_s (s), when the instruction's reply has gone out."""
+        wanted = self.register_baud_bps()
+        self._baud_change = None if wanted == self.baud_bps else (from_s, wanted)
 
     def read(self, address: int, length: int) -> bytes | None:
         """The bytes at address..address+length, or None when that runs past the table."""
