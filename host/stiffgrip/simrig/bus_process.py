@@ -21,6 +21,11 @@ processes:
   object goes between the jaws and publishes that too; damage reaches both copies.
 Faults (silence, power loss, unplug) and damage arrive on the pipe to the parent; the child stops
 when told to, or when that pipe closes (the parent died).
+
+Bring-up: with `BusOptions.factory` the servos start as shipped (`emulators.dynamixel.bus.
+FactoryState` per servo, in bus order: ID, baud, plugged in or not), the line baud follows
+the baud the driver sets on the pty, and `BusProcess.connect(name, connected)` plugs a servo
+in or out. The gripper is the servo at the gripper's place in the bus, whatever its ID.
 """
 
 from __future__ import annotations
@@ -35,7 +40,8 @@ import numpy as np
 
 from ..clock import RigClock
 from ..devices.dynamixel import BusConfig
-from ..emulators.dynamixel import BusFaults, DynamixelBusCore
+from ..emulators.dynamixel import BusFaults, DynamixelBusCore, FactoryState
+from ..emulators.dynamixel.ports import follow_line_baud
 from ..emulators.pty_bridge import PtyBridge
 from ..estimation.config import EstimationConfig
 from ..sim.rig_world import SimRigParams, SimWorld
@@ -52,12 +58,19 @@ CELL_BYTES = 8 * CELL_WORDS
 class BusOptions:
     """What the bus process needs: the world's truth and estimation config (the gripper's
     geometry and compliance, for the object's push), the servos, and the rig clock's epoch
-    (s, monotonic)."""
+    (s, monotonic). `factory`: each servo's state before bring-up, in the bus's order (None:
+    every servo already set up as the bus config says)."""
 
     params: SimRigParams
     estimation: EstimationConfig
     bus: BusConfig
     epoch_s: float
+    factory: tuple[FactoryState, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.factory is not None and len(self.factory) != len(self.bus.servos):
+            raise ValueError(f"factory: {len(self.factory)} servo states for the bus's "
+                             f"{len(self.bus.servos)} servos")
 
 
 @dataclass(frozen=True)
@@ -112,6 +125,7 @@ class BusProcess:
     Call `close()`; RigChildError if it does not start."""
 
     def __init__(self, options: BusOptions) -> None:
+        self._names = [servo.name for servo in options.bus.servos]
         self._memory = SharedMemory(create=True, size=CELL_BYTES)
         self._memory.buf[:CELL_BYTES] = bytes(CELL_BYTES)
         self._angle = AngleCell(self._memory)
@@ -140,6 +154,13 @@ class BusProcess:
     def power_loss(self, duration_s: float) -> None:
         self._child.send(("power_loss", duration_s))
 
+    def connect(self, name: str, connected: bool = True) -> None:
+        """Plug the servo the bus config calls `name` in (or out); only a bus started with
+        `BusOptions.factory` has servos to plug (the others' stay plugged in anyway)."""
+        if name not in self._names:
+            raise ValueError(f"no servo named {name!r}; the bus has {', '.join(self._names)}")
+        self._child.send(("connect", name, connected))
+
     def soften(self, at_s: float, factor: float) -> None:
         self._child.send(("soften", at_s, factor))
 
@@ -158,9 +179,10 @@ class PublishingBusCore:
     """The bus core, its gripper servo integrated and its state published at least every
     ANGLE_PERIOD_S: the bridge's one thread does both (`next_output_time_s` wakes it)."""
 
-    def __init__(self, core: DynamixelBusCore, gripper_id: int, world: SimWorld,
+    def __init__(self, core: DynamixelBusCore, gripper_position: int, world: SimWorld,
                  cell: AngleCell) -> None:
-        self.core, self.gripper_id, self.world, self.cell = core, gripper_id, world, cell
+        self.core, self.gripper_position, self.world = core, gripper_position, world
+        self.cell = cell
         self._published_s = -1.0
 
     def receive(self, data: bytes) -> None:
@@ -169,7 +191,7 @@ class PublishingBusCore:
     def advance(self, now_s: float) -> bytes:
         out = self.core.advance(now_s)
         if now_s - self._published_s >= ANGLE_PERIOD_S:
-            angle_rad = self.core.servo(self.gripper_id).angle_rad
+            angle_rad = self.core.servo_at(self.gripper_position).angle_rad
             self.cell.write(GripperState(now_s, angle_rad, self.world.object_placed))
             self._published_s = now_s
         return out
@@ -186,14 +208,21 @@ def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
     try:
         clock = RigClock(options.epoch_s)
         gripper = options.bus.servo("gripper")
+        names = [servo.name for servo in options.bus.servos]
         world = SimWorld(options.params, options.estimation, gripper)
-        core = DynamixelBusCore({s.id: s.model for s in options.bus.servos},
-                                baud=options.bus.baud)
-        core.set_external_torque(gripper.id,
-                                 lambda angle: world.shaft_torque_nm(angle, clock.now()))
+        if options.factory is None:
+            core = DynamixelBusCore({s.id: s.model for s in options.bus.servos},
+                                    baud=options.bus.baud)
+        else:
+            core = DynamixelBusCore.from_states([s.model for s in options.bus.servos],
+                                                options.factory, line_baud=options.bus.baud)
+        gripper_position = names.index(gripper.name)
+        core.servo_at(gripper_position).external_torque = \
+            lambda angle: world.shaft_torque_nm(angle, clock.now())
         cell = AngleCell(memory)
-        bridge = PtyBridge(PublishingBusCore(core, gripper.id, world, cell), clock,
-                           name="dynamixel-bus")
+        publishing = PublishingBusCore(core, gripper_position, world, cell)
+        bridge = (PtyBridge(publishing, clock, name="dynamixel-bus") if options.factory is None
+                  else follow_line_baud(publishing, core, clock))
     except Exception as error:
         conn.send(("error", f"{type(error).__name__}: {error}"))
         return
@@ -208,6 +237,8 @@ def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
                 core.power_loss(rest[0])
             elif kind == "soften":
                 world.soften(*rest)
+            elif kind == "connect":
+                core.connect(names.index(rest[0]), rest[1])
 
     try:
         conn.send(("ready", bridge.path))
