@@ -11,6 +11,9 @@ packet corrupted, is retried up to `retries` times; each attempt is counted in `
 
 from __future__ import annotations
 
+import errno
+import os
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -71,6 +74,26 @@ class Reply:
     error_bits: int
 
 
+def _open_error(port_name: str, error: BaseException) -> PortOpenError:
+    """Why port_name did not open, in a line that says what to do."""
+    find = "`stiffgrip setup find-port` names the adapter's port"
+    if "://" not in port_name:  # pyserial's URLs (socket://, rfc2217://) are no files
+        try:
+            mode = os.stat(port_name).st_mode
+        except FileNotFoundError:
+            return PortOpenError(f"cannot open {port_name}: there is no such device; plug in "
+                                 f"the adapter (U2D2) or check the name: {find}")
+        except OSError:
+            mode = None
+        not_a_device = mode is not None and not stat.S_ISCHR(mode)
+        if not_a_device or "Inappropriate ioctl" in str(error) \
+                or getattr(error, "errno", None) == errno.ENOTTY:
+            return PortOpenError(f"cannot open {port_name}: it is not a serial port; give the "
+                                 f"adapter's port, e.g. /dev/ttyUSB0 ({find})")
+    return PortOpenError(f"cannot open {port_name}: {error}; check the adapter is plugged in "
+                         "and you may use it (group dialout)")
+
+
 class DynamixelBus:
     """Transactions on one port. `names` maps IDs to servo names for error messages."""
 
@@ -91,8 +114,7 @@ class DynamixelBus:
         try:
             opened = port.openPort()
         except (OSError, ValueError) as error:  # serial.SerialException is an OSError
-            raise PortOpenError(f"cannot open {port_name}: {error}; check the adapter is "
-                                "plugged in and you may use it (group dialout)") from None
+            raise _open_error(port_name, error) from None
         if not opened:
             raise PortOpenError(f"{port_name}: the SDK refused baud {baud}")
         return cls(port, retries, names)

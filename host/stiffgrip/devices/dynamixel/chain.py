@@ -56,6 +56,16 @@ class ChainStats:
     loop_times_s: deque[float] = field(default_factory=lambda: deque(maxlen=RATE_WINDOW))
 
 
+def count_limits(servo: ServoConfig) -> tuple[int, int]:
+    """The lowest and highest count inside the servo's joint limits (rounded inward): its CW
+    and CCW Angle Limits, through its direction and offset."""
+    model = servo.spec
+    ends = [model.centre_count + servo.direction * (theta - servo.offset_rad)
+            / model.rad_per_count for theta in (servo.min_rad, servo.max_rad)]
+    return (max(math.ceil(min(ends) - 1e-9), 0),
+            min(math.floor(max(ends) + 1e-9), model.max_count))
+
+
 def _sign_magnitude(raw: int) -> int:
     """Dynamixel speed/load: bits 0-9 magnitude, bit 10 set = clockwise (decreasing count)."""
     magnitude = raw & 0x3FF
@@ -92,12 +102,7 @@ class ServoChain:
 
     def count_limits(self, name: str) -> tuple[int, int]:
         """The lowest and highest count inside the joint limits (rounded inward)."""
-        servo = self.servos[name]
-        model = servo.spec
-        ends = [model.centre_count + servo.direction * (theta - servo.offset_rad)
-                / model.rad_per_count for theta in (servo.min_rad, servo.max_rad)]
-        return (max(math.ceil(min(ends) - 1e-9), 0),
-                min(math.floor(max(ends) + 1e-9), model.max_count))
+        return count_limits(self.servos[name])
 
     def count_to_angle(self, name: str, count: int) -> float:
         servo = self.servos[name]
