@@ -168,3 +168,99 @@ def test_cli_doctor_checks_a_simulated_board(capsys) -> None:
     # This machine's real ports and cameras decide the exit status; it says so either way.
     assert (code == 0) == ("ready for a hardware session" in out)
     assert (code == 1) == ("problem" in out.splitlines()[-1])
+
+
+# ------------------------------------------------------------------ the rig's Dynamixel bus
+def _bus(port: str, latency_ms: float = 1.0):
+    from stiffgrip.devices.dynamixel import BusConfig
+
+    return dataclasses.replace(BusConfig.default_rig(port), latency_timer_ms=latency_ms)
+
+
+def test_an_adapter_latency_timer_above_the_configured_one_is_a_problem(tmp_path) -> None:
+    from stiffgrip.doctor.checks import check_bus_latency
+
+    machine = _machine(tmp_path, latency={"ttyUSB0": "16"})
+    port = str(tmp_path / "dev" / "ttyUSB0")
+    (check,) = check_bus_latency(_bus(port, 1.0), machine, "rig.toml")
+    assert not check.ok
+    assert "16 ms (the FTDI default)" in check.detail and "latency_timer_ms = 1" in check.detail
+    timer = tmp_path / "sys" / "ttyUSB0" / "latency_timer"
+    assert check.fix.startswith(f"echo 1 | sudo tee {timer}")
+    assert "latency_timer_ms = 16 in rig.toml" in check.fix
+    (check,) = check_bus_latency(_bus(port, 16.0), machine, "rig.toml")
+    assert check.ok and check.detail == "16 ms, as rig.toml says"
+
+
+def test_a_faster_adapter_or_none_at_all_is_fine(tmp_path) -> None:
+    from stiffgrip.doctor.checks import check_bus_latency
+
+    machine = _machine(tmp_path, latency={"ttyUSB0": "1"})
+    by_id = tmp_path / "dev" / "usb-FTDI_FT232R_USB_UART_A1-if00-port0"
+    by_id.symlink_to(tmp_path / "dev" / "ttyUSB0")  # a /dev/serial/by-id link
+    (check,) = check_bus_latency(_bus(str(by_id), 16.0), machine)
+    assert check.ok and "is 1 ms" in check.detail and "latency_timer_ms = 1 would" in check.detail
+    (check,) = check_bus_latency(_bus("/dev/pts/7"), machine)
+    assert check.ok and "no FTDI latency timer" in check.detail
+
+
+def _load_bus(path: Path):
+    from stiffgrip.session.rigs.rig_config import load_rig_config
+
+    return load_rig_config(path).bus
+
+
+def test_a_rig_config_that_does_not_load_is_named_with_its_message(tmp_path) -> None:
+    from stiffgrip.doctor.checks import check_rig
+
+    machine = _machine(tmp_path)
+    rig = tmp_path / "rig.toml"
+    rig.write_text('[force]\nport = "sim:firmware"\n')
+    (check,) = check_rig(rig, _load_bus, machine)
+    assert not check.ok and "missing [dynamixel] table" in check.detail
+    assert str(rig) in check.fix
+    (check,) = check_rig(tmp_path / "none.toml", _load_bus, machine)
+    assert not check.ok and "none.toml" in check.detail
+
+
+def test_the_rig_servos_are_pinged_on_the_emulated_bus(tmp_path) -> None:
+    from stiffgrip.devices.dynamixel import BusConfig
+    from stiffgrip.devices.dynamixel.chain import count_limits
+    from stiffgrip.doctor.checks import check_rig
+    from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
+
+    config = BusConfig.default_rig()
+    core = DynamixelBusCore({s.id: s.model for s in config.servos})
+    # As ServoChain.configure leaves them: return delay 0, the angle limits of the config.
+    for position, servo in enumerate(config.servos):
+        low, high = count_limits(servo)
+        core.chain[position].write(5, bytes([0]) + (low | high << 16).to_bytes(4, "little"))
+    with open_pty_bus(core) as bus:
+        rig = tmp_path / "rig.toml"
+        rig.write_text(f'[force]\nport = "sim:firmware"\n[dynamixel]\nport = "{bus.path}"\n'
+                       "latency_timer_ms = 4\n")
+        machine = _machine(tmp_path)
+        checks = _by_name(check_rig(rig, _load_bus, machine))
+        assert all(check.ok for check in checks.values()), checks
+        assert checks["rig config"].detail.endswith("5 servos on " + bus.path +
+                                                    " at 1000000 baud")
+        assert checks["servo gripper"].detail.startswith("gripper (ID 5): MX-28")
+        with bus.bridge.lock:
+            core.connect(2, False)  # the elbow's cable comes off
+            core.chain[4].write(5, bytes([250]))  # the gripper back at the factory delay
+        checks = _by_name(check_rig(rig, _load_bus, machine))
+        assert not checks["servo elbow"].ok
+        assert "does not answer at 1000000 baud" in checks["servo elbow"].detail
+        assert not checks["servo gripper"].ok
+        assert "return delay 500 us" in checks["servo gripper"].detail
+        assert checks["servo shoulder"].ok
+
+
+def test_cli_doctor_checks_a_rig_config(tmp_path, capsys) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text('[force]\nport = "sim:firmware"\n[dynamixel]\nport = "/dev/ttyNOPE7"\n')
+    assert main(["doctor", "--rig", str(rig)]) == 1
+    out = capsys.readouterr().out
+    assert f"[ok] rig config: {rig}: 5 servos on /dev/ttyNOPE7" in out
+    assert "[PROBLEM] Dynamixel port: cannot open /dev/ttyNOPE7: there is no such device" in out
+    assert "fix: stiffgrip setup find-port" in out

@@ -4,10 +4,13 @@ what it finds.
 Checks: the serial ports (pyserial's list) and whether we may open them (the dialout group),
 each FTDI adapter's USB latency timer (1 ms advised for the Dynamixel bus), the cameras
 (/dev/video*), PlatformIO (to flash the board), and, given a port, the firmware version the
-board announces in its HELLO against the protocol spec's `[firmware] version`.
+board announces in its HELLO against the protocol spec's `[firmware] version`; given a rig
+config, whether it loads, whether every servo it names answers on its bus (model, settings),
+and whether the bus's latency_timer_ms matches the adapter's real latency timer.
 
 Where the machine is looked at is injectable (`MachinePaths`, the port lister, the group list,
-the command runner), so tests can fake a machine.
+the command runner; the rig config's loader, which lives above this package), so tests can
+fake a machine.
 """
 
 from __future__ import annotations
@@ -22,7 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..devices.dynamixel.port import LOW_LATENCY_TIMER_MS
+from ..devices.dynamixel import BusConfig, DynamixelError
+from ..devices.dynamixel.errors import PortOpenError
+from ..devices.dynamixel.port import LOW_LATENCY_TIMER_MS, SDK_LATENCY_TIMER_MS
+from ..devices.dynamixel.provisioning import verify_chain
 from ..protocol import ProtocolSpec, load_spec, version_text
 
 # The timer the driver's reply timeout assumes by default; sysfs holds whole milliseconds.
@@ -157,6 +163,86 @@ def check_latency_timers(machine: Machine) -> list[Check]:
     return checks
 
 
+def adapter_latency_timer(port: str, paths: MachinePaths | None = None) -> Path | None:
+    """The sysfs latency_timer file of the USB-serial adapter behind port (a /dev path or a
+    /dev/serial/by-id link), or None when it has none (not an FTDI adapter, or a pty)."""
+    paths = paths or MachinePaths()
+    timer = paths.usb_serial / Path(os.path.realpath(port)).name / "latency_timer"
+    return timer if timer.is_file() else None
+
+
+def read_latency_timer_ms(timer: Path) -> int | None:
+    try:
+        return int(timer.read_text().strip())
+    except (OSError, ValueError):
+        return None
+
+
+def check_bus_latency(bus: BusConfig, machine: Machine, where: str = "the rig config"
+                      ) -> list[Check]:
+    """The bus's latency_timer_ms (what the driver's reply timeout assumes) against the
+    adapter's real latency timer: a real one above it makes replies come too late."""
+    name = "Dynamixel latency timer"
+    timer = adapter_latency_timer(bus.port, machine.paths)
+    configured = bus.latency_timer_ms
+    if timer is None:
+        return [Check(name, True, f"{bus.port} has no FTDI latency timer (not a USB-serial "
+                      f"adapter); latency_timer_ms = {configured:g} in {where}")]
+    actual = read_latency_timer_ms(timer)
+    if actual is None:
+        return [Check(name, False, f"cannot read {timer}",
+                      f"cat {timer} (the adapter may have been unplugged)")]
+    if actual > configured:
+        default = " (the FTDI default)" if actual == SDK_LATENCY_TIMER_MS else ""
+        return [Check(name, False,
+                      f"the adapter's latency timer is {actual} ms{default}, but {where} says "
+                      f"latency_timer_ms = {configured:g}: replies can come {actual} ms late "
+                      "and time out",
+                      f"echo {round(configured) or 1} | sudo tee {timer} (until the next "
+                      "plug-in; a udev rule makes it stick, see host/docs/dynamixel.md), or "
+                      f"write latency_timer_ms = {actual} in {where}")]
+    if actual < configured:
+        return [Check(name, True, f"the adapter's latency timer is {actual} ms, {where} "
+                      f"allows {configured:g} ms: latency_timer_ms = {actual} would make a "
+                      "missed reply cost less")]
+    return [Check(name, True, f"{actual} ms, as {where} says")]
+
+
+def check_servos(bus: BusConfig, machine: Machine) -> list[Check]:
+    """Ping every servo of the bus at its ID and baud and check its model and settings."""
+    timer = adapter_latency_timer(bus.port, machine.paths)
+    actual = read_latency_timer_ms(timer) if timer is not None else None
+    latency = max(bus.latency_timer_ms, actual or 0)  # a slow adapter's replies still count
+    try:
+        report = verify_chain(bus, latency_timer_ms=latency)
+    except PortOpenError as error:
+        return [Check("Dynamixel port", False, str(error),
+                      "stiffgrip setup find-port names the adapter's port; write it as "
+                      "[dynamixel] port in the rig config")]
+    except DynamixelError as error:
+        return [Check("Dynamixel bus", False, str(error))]
+    checks = [Check("Dynamixel port", True, f"{bus.port} opens at {bus.baud} baud")]
+    checks += [Check(f"servo {servo.name}", servo.ok, servo.detail) for servo in report.servos]
+    checks += [Check("Dynamixel bus", False, other) for other in report.others]
+    return checks
+
+
+def check_rig(rig_file: str | Path, load_bus: Callable[[Path], BusConfig],
+              machine: Machine) -> list[Check]:
+    """The rig config loads (load_bus reads its [dynamixel] bus), its servos answer, and its
+    latency timer matches the adapter's."""
+    path = Path(rig_file)
+    try:
+        bus = load_bus(path)
+    except (ValueError, OSError) as error:  # the config errors are ValueErrors
+        return [Check("rig config", False, str(error),
+                      f"correct {path} as the message says (host/docs/rigs.md)")]
+    checks = [Check("rig config", True, f"{path}: {len(bus.servos)} servos on {bus.port} at "
+                    f"{bus.baud} baud")]
+    where = str(path)
+    return checks + check_bus_latency(bus, machine, where) + check_servos(bus, machine)
+
+
 def check_cameras(machine: Machine,
                   open_camera: Callable[[int], bool] | None = None) -> list[Check]:
     """The /dev/video* devices; with open_camera(index), whether each gives a frame."""
@@ -268,14 +354,21 @@ def check_firmware(port: str, spec: ProtocolSpec | None = None) -> list[Check]:
 
 
 def run_checks(port: str | None = None, machine: Machine | None = None, *,
-               open_cameras: bool = False, spec: ProtocolSpec | None = None) -> list[Check]:
-    """Every check, in order; the board's firmware only when port is given."""
+               open_cameras: bool = False, spec: ProtocolSpec | None = None,
+               rig_file: str | Path | None = None,
+               load_bus: Callable[[Path], BusConfig] | None = None) -> list[Check]:
+    """Every check, in order; the board's firmware only when port is given; the rig config,
+    its servos and its latency timer only when rig_file is (load_bus reads its bus)."""
     machine = machine or Machine()
     checks = [*check_serial_ports(machine), *check_latency_timers(machine),
               *check_cameras(machine, opencv_gives_frame if open_cameras else None),
               *check_platformio(machine)]
     if port is not None:
         checks += check_firmware(port, spec)
+    if rig_file is not None:
+        if load_bus is None:
+            raise ValueError("run_checks: rig_file needs load_bus")
+        checks += check_rig(rig_file, load_bus, machine)
     return checks
 
 
