@@ -309,3 +309,54 @@ def test_cli_guided_asks_for_each_servo_then_checks_the_chain(factory_pty, tmp_p
     monkeypatch.setattr("builtins.input", no_one)
     assert "--servo NAME for each servo" in one_line_error(
         ["setup", "servos", "--bus-file", str(path)], capsys)
+
+
+def eventually(attempt, timeout_s: float = 10.0):
+    """attempt()'s first result that is not None, retried while it raises ProvisioningError
+    or gives None: the plug-in messages reach the bus process in their own time."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            result = attempt()
+        except ProvisioningError:
+            if time.monotonic() > deadline:
+                raise
+        else:
+            if result is not None or time.monotonic() > deadline:
+                return result
+        time.sleep(0.02)
+
+
+def test_the_simulated_rigs_bus_process_starts_in_factory_state(tmp_path):
+    """The rig process's bus (`simrig.bus_process`) with BusOptions.factory: servos plugged in
+    by name on its message pipe, set up one at a time, then a configured chain."""
+    import time
+
+    from stiffgrip.emulators.dynamixel import FactoryState
+    from stiffgrip.estimation.config import EstimationConfig
+    from stiffgrip.sim.rig_world import SimRigParams
+    from stiffgrip.simrig.bus_process import BusOptions, BusProcess
+
+    factory = tuple(FactoryState(connected=False) for _ in RIG.servos)
+    options = BusOptions(SimRigParams(), EstimationConfig.default(), RIG, time.monotonic(),
+                         factory=factory)
+    process = BusProcess(options)
+    try:
+        config = dataclasses.replace(RIG, port=process.path, latency_timer_ms=4.0)
+        with pytest.raises(ProvisioningError, match="no servo answers"):
+            provision_servo(config.port, config, "gripper")
+        for name in NAMES:
+            for other in NAMES:
+                process.connect(other, other == name)
+            report = eventually(lambda name=name: provision_servo(config.port, config, name))
+            assert report.id == config.servo(name).id
+        for name in NAMES:
+            process.connect(name)
+        assert eventually(lambda: verify_chain(config).ok or None)
+        assert process.gripper() is not None  # the gripper's angle is published as ever
+        with pytest.raises(ValueError, match="no servo named 'wrist'"):
+            process.connect("wrist")
+    finally:
+        process.close()

@@ -2,7 +2,8 @@
 
 Layers: `tables` (control tables as data), `port` (PortHandler with a settable latency timer),
 `bus` (transactions, retries, counters), `chain` (servos in SI, power-loss handling, loop rate),
-`arm` (the joint vector for PBVS), `gripper` (jaw travel through eq. 3).
+`arm` (the joint vector for PBVS), `gripper` (jaw travel through eq. 3); `provisioning`
+(bring-up: which servos answer, a new servo set up as the bus file says, the chain checked).
 """
 
 from .arm import DynamixelArm
