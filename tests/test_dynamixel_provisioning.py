@@ -241,6 +241,11 @@ def test_cli_says_what_to_do_about_each_bring_up_mistake(factory_pty, tmp_path, 
     assert "[ok] base_yaw (ID 1)" in out
     assert "[PROBLEM] shoulder (ID 2) does not answer at 1000000 baud" in out
     assert "4 problems found" in out
+    # More than one servo where one is set up: base_yaw (ID 1, 1 Mbps) left on the bus.
+    plug(bus, core, 0, 4)
+    line = one_line_error([*setup, "--servo", "gripper"], capsys)
+    assert "more than one servo answers (ID 1 at 1000000 baud: AX-18A" in line
+    assert "ID 1 at 57600 baud: MX-28" in line and "connect only gripper" in line
     # A name the bus file does not have.
     assert "no servo named 'wrist'" in one_line_error([*setup, "--servo", "wrist"], capsys)
 
