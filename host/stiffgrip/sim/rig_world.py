@@ -6,6 +6,11 @@ scored against. Both simulated rigs use it: the fast one (`session.rigs.sim_rig.
 transports on a simulated clock) and the real-time one (`stiffgrip emulate rig`, its own
 process behind ptys and camera streams on the wall clock). It knows nothing of either: it is
 asked, at a time and a servo angle, what the object does.
+
+What is between the jaws is the sponge, a rigid metal block (what `stiffgrip calibrate
+gripper` squeezes: `rigid_contact`) or nothing (`place_object`), and a weight may rest on the
+FlexiForce (`load_on_sensor_n`, for `stiffgrip calibrate force`). A world file's truth
+(`sim.world_file.WorldTruth`) makes one with `SimWorld.of_truth`.
 """
 
 from __future__ import annotations
@@ -15,15 +20,19 @@ import dataclasses
 import math
 import threading
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
-from ..devices.dynamixel.config import ServoConfig
 from ..estimation.config import EstimationConfig
 from ..gripper_model import angle_to_jaw
 from ..kinematics import ArmGeometry, forward
 from .grasp_contact import GripContact, sponge_contact
 from .sponge import Sponge
+from .world_file import WorldTruth
+
+SPONGE, RIGID, NO_OBJECT = "sponge", "rigid", "none"
+OBJECT_KINDS = (SPONGE, RIGID, NO_OBJECT)
 
 
 @dataclass(frozen=True)
@@ -81,25 +90,83 @@ class TruthLog:
         return self.x_jaw_m[k] if k >= 0 else None
 
 
+class ServoMount(Protocol):
+    """How a servo turns its joint: theta = direction * servo angle + offset_rad (rad); a bus
+    config's `ServoConfig` and a world's `world_file.Mount` both say it."""
+
+    @property
+    def direction(self) -> int: ...
+
+    @property
+    def offset_rad(self) -> float: ...
+
+
+def rigid_contact(x_motor_m: float, face_m: float, k_g_n_per_m: float) -> GripContact:
+    """A rigid block whose face is at jaw travel face_m (m), the motor side at x_motor_m (m):
+    past the face only the gripper bends, F = k_g (x_motor - face), and the jaw stays at the
+    face (the law `calibration.rigid_block` simulates with an infinitely stiff block)."""
+    if x_motor_m <= face_m:
+        return GripContact(x_motor_m, 0.0, 0.0)
+    return GripContact(face_m, 0.0, k_g_n_per_m * (x_motor_m - face_m))
+
+
+def truth_params(world: WorldTruth, *, vision: bool = True,
+                 front_jitter_px: float | None = None) -> SimRigParams:
+    """The parameters of a world file's truth (its object, noise, seed and block)."""
+    return SimRigParams(sponge=world.sponge, force_noise_n=world.force_noise_n, seed=world.seed,
+                        block_size_m=world.block_size_m, front_jitter_px=front_jitter_px,
+                        vision=vision)
+
+
+def truth_config(world: WorldTruth) -> EstimationConfig:
+    """The estimation config that is TRUE of a world: its gripper's four-bar and k_g, its
+    front camera's eq. 2. The world's devices follow it; nothing hands it to the host."""
+    return dataclasses.replace(EstimationConfig.default(), gripper=world.gripper,
+                               camera=world.front.camera)
+
+
 class SimWorld:
     """The simulated object, its place and the truth.
 
     params: the hidden truth; config: the estimation config (the gripper's geometry and k_g);
-    gripper_servo: the gripper servo's bus config (direction and offset from servo to joint).
+    gripper_servo: how the gripper servo turns its joint (a `ServoMount`).
     Thread-safe: a real-time rig asks from its emulator threads.
     """
 
     def __init__(self, params: SimRigParams, config: EstimationConfig,
-                 gripper_servo: ServoConfig) -> None:
+                 gripper_servo: ServoMount) -> None:
         self.params = params
         self.config = config
         self.gripper_servo = gripper_servo
         self.truth = TruthLog()
         # The object goes between the jaws the first time they are open wider than its face
         # (at power-up the MX-28 sits at 0 rad, past the sponge's face), as a person places it.
+        self.object_kind = SPONGE
         self.object_placed = False
+        self.load_on_sensor_n = 0.0  # a weight resting on the FlexiForce (N)
         self._lock = threading.Lock()
         self._last_contact: tuple[object, GripContact] = (None, GripContact(0.0, 0.0, 0.0))
+
+    @classmethod
+    def of_truth(cls, world: WorldTruth, *, vision: bool = True,
+                 front_jitter_px: float | None = None) -> SimWorld:
+        """The world of a world file: its true gripper (four-bar, k_g) and gripper mount, its
+        object, noise and seed, the block at its centre; as it comes out of the boxes,
+        nothing between the jaws and nothing on the sensor."""
+        sim = cls(truth_params(world, vision=vision, front_jitter_px=front_jitter_px),
+                  truth_config(world), world.mounts["gripper"])
+        sim.place_target(np.asarray(world.block_center_m, dtype=float))
+        sim.object_kind = NO_OBJECT
+        return sim
+
+    def place_object(self, kind: str) -> None:
+        """What a person puts between the jaws (one of OBJECT_KINDS). It goes in the first
+        time the jaws are open wider than its face; until then (and for "none") the jaws
+        close on nothing."""
+        if kind not in OBJECT_KINDS:
+            raise ValueError(f"object {kind!r}: use one of {', '.join(OBJECT_KINDS)}")
+        self.object_placed = False
+        self.object_kind = kind
 
     def joint_angle_rad(self, servo_angle_rad: float) -> float:
         """The gripper joint's theta (rad, eq. 3) at a servo shaft angle (rad)."""
@@ -109,11 +176,16 @@ class SimWorld:
     def contact(self, servo_angle_rad: float, t_s: float) -> GripContact:
         """The jaw, the compression and the force at a shaft angle (rad) and time (s)."""
         x_motor = float(angle_to_jaw(self.joint_angle_rad(servo_angle_rad), self.config.gripper))
+        kind = self.object_kind
+        if kind == NO_OBJECT:
+            return GripContact(x_motor, 0.0, 0.0)
+        sponge = self.params.sponge
         if not self.object_placed:
-            if x_motor >= self.params.sponge.contact_m:
+            if x_motor >= sponge.contact_m:
                 return GripContact(x_motor, 0.0, 0.0)
             self.object_placed = True
-        sponge = self.params.sponge
+        if kind == RIGID:  # a metal block as wide as the sponge
+            return rigid_contact(x_motor, sponge.contact_m, self.config.gripper.k_g_n_per_m)
         # The servo holds still between steps, so the force board asks the same question at
         # most of its 1 kHz samples: the answer is kept (the bisection costs ~20 us).
         key = (x_motor, sponge, sponge.law_at(t_s))
@@ -154,8 +226,12 @@ class SimWorld:
         """Where the object's grasp point is (m, base frame): the truth a locator estimates.
         The red block's centre sits there; the truth log keeps it for scoring."""
         position = forward(np.asarray(self.params.target_pose_rad, dtype=float), arm_geometry)
-        self.truth.target_m = position
+        self.place_target(position)
         return position
+
+    def place_target(self, position_m: np.ndarray) -> None:
+        """The object's grasp point (m, base frame), kept in the truth log for scoring."""
+        self.truth.target_m = np.asarray(position_m, dtype=float)
 
     def truth_copy(self) -> TruthLog:
         """The truth so far, copied (safe while the rig's threads go on logging)."""
@@ -164,6 +240,16 @@ class SimWorld:
             return TruthLog(list(truth.t_s), list(truth.compression_m), list(truth.force_n),
                             list(truth.x_jaw_m),
                             None if truth.target_m is None else truth.target_m.copy())
+
+    def latest(self) -> tuple[float, float, float, float] | None:
+        """The last force sample's truth: t (s), compression (m), force (N), jaw travel (m);
+        None before the first."""
+        with self._lock:
+            truth = self.truth
+            if not truth.t_s:
+                return None
+            return (truth.t_s[-1], truth.compression_m[-1], truth.force_n[-1],
+                    truth.x_jaw_m[-1])
 
     def jaw_since(self, t_s: float) -> list[tuple[float, float]]:
         """The jaw's true travel logged after t_s (s), as (t_s, x_m) pairs."""
