@@ -360,7 +360,7 @@ def test_the_simulated_rigs_bus_process_starts_in_factory_state(tmp_path):
         for name in NAMES:
             process.connect(name)
         assert eventually(lambda: verify_chain(config).ok or None)
-        assert process.gripper() is not None  # the gripper's angle is published as ever
+        assert process.state() is not None  # the servos' angles are published as ever
         with pytest.raises(ValueError, match="no servo named 'wrist'"):
             process.connect("wrist")
     finally:

@@ -32,7 +32,7 @@ from stiffgrip.session.rigs.simulation_channel import SimulationChannel
 from stiffgrip.sim.rig_cameras import CameraView, stereo_views
 from stiffgrip.sim.rig_faults import Fault, FaultSpecError, parse_fault
 from stiffgrip.sim.rig_world import SimRigParams
-from stiffgrip.simrig.bus_process import CELL_BYTES, AngleCell, GripperState
+from stiffgrip.simrig.bus_process import CELL_BYTES, AngleCell, BusState
 from stiffgrip.simrig.camera_streams import CameraStream
 from stiffgrip.simrig.schedule import EventScheduler
 from stiffgrip.vision.detection import RedBlobDetector
@@ -284,11 +284,18 @@ def test_clocks_of_two_processes_agree_through_the_monotonic_clock() -> None:
                         abs_tol=0.01)
 
 
+def _state(k: int) -> BusState:
+    """The k-th state the writer publishes: every word a function of k."""
+    return BusState(float(k), tuple(2.0 * k + j for j in range(5)),
+                    tuple((k + j) % 254 for j in range(5)), ("sponge", "rigid")[k % 2],
+                    k % 2 == 0)
+
+
 def _write_states(memory_name: str, count: int) -> None:
     memory = SharedMemory(name=memory_name)
     cell = AngleCell(memory)
     for k in range(1, count + 1):
-        cell.write(GripperState(float(k), 2.0 * k + 1.0, k % 2 == 0))
+        cell.write(_state(k))
     cell.release()
     memory.close()
 
@@ -310,12 +317,11 @@ def test_the_gripper_cell_is_never_read_torn_across_processes() -> None:
                 assert last_t == 0.0  # None only before the first write
                 continue
             reads += 1
-            assert state.angle_rad == 2.0 * state.t_s + 1.0
-            assert state.object_placed == (int(state.t_s) % 2 == 0)
+            assert state == _state(int(state.t_s))
             assert state.t_s >= last_t
             last_t = state.t_s
         writer.join(GUARD_S)
-        assert reads > 1000 and cell.read() == GripperState(300_000.0, 600_001.0, True)
+        assert reads > 1000 and cell.read() == _state(300_000)
     finally:
         cell.release()
         memory.close()

@@ -12,25 +12,29 @@ busy processes.)
 
 The bus's world and the force board's are the same, so they are kept in step between the two
 processes:
-- this process integrates the gripper servo every millisecond (its motion, under the
-  object's push through eq. 3's lever) and publishes its shaft angle in shared memory;
-- the force board's process reads that angle to know what the FlexiForce feels
-  (`gripper`);
+- this process integrates the servos every millisecond (the gripper's motion under the
+  object's push through eq. 3's lever) and publishes all five shaft angles and IDs in shared
+  memory (`BusState`);
+- the parent reads them: the force board's emulator, to know what the FlexiForce feels at
+  the gripper's angle, and the rig, to know the arm's pose (where the cameras see the tool,
+  the truth's joint angles);
 - the push on the shaft is computed here from this process's copy of the world
   (`sim.rig_world.SimWorld`, a function of angle and time), which alone decides when the
-  object goes between the jaws and publishes that too; damage reaches both copies.
-Faults (silence, power loss, unplug) and damage arrive on the pipe to the parent; the child stops
-when told to, or when that pipe closes (the parent died).
+  object goes between the jaws and publishes that too, with what the object is; damage and
+  a person's placing of another object reach both copies.
+Faults (silence, power loss, unplug), damage and objects arrive on the pipe to the parent; the
+child stops when told to, or when that pipe closes (the parent died).
 
 Bring-up: with `BusOptions.factory` the servos start as shipped (`emulators.dynamixel.bus.
 FactoryState` per servo, in bus order: ID, baud, plugged in or not), the line baud follows
 the baud the driver sets on the pty, and `BusProcess.connect(name, connected)` plugs a servo
-in or out. The gripper is the servo at the gripper's place in the bus, whatever its ID.
+in or out. Each servo is the one at its place in the bus, whatever its ID.
 """
 
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.shared_memory import SharedMemory
@@ -40,32 +44,38 @@ import numpy as np
 
 from ..clock import RigClock
 from ..devices.dynamixel import BusConfig
-from ..emulators.dynamixel import BusFaults, DynamixelBusCore, FactoryState
+from ..emulators.dynamixel import BusFaults, DynamixelBusCore, EmulatedServo, FactoryState
 from ..emulators.dynamixel.ports import follow_line_baud
 from ..emulators.pty_bridge import PtyBridge
 from ..estimation.config import EstimationConfig
-from ..sim.rig_world import SimRigParams, SimWorld
+from ..sim.rig_world import OBJECT_KINDS, SimRigParams, SimWorld
+from ..sim.world_file import SERVO_NAMES, WorldTruth
 from .child_process import ChildProcess, serve_messages
 
-ANGLE_PERIOD_S = 1e-3  # the gripper's angle is published this often: the force board's rate
-# The shared memory: four aligned 8-byte words, a sequence number (odd while a write is under
-# way), then the time (s, the rig's clock), the gripper's shaft angle (rad) and whether the
-# object is between the jaws (1.0 or 0.0).
-CELL_WORDS = 4
+ANGLE_PERIOD_S = 1e-3  # the servos' angles are published this often: the force board's rate
+SERVOS = len(SERVO_NAMES)
+# The shared memory: aligned 8-byte words, a sequence number (odd while a write is under
+# way), then the time (s, the rig's clock), the five shaft angles (rad, SERVO_NAMES order),
+# the five servos' IDs, what is between the jaws (its index in OBJECT_KINDS) and whether it
+# has gone in (1.0 or 0.0).
+CELL_WORDS = 1 + 1 + 2 * SERVOS + 2
 CELL_BYTES = 8 * CELL_WORDS
 
 @dataclass(frozen=True)
 class BusOptions:
     """What the bus process needs: the world's truth and estimation config (the gripper's
-    geometry and compliance, for the object's push), the servos, and the rig clock's epoch
+    geometry and compliance, for the object's push), the servos, the rig clock's epoch
     (s, monotonic). `factory`: each servo's state before bring-up, in the bus's order (None:
-    every servo already set up as the bus config says)."""
+    every servo already set up as the bus config says). `world`: a world file's truth (None:
+    the default rig; with one, its true gripper and mount replace params' and estimation's).
+    """
 
     params: SimRigParams
     estimation: EstimationConfig
     bus: BusConfig
     epoch_s: float
     factory: tuple[FactoryState, ...] | None = None
+    world: WorldTruth | None = None
 
     def __post_init__(self) -> None:
         if self.factory is not None and len(self.factory) != len(self.bus.servos):
@@ -73,18 +83,41 @@ class BusOptions:
                              f"{len(self.bus.servos)} servos")
 
 
+def bus_world(options: BusOptions) -> SimWorld:
+    """The world the bus's servos feel (the parent keeps an equal copy)."""
+    if options.world is not None:
+        return SimWorld.of_truth(options.world, vision=options.params.vision,
+                                 front_jitter_px=options.params.front_jitter_px)
+    return SimWorld(options.params, options.estimation, options.bus.servo("gripper"))
+
+
 @dataclass(frozen=True)
-class GripperState:
-    """What the bus process publishes: when (s, the rig's clock), the gripper's shaft angle
-    (rad) and whether the object has been put between the jaws (its world decides)."""
+class BusState:
+    """What the bus process publishes: when (s, the rig's clock), each servo's shaft angle
+    (rad, 0 at its centre count) and ID by SERVO_NAMES order, what is between the jaws (one
+    of OBJECT_KINDS) and whether it has gone in (its world decides)."""
 
     t_s: float
-    angle_rad: float
+    angles_rad: tuple[float, ...]
+    ids: tuple[int, ...]
+    object_kind: str
     object_placed: bool
+
+    @property
+    def gripper_angle_rad(self) -> float:
+        return self.angles_rad[SERVO_NAMES.index("gripper")]
+
+    def servo_angles_rad(self) -> dict[str, float]:
+        """Each servo's shaft angle (rad) by name."""
+        return dict(zip(SERVO_NAMES, self.angles_rad, strict=True))
+
+    def servo_ids(self) -> dict[str, int]:
+        """Each servo's ID as it is now, by name."""
+        return dict(zip(SERVO_NAMES, self.ids, strict=True))
 
 
 class AngleCell:
-    """One `GripperState` in shared memory, written by one process and read by another
+    """One `BusState` in shared memory, written by one process and read by another
     without a lock (a seqlock): the writer makes the sequence odd, writes the state, makes
     it even; a reader takes the state only if the sequence was the same even number before
     and after. Each word is one aligned 8-byte store and load (numpy scalars; `struct`
@@ -96,13 +129,15 @@ class AngleCell:
                                        buffer=memory.buf, offset=8)
         self._sequence = 0
 
-    def write(self, state: GripperState) -> None:
+    def write(self, state: BusState) -> None:
         words = self._state_words
         self._sequence += 1
         self._sequence_word[0] = self._sequence
         words[0] = state.t_s
-        words[1] = state.angle_rad
-        words[2] = 1.0 if state.object_placed else 0.0
+        words[1:1 + SERVOS] = state.angles_rad
+        words[1 + SERVOS:1 + 2 * SERVOS] = state.ids
+        words[1 + 2 * SERVOS] = OBJECT_KINDS.index(state.object_kind)
+        words[2 + 2 * SERVOS] = 1.0 if state.object_placed else 0.0
         self._sequence += 1
         self._sequence_word[0] = self._sequence
 
@@ -110,14 +145,19 @@ class AngleCell:
         """Let go of the memory (it cannot be closed while the views exist)."""
         del self._sequence_word, self._state_words
 
-    def read(self) -> GripperState | None:
+    def read(self) -> BusState | None:
         """The latest state, or None before the first write."""
         sequence_word, words = self._sequence_word, self._state_words
         while True:
             before = int(sequence_word[0])
-            t_s, angle_rad, placed = float(words[0]), float(words[1]), float(words[2])
+            copied = words.tolist()  # one pass over the words, then judged
             if before % 2 == 0 and int(sequence_word[0]) == before:
-                return None if before == 0 else GripperState(t_s, angle_rad, placed != 0.0)
+                if before == 0:
+                    return None
+                return BusState(copied[0], tuple(copied[1:1 + SERVOS]),
+                                tuple(int(v) for v in copied[1 + SERVOS:1 + 2 * SERVOS]),
+                                OBJECT_KINDS[int(copied[1 + 2 * SERVOS])],
+                                copied[2 + 2 * SERVOS] != 0.0)
 
 
 class BusProcess:
@@ -141,9 +181,15 @@ class BusProcess:
     def running(self) -> bool:
         return self._child.running
 
-    def gripper(self) -> GripperState | None:
-        """The gripper as last published (at most ~1 ms old), None before the first."""
+    def state(self) -> BusState | None:
+        """The servos and the object as last published (at most ~1 ms old), None before the
+        first."""
         return self._angle.read()
+
+    def place_object(self, kind: str) -> None:
+        """What a person puts between the jaws (`SimWorld.place_object`); the bus's world
+        decides when it goes in, and publishes it."""
+        self._child.send(("place_object", kind))
 
     def silence(self, silent: bool) -> None:
         self._child.send(("silence", silent))
@@ -176,13 +222,15 @@ class BusProcess:
 
 
 class PublishingBusCore:
-    """The bus core, its gripper servo integrated and its state published at least every
-    ANGLE_PERIOD_S: the bridge's one thread does both (`next_output_time_s` wakes it)."""
+    """The bus core, its servos integrated and their state published at least every
+    ANGLE_PERIOD_S: the bridge's one thread does both (`next_output_time_s` wakes it).
+    servos: the core's servos by name (SERVO_NAMES), followed whatever their IDs become
+    (the objects at their places in the chain)."""
 
-    def __init__(self, core: DynamixelBusCore, gripper_position: int, world: SimWorld,
-                 cell: AngleCell) -> None:
-        self.core, self.gripper_position, self.world = core, gripper_position, world
-        self.cell = cell
+    def __init__(self, core: DynamixelBusCore, servos: Mapping[str, EmulatedServo],
+                 world: SimWorld, cell: AngleCell) -> None:
+        self.core, self.world, self.cell = core, world, cell
+        self.servos = tuple(servos[name] for name in SERVO_NAMES)
         self._published_s = -1.0
 
     def receive(self, data: bytes) -> None:
@@ -191,8 +239,12 @@ class PublishingBusCore:
     def advance(self, now_s: float) -> bytes:
         out = self.core.advance(now_s)
         if now_s - self._published_s >= ANGLE_PERIOD_S:
-            angle_rad = self.core.servo_at(self.gripper_position).angle_rad
-            self.cell.write(GripperState(now_s, angle_rad, self.world.object_placed))
+            for servo in self.servos:
+                servo.advance_to(now_s)
+            world = self.world
+            self.cell.write(BusState(now_s, tuple(servo.angle_rad for servo in self.servos),
+                                     tuple(servo.servo_id for servo in self.servos),
+                                     world.object_kind, world.object_placed))
             self._published_s = now_s
         return out
 
@@ -207,20 +259,19 @@ def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
     memory = SharedMemory(name=memory_name)
     try:
         clock = RigClock(options.epoch_s)
-        gripper = options.bus.servo("gripper")
         names = [servo.name for servo in options.bus.servos]
-        world = SimWorld(options.params, options.estimation, gripper)
+        world = bus_world(options)
         if options.factory is None:
             core = DynamixelBusCore({s.id: s.model for s in options.bus.servos},
                                     baud=options.bus.baud)
         else:
             core = DynamixelBusCore.from_states([s.model for s in options.bus.servos],
                                                 options.factory, line_baud=options.bus.baud)
-        gripper_position = names.index(gripper.name)
-        core.servo_at(gripper_position).external_torque = \
+        servos = {name: core.servo_at(position) for position, name in enumerate(names)}
+        servos["gripper"].external_torque = \
             lambda angle: world.shaft_torque_nm(angle, clock.now())
         cell = AngleCell(memory)
-        publishing = PublishingBusCore(core, gripper_position, world, cell)
+        publishing = PublishingBusCore(core, servos, world, cell)
         bridge = (PtyBridge(publishing, clock, name="dynamixel-bus") if options.factory is None
                   else follow_line_baud(publishing, core, clock))
     except Exception as error:
@@ -237,6 +288,8 @@ def serve_bus(conn: Connection, options: BusOptions, memory_name: str) -> None:
                 core.power_loss(rest[0])
             elif kind == "soften":
                 world.soften(*rest)
+            elif kind == "place_object":
+                world.place_object(rest[0])
             elif kind == "connect":
                 core.connect(names.index(rest[0]), rest[1])
 
