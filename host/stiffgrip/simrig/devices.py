@@ -7,7 +7,11 @@
   (`firmware="twin"`), whose FlexiForce feels the world's force at the gripper's angle of the
   moment, or the firmware ELF under simavr (`firmware="simavr"`), whose ADC0 a thread sets to
   the sensor voltage of that force (`sim.force_sensor.SensorChain`). Both boot with a factory
-  calibration in EEPROM (`sim.demo_board`), so the stream is in newtons.
+  calibration in EEPROM (`sim.demo_board`), so the stream is in newtons; on a world file's rig
+  with a blank board, with an EEPROM of 0xFF, so the stream is ADC counts with no force (the
+  host's samples have `force_n` None) until `stiffgrip calibrate force` writes a record.
+  The FlexiForce feels the grasp force, a weight a person rests on it
+  (`SimWorld.load_on_sensor_n`) and the board's zero drift (`ForceBoardTruth.zero_drift_n`).
 
 Faults, each from now on: `unplug_force_board()` (its pty closes, as a pulled USB cable),
 `silence_bus(silent)` (no status packet answers), `power_loss(duration_s)` (the servos lose
@@ -27,10 +31,11 @@ from ..clock import RigClock
 from ..devices.dynamixel import BusConfig
 from ..emulators.firmware_twin_pty import TwinPort, open_twin_port
 from ..emulators.simavr import SimavrBoard
-from ..sim.demo_board import factory_calibrated_eeprom
+from ..sim.demo_board import EEPROM_BYTES, factory_calibrated_eeprom
 from ..sim.force_sensor import SensorChain, SensorChainParams
 from ..sim.rig_world import SimWorld
-from .bus_process import BusOptions, BusProcess
+from ..sim.world_file import ForceBoardTruth, WorldTruth
+from .bus_process import BusOptions, BusProcess, BusState
 
 FIRMWARES = ("twin", "simavr")
 VOLTAGE_PUMP_PERIOD_S = 2e-3  # simavr's ADC0 input is refreshed this often
@@ -73,14 +78,17 @@ class RigDevices:
 
     world: what they feel; bus_config: the servos (the gripper's direction and offset tie the
     shaft to the world's joint); clock: the rig's; firmware: "twin" or "simavr"; elf: the
-    firmware ELF for simavr (default: `firmware/build/uno/firmware.elf`). Call `close()`.
+    firmware ELF for simavr (default: `firmware/build/uno/firmware.elf`); truth: a world
+    file's (None: the default rig, a factory-calibrated board without drift). Call `close()`.
     """
 
     def __init__(self, world: SimWorld, bus_config: BusConfig, clock: RigClock, *,
-                 firmware: str = "twin", elf: str | Path | None = None) -> None:
+                 firmware: str = "twin", elf: str | Path | None = None,
+                 truth: WorldTruth | None = None) -> None:
         if firmware not in FIRMWARES:
             raise ValueError(f"firmware {firmware!r}: use one of {', '.join(FIRMWARES)}")
         self.world, self.clock, self.firmware = world, clock, firmware
+        self.board = ForceBoardTruth("factory") if truth is None else truth.force_board
         self.twin_port: TwinPort | None = None
         self.simavr: SimavrBoard | None = None
         self._pump: VoltagePump | None = None
@@ -89,7 +97,7 @@ class RigDevices:
         self._unplugged = False
         try:
             self.bus = BusProcess(BusOptions(world.params, world.config, bus_config,
-                                             clock.epoch_s))
+                                             clock.epoch_s, truth))
             self._closers.append(self.bus.close)
             self.force_path = self._start_board(elf)
         except BaseException:
@@ -100,7 +108,8 @@ class RigDevices:
     def _start_board(self, elf: str | Path | None) -> str:
         params = self.world.params
         sensor = SensorChainParams.with_force_noise(params.force_noise_n, params.seed)
-        eeprom = factory_calibrated_eeprom(sensor)
+        eeprom = (factory_calibrated_eeprom(sensor) if self.board.calibration == "factory"
+                  else bytearray(b"\xff" * EEPROM_BYTES))
         if self.firmware == "twin":
             self.twin_port = open_twin_port(force_n=self._force_at, eeprom=eeprom,
                                             sensor=SensorChain(sensor), clock=self.clock)
@@ -158,16 +167,31 @@ class RigDevices:
         self.bus.soften(at_s, factor)
 
     # ------------------------------------------------------------------ the world
+    def state(self) -> BusState | None:
+        """The servos and the object as the bus process published them last."""
+        return self.bus.state()
+
+    def place_object(self, kind: str) -> None:
+        """What a person puts between the jaws (`SimWorld.place_object`), for both worlds."""
+        self.world.place_object(kind)
+        self.bus.place_object(kind)
+
     def _force_at(self, t_s: float) -> float:
-        """The contact force (N) at t_s (s, the rig's clock), for the force board: at the
-        gripper's shaft angle the bus process published last (at most ~1 ms old; the jaw
-        moves ~2 um in that time during the squeeze). Before the first, the MX-28 sits at
-        its power-up angle, 0 rad."""
-        gripper = self.bus.gripper()
-        if gripper is None:
-            return self.world.sample_force(0.0, t_s)
-        self.world.object_placed = gripper.object_placed  # the bus process's world decides
-        return self.world.sample_force(gripper.angle_rad, t_s)
+        """The force (N) on the FlexiForce at t_s (s, the rig's clock): the contact force at
+        the gripper's shaft angle the bus process published last (at most ~1 ms old; the
+        jaw moves ~2 um in that time during the squeeze), the weight resting on it and the
+        board's zero drift. Before the first, the MX-28 sits at its power-up angle, 0 rad."""
+        world = self.world
+        state = self.bus.state()
+        angle_rad = 0.0
+        if state is not None:
+            angle_rad = state.gripper_angle_rad
+            # The bus process's world decides; until it has heard of a new object, the
+            # parent's (told at the same moment) waits for it.
+            if state.object_kind == world.object_kind:
+                world.object_placed = state.object_placed
+        return (world.sample_force(angle_rad, t_s) + world.load_on_sensor_n
+                + self.board.zero_drift_n)
 
     def close(self) -> None:
         """Stop every emulator, last started first; idempotent."""
