@@ -27,6 +27,7 @@ from ..clock import RigClock
 from ..gripper_model import CameraConfig
 from ..sim.rig_cameras import FRONT, FRONT_BAND_ROWS, front_view_of, stereo_views
 from ..sim.rig_world import SimRigParams
+from ..sim.world_file import WorldTruth
 from .camera_streams import CameraStream
 from .child_process import ChildProcess, serve_messages
 from .server import RigServer
@@ -46,6 +47,7 @@ class CameraOptions:
     delay_s: float
     epoch_s: float
     http_port: int = 0
+    world: WorldTruth | None = None  # STUB (world helper): the cameras owner renders it
 
 
 class CameraProcess:
@@ -64,6 +66,18 @@ class CameraProcess:
     def send_jaw(self, samples: list[tuple[float, float]]) -> None:
         """The jaw's true travel: (t_s, x_m) pairs (s on the rig's clock, m)."""
         self._child.send(("jaw", samples))
+
+    # STUB (world helper): the messages the world's rig sends; the cameras owner's child
+    # acts on them (this one ignores them).
+    def send_tool(self, samples: list[tuple[float, tuple[float, float, float]]]) -> None:
+        """The grasp point's true place: (t_s, (x, y, z) m) pairs, base frame."""
+        self._child.send(("tool", samples))
+
+    def set_scene(self, block_present: bool, marker_held: bool) -> None:
+        self._child.send(("scene", block_present, marker_held))
+
+    def show_board(self, camera: str, views: int, period_s: float, seed: int) -> None:
+        self._child.send(("board", camera, views, period_s, seed))
 
     def freeze(self, name: str, duration_s: float | None) -> None:
         """Camera `name` delivers no frame from now on, for duration_s (s; None: for good)."""
