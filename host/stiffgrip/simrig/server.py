@@ -4,7 +4,10 @@
                                and what OpenCV's VideoCapture opens by URL)
     GET  /camera/<name>.jpg    the newest frame alone
     GET  /truth                the simulation's truth (`control.RigControl.truth_document`)
+    GET  /truth/now            the truth now, small enough to poll (`now_document`)
     POST /schedule             faults and damage: a JSON list (`control.RigControl.schedule`)
+    POST /person/<action>      what a person at the rig does, a JSON object
+                               (`control.RigControl.act`; `simrig.person.RigPerson` sends it)
     GET  /                     what is served here
 
 The cameras' process serves the cameras, the devices' process the side channel
@@ -29,6 +32,7 @@ BOUNDARY = "stiffgrip-frame"
 FRAME_WAIT_S = 1.0  # a frozen camera: the stream stays open, sending nothing
 SEND_BUFFER_BYTES = 64 * 1024
 MAX_REQUEST_BYTES = 1 << 20
+PERSON_PATH = "/person/"
 
 
 class SideChannel(Protocol):
@@ -36,7 +40,13 @@ class SideChannel(Protocol):
 
     def truth_document(self) -> dict[str, Any]: ...
 
+    def now_document(self) -> dict[str, Any]: ...
+
     def schedule(self, events: Any) -> list[str]:
+        """ValueError, with the reason, for a request that cannot be done."""
+        ...
+
+    def act(self, action: str, request: Any) -> dict[str, Any]:
         """ValueError, with the reason, for a request that cannot be done."""
         ...
 
@@ -86,10 +96,13 @@ class _Handler(BaseHTTPRequestHandler):
             index: dict[str, Any] = {"cameras": {name: self.rig.camera_url(name)
                                                  for name in self.rig.cameras}}
             if control is not None:
-                index.update(truth=f"{self.rig.url}/truth", schedule=f"{self.rig.url}/schedule")
+                index.update(truth=f"{self.rig.url}/truth", schedule=f"{self.rig.url}/schedule",
+                             person=f"{self.rig.url}/person/<action>")
             self._send_json(index)
         elif path == "/truth" and control is not None:
             self._send_json(control.truth_document())
+        elif path == "/truth/now" and control is not None:
+            self._send_json(control.now_document())
         elif path.startswith("/camera/") and path.endswith((".mjpg", ".jpg")):
             name, _, kind = path[len("/camera/"):].rpartition(".")
             camera = self.rig.cameras.get(name)
@@ -105,20 +118,26 @@ class _Handler(BaseHTTPRequestHandler):
 
     def do_POST(self) -> None:
         control = self.rig.control
-        if self.path != "/schedule" or control is None:
+        path = self.path.split("?", 1)[0]
+        person = path.startswith(PERSON_PATH) and len(path) > len(PERSON_PATH)
+        if control is None or not (path == "/schedule" or person):
             self._send_json({"error": f"nothing to post at {self.path}"}, HTTPStatus.NOT_FOUND)
             return
         length = int(self.headers.get("Content-Length") or 0)
         if not 0 < length <= MAX_REQUEST_BYTES:
-            self._send_json({"error": "send a JSON list of events"}, HTTPStatus.BAD_REQUEST)
+            what = "a JSON object" if person else "a JSON list of events"
+            self._send_json({"error": f"send {what}"}, HTTPStatus.BAD_REQUEST)
             return
         try:
-            events = json.loads(self.rfile.read(length))
-            scheduled = control.schedule(events)
+            request = json.loads(self.rfile.read(length))
+            if person:
+                reply = {"person": control.act(path[len(PERSON_PATH):], request)}
+            else:
+                reply = {"scheduled": control.schedule(request)}
         except ValueError as error:  # bad JSON, or a request the rig refuses
             self._send_json({"error": str(error)}, HTTPStatus.BAD_REQUEST)
             return
-        self._send_json({"scheduled": scheduled})
+        self._send_json(reply)
 
     # ------------------------------------------------------------------ replies
     def _send_json(self, document: Any, status: HTTPStatus = HTTPStatus.OK) -> None:
