@@ -8,6 +8,11 @@
 
 On a hardware rig the same files come from the calibration commands; here the simulation
 knows them exactly. `session.rigs.rig_config.load_rig_config` reads rig.toml as it reads any.
+
+A world file's rig (`stiffgrip emulate rig --world`) is a rig before bring-up: its rig.toml
+(`write_bring_up_rig_file`) names only what a new rig's owner knows from the cables, the
+ports (with the pty bus's latency and retries), the cameras' stream URLs with their latency,
+and the side channel; bring-up writes the rest.
 """
 
 from __future__ import annotations
@@ -68,6 +73,26 @@ def write_rig_files(folder: Path, endpoints: RigEndpoints, estimation: Estimatio
     if target_mm is not None:
         config["target"] = {"position_mm": target_mm}
     config["estimation"] = {"file": ESTIMATION_FILE}
+    config["simulation"] = {"url": endpoints.simulation_url}
+    path = folder / RIG_FILE
+    header = "".join(f"# {line}\n" for line in comment.splitlines())
+    path.write_text(header + tomli_w.dumps(config))
+    return path
+
+
+def write_bring_up_rig_file(folder: Path, endpoints: RigEndpoints, comment: str) -> Path:
+    """Write a world file's rig.toml into folder (see the module docstring); its path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    config: dict[str, object] = {
+        "force": {"port": endpoints.force_port},
+        "dynamixel": {"port": endpoints.bus_port,
+                      "latency_timer_ms": endpoints.bus_latency_ms,
+                      "retries": endpoints.bus_retries},
+    }
+    latency_ms = endpoints.camera_delay_s * 1000
+    if endpoints.camera_urls:
+        config["cameras"] = {CAMERA_ROLES[name]: {"url": url, "latency_ms": latency_ms}
+                             for name, url in endpoints.camera_urls.items()}
     config["simulation"] = {"url": endpoints.simulation_url}
     path = folder / RIG_FILE
     header = "".join(f"# {line}\n" for line in comment.splitlines())
