@@ -2,6 +2,11 @@
 
     stiffgrip emulate rig [--seed S] [--firmware twin|simavr] [--out DIR]
     stiffgrip session --rig <the path it printed>          (in another shell)
+    stiffgrip emulate rig --world WORLD.toml               a rig straight out of its boxes
+
+With --world (host/docs/world.md) the devices feel that file's hidden truth, and the rig
+config names only the ports and the camera streams: what bring-up starts from. Its seed is
+the world file's, unless --seed is given too (then --seed wins).
 
 The world (the sponge between the jaws, the arm, the red block, the cameras) and its devices:
 the Dynamixel bus and the force board on ptys, the three cameras as MJPEG streams on
@@ -20,10 +25,13 @@ import signal
 import sys
 import tempfile
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 from ..emulators.simavr import SimavrError
-from ..sim.rig_world import SimRigParams
+from ..estimation.config import ConfigError
+from ..sim.rig_world import SimRigParams, truth_config
+from ..sim.world_file import WorldFileError, WorldTruth, load_world
 from ..simrig.camera_streams import DEFAULT_DELAY_S
 from ..simrig.child_process import RigChildError
 from ..simrig.devices import FIRMWARES
@@ -43,8 +51,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = arguments.add_command(
         subparsers, "rig", description=__doc__,
         help="the whole simulated rig as its own process (prints its rig config path)")
-    parser.add_argument("--seed", type=arguments.seed, default=0,
-                        help="the world's seed: its noise draws (default 0)")
+    parser.add_argument("--seed", type=arguments.seed, default=None,
+                        help="the world's seed: its noise draws (default 0, or the --world "
+                             "file's seed)")
+    parser.add_argument("--world", type=Path, metavar="WORLD.toml", default=None,
+                        help="a world file (host/docs/world.md): the rig as it comes out of "
+                             "its boxes, its truth hidden; its rig config names only ports "
+                             "and camera streams")
     parser.add_argument("--firmware", choices=FIRMWARES, default="twin",
                         help="the force board: the Python firmware twin (default) or the "
                              "firmware ELF under simavr")
@@ -76,10 +89,13 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--camera-delay-ms {args.camera_delay_ms:g}: give 0 to 1000 ms")
     if args.soften_at is not None and not (0 < args.soften_by < 1 and args.soften_at >= 0):
         raise CliError("--soften-at S (0 or more) --soften-by F (between 0 and 1)")
+    world = _world(args.world, args.seed)
+    seed = world.seed if world is not None else (args.seed or 0)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     folder = args.out or Path(tempfile.mkdtemp(prefix="stiffgrip-rig-"))
-    options = RigOptions(SimRigParams(seed=args.seed, vision=not args.no_cameras),
-                         firmware=args.firmware, camera_delay_s=args.camera_delay_ms / 1000)
+    options = RigOptions(SimRigParams(seed=seed, vision=not args.no_cameras),
+                         firmware=args.firmware, camera_delay_s=args.camera_delay_ms / 1000,
+                         world=world)
     # A signal while the rig starts (seconds: three processes) stops it once it has started,
     # instead of interrupting whatever was half built.
     stopped = threading.Event()
@@ -108,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
             threading.Thread(target=_watch_stdin, args=(stdin_closed,), daemon=True).start()
         signalled = serve_until_stopped(
             str(rig.config_path),
-            f"simulated rig (seed {args.seed}, force board {args.firmware}) at "
+            f"simulated rig (seed {seed}, force board {args.firmware}"
+            f"{'' if args.world is None else f', world {args.world}'}) at "
             f"{rig.server.url}; Ctrl-C stops it",
             lambda: not stdin_closed.is_set() and rig.failure() is None)
         failure = None if signalled or stdin_closed.is_set() else rig.failure()
@@ -118,6 +135,21 @@ def run(args: argparse.Namespace) -> int:
     if failure is not None:
         raise CliError(f"the simulated rig stopped: {failure}", EXIT_STOPPED_BY_ITSELF)
     return 0
+
+
+def _world(path: Path | None, seed: int | None) -> WorldTruth | None:
+    """The world file's truth (None without one), its seed replaced by --seed if given."""
+    if path is None:
+        return None
+    try:
+        world = load_world(path)
+    except WorldFileError as error:
+        raise CliError(str(error)) from None
+    try:
+        truth_config(world)  # a four-bar that the file's keys allow one by one, but not together
+    except ConfigError as error:
+        raise CliError(f"{path}: [gripper]: {error}") from None
+    return world if seed is None else replace(world, seed=seed)
 
 
 def _watch_stdin(closed: threading.Event) -> None:
