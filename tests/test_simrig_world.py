@@ -49,7 +49,10 @@ class WorldRig:
         self.process = subprocess.Popen(
             [*CLI, "emulate", "rig", "--world", str(world_file), "--out", str(self.folder),
              *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            stdin=subprocess.DEVNULL)
+            stdin=subprocess.DEVNULL,
+            # Its own session, as `RigProcess` starts it: busy processes beside the test
+            # then cannot starve the kernel's pty worker of the rig (host/docs/rigs.md).
+            start_new_session=True)
         assert self.process.stdout is not None
         self.config_path = Path(self.process.stdout.readline().strip())
         if not self.config_path.is_file():
@@ -94,14 +97,16 @@ def servos(rig: WorldRig) -> Iterator[ServoChain]:
     chain.close()
 
 
-def _samples(link: ForceLink, count: int = 200) -> list[ForceSample]:
-    """The next count samples (the board streams at 1 kHz), after those already queued."""
+def _samples(link: ForceLink, count: int = 200, settle_s: float = 0.05) -> list[ForceSample]:
+    """count samples taken from settle_s (s) after now on (the board streams at 1 kHz; a
+    loaded machine's pty may deliver older ones late, and the RC filter settles in ms)."""
     link.read_samples()
+    start_s = time.monotonic() + settle_s  # the link's default clock: t_host_s is on it
     samples: list[ForceSample] = []
     deadline = time.monotonic() + GUARD_S
     while len(samples) < count and time.monotonic() < deadline:
         time.sleep(0.05)
-        samples += link.read_samples()
+        samples += [s for s in link.read_samples() if s.t_host_s >= start_s]
     assert len(samples) >= count, "the force board stopped streaming"
     return samples
 
@@ -173,12 +178,12 @@ def test_its_blank_board_streams_counts_that_a_weight_moves(rig, board) -> None:
     assert counts_for_force(DRIFT_N, sensor) > counts_for_force(0.0, sensor)
     try:
         assert rig.person.place_load(20.0)["load_n"] == 20.0
-        loaded = _samples(board)[-100:]  # the RC filter settled long since
+        loaded = _samples(board)
         assert np.median([s.raw_counts for s in loaded]) == pytest.approx(
             counts_for_force(20.0 + DRIFT_N, sensor), abs=3)
     finally:
         rig.person.place_load(0.0)
-    back = _samples(board)[-100:]
+    back = _samples(board)
     assert np.median([s.raw_counts for s in back]) == pytest.approx(
         counts_for_force(DRIFT_N, sensor), abs=2)
 
