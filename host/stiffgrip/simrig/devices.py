@@ -97,7 +97,7 @@ class RigDevices:
         self._unplugged = False
         try:
             self.bus = BusProcess(BusOptions(world.params, world.config, bus_config,
-                                             clock.epoch_s, truth))
+                                             clock.epoch_s, world=truth))
             self._closers.append(self.bus.close)
             self.force_path = self._start_board(elf)
         except BaseException:
