@@ -111,7 +111,7 @@ def test_setup_md_shows_every_picture() -> None:
 PENDING = (
     (("setup", "arm"), None),
     (("capture",), None), (("calibrate", "extrinsics"), None),
-    (("calibrate", "gripper"), "--rig"), (("emulate", "rig"), "--world"),
+    (("calibrate", "gripper"), "--rig"),
 )
 # A command in an indented block, or in a code span (which may wrap onto the next line).
 COMMAND_LINE = re.compile(r"^    (stiffgrip .+)$", re.MULTILINE)
