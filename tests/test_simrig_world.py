@@ -85,13 +85,33 @@ def board(rig: WorldRig) -> Iterator[ForceLink]:
     link.close()
 
 
-@pytest.fixture
-def servos(rig: WorldRig) -> Iterator[ServoChain]:
+def _only(rig: WorldRig, name: str) -> ServoChain:
+    """The servo `name` alone on the chain (the person pulls every other cable out), as
+    shipped: at ID 1 and its factory baud."""
+    for other in rig.world.shipped:
+        rig.person.connect_servo(other, other == name)
     bus = rig.config["dynamixel"]
-    config = replace(BusConfig.default_rig(bus["port"]),
-                     latency_timer_ms=bus["latency_timer_ms"], retries=bus["retries"])
+    default = BusConfig.default_rig(bus["port"])
+    shipped = rig.world.shipped[name]
+    config = replace(default, baud=shipped.baud, latency_timer_ms=bus["latency_timer_ms"],
+                     retries=bus["retries"],
+                     servos=(replace(default.servo(name), id=shipped.id),))
     chain = ServoChain.open(config)
     chain.configure()
+    return chain
+
+
+@pytest.fixture
+def shoulder(rig: WorldRig) -> Iterator[ServoChain]:
+    chain = _only(rig, "shoulder")
+    yield chain
+    chain.disable_torque()
+    chain.close()
+
+
+@pytest.fixture
+def gripper(rig: WorldRig) -> Iterator[ServoChain]:
+    chain = _only(rig, "gripper")
     yield chain
     chain.disable_torque()
     chain.close()
@@ -207,7 +227,8 @@ def test_a_factory_board_reads_its_zero_drift_in_newtons(tmp_path) -> None:
 
 # ------------------------------------------------------------------ the arm and the jaws
 def test_the_truth_gives_the_true_joint_angles_of_a_servo_moved_over_the_bus(
-        rig, servos) -> None:
+        rig, shoulder) -> None:
+    servos = shoulder
     world = rig.world
     servos.enable_torque(["shoulder"])
     servos.write_goals({"shoulder": math.radians(20.0)})  # the host's 20 degrees: the servo's
@@ -224,8 +245,7 @@ def test_the_truth_gives_the_true_joint_angles_of_a_servo_moved_over_the_bus(
         mount.direction * servo_angles["shoulder"] + mount.offset_rad, abs=1e-9)
     assert np.allclose(np.asarray(arm["grasp_point_mm"]) / 1000,
                        world.grasp_point_m(servo_angles), atol=1e-9)
-    assert arm["servo_ids"] == {"base_yaw": 1, "shoulder": 2, "elbow": 3, "wrist_pitch": 4,
-                                "gripper": 5}
+    assert arm["servo_ids"] == {name: 1 for name in world.shipped}  # as shipped
 
 
 def _squeeze_at(rig: WorldRig, servos: ServoChain, goal_rad: float) -> tuple[float, float]:
@@ -246,7 +266,8 @@ def _squeeze_at(rig: WorldRig, servos: ServoChain, goal_rad: float) -> tuple[flo
 
 
 def test_a_rigid_block_pushes_back_harder_than_the_sponge_at_the_same_jaw_angle(
-        rig, servos) -> None:
+        rig, gripper) -> None:
+    servos = gripper
     world = rig.world
     gripper = world.gripper
     face_m = world.sponge.contact_m

@@ -44,8 +44,8 @@ from .schedule import EventScheduler
 SOFTEN = "soften"
 TRUTH_FORMAT = "stiffgrip-sim-truth"
 PLACE_LOAD, HAND_MARKER, PLACE_BLOCK = "place_load", "hand_marker", "place_block"
-PLACE_OBJECT, SHOW_BOARD = "place_object", "show_board"
-PERSON_ACTIONS = (PLACE_LOAD, HAND_MARKER, PLACE_BLOCK, PLACE_OBJECT, SHOW_BOARD)
+PLACE_OBJECT, SHOW_BOARD, CONNECT_SERVO = "place_object", "show_board", "connect_servo"
+PERSON_ACTIONS = (PLACE_LOAD, HAND_MARKER, PLACE_BLOCK, PLACE_OBJECT, SHOW_BOARD, CONNECT_SERVO)
 BOARD_CAMERAS = ("stereo", "front")  # the stereo pair together, or the front camera
 MAX_LOAD_N = 450.0  # a 100 lb FlexiForce A201's range
 MAX_BOARD_VIEWS = 1000
@@ -205,6 +205,8 @@ class RigControl:
             else:
                 self.scene.block_present = value
             cameras.set_scene(self.scene.block_present, self.scene.marker_held)
+        elif action == CONNECT_SERVO:
+            self._connect_servo(request)
         else:
             self._show_board(request)
         return self.person_document()
@@ -223,6 +225,17 @@ class RigControl:
             self.world.load_on_sensor_n = 0.0
             self.scene.load_n = 0.0
         self.devices.place_object(kind)
+
+    def _connect_servo(self, request: dict[str, Any]) -> None:
+        """A servo's cable plugged into the chain, or pulled out (bring-up sets up one servo
+        at a time: `stiffgrip setup servos --servo NAME`)."""
+        name, connected = request.get("name"), request.get("connected", True)
+        if not isinstance(connected, bool):
+            raise ControlError(f"{CONNECT_SERVO}: connected = {connected!r}: give true or false")
+        try:
+            self.devices.connect_servo(str(name), connected)
+        except ValueError as error:
+            raise ControlError(f"{CONNECT_SERVO}: {error}") from None
 
     def _show_board(self, request: dict[str, Any]) -> None:
         camera = request.get("camera")

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from ..clock import RigClock
 from ..devices.dynamixel import BusConfig
+from ..emulators.dynamixel.bus import FactoryState
 from ..emulators.firmware_twin_pty import TwinPort, open_twin_port
 from ..emulators.simavr import SimavrBoard
 from ..sim.demo_board import EEPROM_BYTES, factory_calibrated_eeprom
@@ -73,6 +74,16 @@ class VoltagePump:
         self._thread.join(timeout=2.0)
 
 
+def _as_shipped(truth: WorldTruth | None,
+                bus_config: BusConfig) -> tuple[FactoryState, ...] | None:
+    """A world's servos as they come out of their boxes, all plugged in (a person who has
+    just cabled the chain); None without a world (the servos set up as the rig wants)."""
+    if truth is None:
+        return None
+    return tuple(FactoryState(truth.shipped[servo.name].id, truth.shipped[servo.name].baud)
+                 for servo in bus_config.servos)
+
+
 class RigDevices:
     """The bus and the force board of the simulated rig (see the module docstring).
 
@@ -97,7 +108,8 @@ class RigDevices:
         self._unplugged = False
         try:
             self.bus = BusProcess(BusOptions(world.params, world.config, bus_config,
-                                             clock.epoch_s, world=truth))
+                                             clock.epoch_s, world=truth,
+                                             factory=_as_shipped(truth, bus_config)))
             self._closers.append(self.bus.close)
             self.force_path = self._start_board(elf)
         except BaseException:
@@ -156,6 +168,10 @@ class RigDevices:
     def silence_bus(self, silent: bool) -> None:
         """While silent, no servo's status packet reaches the host (a loose bus cable)."""
         self.bus.silence(silent)
+
+    def connect_servo(self, name: str, connected: bool) -> None:
+        """Plug the servo `name` into the chain, or pull it out (ValueError: no such servo)."""
+        self.bus.connect(name, connected)
 
     def power_loss(self, duration_s: float) -> None:
         """The servos lose power for duration_s (s) and come back with torque off."""

@@ -70,6 +70,11 @@ class RigPerson:
         first time they are open wider than its face); a weight on the sensor comes off."""
         return self._act("place_object", {"kind": kind})
 
+    def connect_servo(self, name: str, connected: bool = True) -> dict[str, Any]:
+        """Plug the servo the rig calls `name` (base_yaw ... gripper) into the chain, or pull
+        its cable out."""
+        return self._act("connect_servo", {"name": name, "connected": connected})
+
     def show_board(self, camera: str, views: int, period_s: float = 1.0,
                    seed: int | None = None) -> dict[str, Any]:
         """Hold the checkerboard up to "stereo" (both cameras) or "front": `views` distinct
