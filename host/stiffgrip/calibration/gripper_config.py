@@ -1,44 +1,28 @@
-"""Writing the calibrated k_g into an estimation (rig) config TOML.
+"""Writing the calibrated k_g into an estimation config TOML.
 
 `estimation/config.py` reads the gripper's stiffness from `[gripper] k_g_n_per_cm` (N/cm,
-the only place cm appears). `write_k_g` creates the file, or updates that one key in place:
-the `[gripper]` table is found (or appended), its `k_g_n_per_cm` line replaced (or inserted
-right after the header), and every other line, comment and table is kept byte for byte.
-tomllib only reads, so this is a line edit, checked by parsing the result with
-`config_from_dict` before the file is replaced (atomically, via a temporary file).
+the only place cm appears). `write_k_g` creates the file, or updates that one key in place
+(`toml_edit`: every other line, comment and table is kept byte for byte), checked by parsing
+the result with `config_from_dict` before the file is replaced. (A rig config's own
+`[gripper]` and `[cameras.front]` are written by `cli/calibrate_gripper.py` with `toml_edit`
+too, checked by the rig config's loader.)
 """
 
 from __future__ import annotations
 
-import os
-import re
 from pathlib import Path
 
 from ..estimation.config import ConfigError, EstimationConfig, config_from_dict
 from ..toml_files import read_text_file, tomllib
+from .toml_edit import TomlEditError, edit_toml_file
 
 SECTION = "gripper"
 KEY = "k_g_n_per_cm"
-_HEADER = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\"' -]+?)\s*\]\s*(#.*)?$")
-_KEY_LINE = re.compile(rf"^\s*{KEY}\s*=")
 
 
-def _updated_text(text: str, line: str) -> str:
-    lines = text.splitlines(keepends=True)
-    start = next((i for i, raw in enumerate(lines)
-                  if (m := _HEADER.match(raw)) and m.group(1).strip("\"'") == SECTION), None)
-    if start is None:
-        prefix = "" if not text or text.endswith("\n") else "\n"
-        gap = "\n" if text.strip() else ""
-        return f"{text}{prefix}{gap}[{SECTION}]\n{line}\n"
-    end = next((i for i in range(start + 1, len(lines)) if _HEADER.match(lines[i])
-                or lines[i].lstrip().startswith("[[")), len(lines))
-    for i in range(start + 1, end):
-        if _KEY_LINE.match(lines[i]):
-            lines[i] = line + "\n"
-            return "".join(lines)
-    lines.insert(start + 1, line + "\n")
-    return "".join(lines)
+def k_g_n_per_cm(k_g_n_per_m: float) -> float:
+    """k_g (N/m) as the file writes it: N/cm to 6 significant digits."""
+    return float(f"{k_g_n_per_m / 100.0:.6g}")
 
 
 def write_k_g(path: str | Path, k_g_n_per_m: float, note: str = "") -> EstimationConfig:
@@ -56,15 +40,10 @@ def write_k_g(path: str | Path, k_g_n_per_m: float, note: str = "") -> Estimatio
             from None
     except ConfigError as error:
         raise ConfigError(f"{path}: {error}; fix it before calibrating") from None
-    comment = f"  # {note}" if note else ""
-    line = f"{KEY} = {k_g_n_per_m / 100.0:.6g}{comment}"
-    updated = _updated_text(text, line)
-    config = config_from_dict(tomllib.loads(updated))  # the edit must parse and validate
-    temporary = path.with_name(f".{path.name}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary.write_text(updated, encoding="utf-8")
-        os.replace(temporary, path)
-    except OSError as error:
-        raise ConfigError(f"cannot write {path}: {error.strerror}") from None
-    return config
+        document = edit_toml_file(path, {SECTION: {KEY: k_g_n_per_cm(k_g_n_per_m)}},
+                                  comments={SECTION: {KEY: note}} if note else None,
+                                  validate=config_from_dict, create=True)
+    except TomlEditError as error:
+        raise ConfigError(str(error)) from None
+    return config_from_dict(document)

@@ -1,4 +1,4 @@
-"""Bus and per-servo settings: frozen dataclasses in SI units, and a TOML loader.
+"""Bus and per-servo settings: frozen dataclasses in SI units, a TOML loader and its writer.
 
 The TOML file is in degrees, rpm and percent (what people read off a datasheet); they become
 rad, rad/s and fractions here, once. Example (the rig's default is `BusConfig.default_rig()`):
@@ -31,6 +31,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import tomli_w
 
 from ...toml_files import read_toml
 from .errors import DynamixelConfigError
@@ -238,3 +240,52 @@ def load_bus_config(path: str | Path) -> BusConfig:
         return bus_config_from_dict(data)
     except DynamixelConfigError as error:
         raise DynamixelConfigError(f"{path}: {error}") from None
+
+
+# ------------------------------------------------------------------------------- TOML writing
+def _rounded(value: float) -> float | int:
+    """A unit conversion's float as a person would write it: whole numbers without a
+    fraction, the rest to 9 significant digits (well below a count of any servo)."""
+    rounded = float(f"{value:.9g}")
+    return int(rounded) if rounded.is_integer() else rounded
+
+
+def _servo_to_dict(servo: ServoConfig) -> dict[str, Any]:
+    table: dict[str, Any] = {
+        "name": servo.name, "id": servo.id, "model": servo.model,
+        "direction": servo.direction,
+        "offset_deg": _rounded(math.degrees(servo.offset_rad)),
+        "min_deg": _rounded(math.degrees(servo.min_rad)),
+        "max_deg": _rounded(math.degrees(servo.max_rad)),
+        "moving_speed_rpm": _rounded(servo.moving_speed_rad_s / RPM),
+        "torque_limit_percent": _rounded(servo.torque_limit * 100.0),
+    }
+    table.update({key: getattr(servo, key) for key in AX_ONLY + MX_ONLY
+                  if getattr(servo, key) is not None})
+    return table
+
+
+def bus_config_to_dict(bus: BusConfig, *, include_port: bool = True) -> dict[str, Any]:
+    """The bus as the TOML file's tables, in degrees, rpm and percent: `bus_config_from_dict`
+    reads it back. include_port: False for a bus file beside a rig config, whose
+    `[dynamixel] port` names the adapter (one place for it, so the two cannot disagree)."""
+    settings: dict[str, Any] = {"port": bus.port} if include_port else {}
+    settings.update({"baud": bus.baud, "latency_timer_ms": _rounded(bus.latency_timer_ms),
+                     "return_delay_us": bus.return_delay_us, "retries": bus.retries,
+                     "power_loss_policy": bus.power_loss_policy})
+    return {"bus": settings, "servo": [_servo_to_dict(servo) for servo in bus.servos]}
+
+
+def save_bus_config(path: str | Path, bus: BusConfig, *, include_port: bool = True,
+                    header: str = "") -> Path:
+    """Write `bus` as a bus TOML file at path (`load_bus_config` reads it back); `header`
+    becomes comment lines at the top. DynamixelConfigError when it cannot be written."""
+    path = Path(path)
+    comment = "".join(f"# {line}\n" for line in header.splitlines())
+    text = comment + tomli_w.dumps(bus_config_to_dict(bus, include_port=include_port))
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as error:
+        raise DynamixelConfigError(f"cannot write the bus file {path}: "
+                                   f"{error.strerror or error}") from None
+    return path

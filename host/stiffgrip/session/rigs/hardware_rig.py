@@ -33,13 +33,14 @@ from ...link_opening import open_link
 from ...vision.calibration import StereoCalibration
 from ...vision.errors import CameraUnavailable, VisionError
 from ...vision.extrinsics import load_extrinsics
+from ...vision.geometry import RigidTransform
 from ...vision.sources import LiveCamera
 from ..interfaces import SessionCamera, SessionError
 from .cameras import LiveSessionCamera
 from .health import ChainRigReports
 from .link_force_sensor import LinkForceSensor
 from .locate import StereoLocator
-from .rig_config import RigConfig
+from .rig_config import RigConfig, StereoSetup
 
 OPEN_TIMEOUT_S = 3.0  # opening the gripper fully at rig start-up
 # The force link's reader waits at most this for bytes: the watchdog's `sync` of a silent
@@ -69,12 +70,14 @@ class SerialRig(ChainRigReports):
     bus_config: the Dynamixel bus (`port` a device or a pty path); force_port: the force
     board's serial device, or `sim:firmware` / `sim:simavr` (`link_opening.open_link` starts the
     emulator); force_baud: its baud; config: the estimation config (the gripper's geometry);
-    clock: the rig's clock (a new `RigClock` by default); closers: what to close after the
-    devices, last first (a simulated rig's emulators).
+    arm_geometry: the arm's link lengths (`ArmGeometry()` by default; the joint limits are
+    narrowed to the bus config's); clock: the rig's clock (a new `RigClock` by default);
+    closers: what to close after the devices, last first (a simulated rig's emulators).
     """
 
     def __init__(self, bus_config: BusConfig, force_port: str, force_baud: int,
-                 config: EstimationConfig | None = None, *, clock: RigClock | None = None,
+                 config: EstimationConfig | None = None, *,
+                 arm_geometry: ArmGeometry | None = None, clock: RigClock | None = None,
                  closers: list[Callable[[], object]] | None = None) -> None:
         self.config = config or EstimationConfig.default()
         self.clock = clock or RigClock()
@@ -91,7 +94,8 @@ class SerialRig(ChainRigReports):
         self.force = LinkForceSensor(self.link)
         self.gripper = Gripper(self.chain, geometry=self.config.gripper, sleep=self.sleep)
         self.arm = DynamixelArm(self.chain)
-        self.arm_geometry = geometry_limits_from_chain(self.chain, ArmGeometry())
+        self.arm_geometry = geometry_limits_from_chain(self.chain,
+                                                       arm_geometry or ArmGeometry())
         # Set by the rig that has them (`attach_cameras`); without a locator the session asks
         # `locate_target()`, without a front camera the EKF runs on the encoder alone.
         self.camera: SessionCamera | None = None
@@ -163,16 +167,18 @@ class HardwareRig(SerialRig):
     """The real rig, from a rig config (`rig_config.load_rig_config`).
 
     Its cameras are the config's: the front camera (`LiveSessionCamera` with the jaw axis) for
-    the EKF and the stereo pair behind a `StereoLocator`, each read by its own thread.
-    config: the estimation config (default: the rig config's `[estimation] file`, else the
-    defaults); capture_factory: OpenCV's `VideoCapture` by default (a test hands in another).
+    the EKF and the stereo pair behind a `StereoLocator`, each read by its own thread; its
+    arm's link lengths are the config's `[arm]`.
+    config: the estimation config (default: the rig config's, `RigConfig.estimation`, else
+    the defaults); capture_factory: OpenCV's `VideoCapture` by default (a test hands in
+    another).
     """
 
     def __init__(self, rig_config: RigConfig, config: EstimationConfig | None = None, *,
                  capture_factory: Callable[..., Any] = cv2.VideoCapture) -> None:
         self.rig_config = rig_config
         super().__init__(rig_config.bus, rig_config.force_port, rig_config.force_baud,
-                         config or rig_config.estimation)
+                         config or rig_config.estimation, arm_geometry=rig_config.arm)
         try:
             self._open_cameras(capture_factory)
         except BaseException:
@@ -201,18 +207,32 @@ class HardwareRig(SerialRig):
         locator = None
         stereo = self.rig_config.stereo
         if stereo is not None:
-            try:
-                calibration = StereoCalibration.load(stereo.calibration)
-                base_from_left = load_extrinsics(stereo.base_from_left)
-            except (OSError, ValueError, KeyError, VisionError) as error:
-                raise SessionError(f"the stereo calibration ({stereo.calibration}, "
-                                   f"{stereo.base_from_left}): {error}; run `stiffgrip "
-                                   "calibrate stereo` again") from None
+            calibration, base_from_left = self._stereo_files(stereo)
             left = open_camera("stereo_left", track=False, on_demand=True)
             right = open_camera("stereo_right", track=False, on_demand=True)
             locator = StereoLocator(left, right, calibration, base_from_left,
                                     stereo.block_size_m)
         self.camera, self.locator = front, locator
+
+    def _stereo_files(self, stereo: StereoSetup) -> tuple[StereoCalibration, RigidTransform]:
+        """The pair's calibration and pose; SessionError names the command that remakes a
+        file that is missing or unreadable."""
+        rig = self.rig_config.path or "rig.toml"
+        if stereo.calibration is None or stereo.base_from_left is None:
+            raise SessionError(f"the stereo pair is not calibrated yet: run `stiffgrip "
+                               f"calibrate stereo` and `stiffgrip calibrate extrinsics --rig "
+                               f"{rig}`")
+        try:
+            calibration = StereoCalibration.load(stereo.calibration)
+        except (OSError, ValueError, KeyError, VisionError) as error:
+            raise SessionError(f"the stereo calibration {stereo.calibration}: {error}; run "
+                               "`stiffgrip calibrate stereo` again") from None
+        try:
+            base_from_left = load_extrinsics(stereo.base_from_left)
+        except (OSError, ValueError, KeyError, VisionError) as error:
+            raise SessionError(f"the stereo pair's pose {stereo.base_from_left}: {error}; run "
+                               f"`stiffgrip calibrate extrinsics --rig {rig}` again") from None
+        return calibration, base_from_left
 
     def locate_target(self) -> np.ndarray:
         if self.rig_config.target_position_m is None:

@@ -10,11 +10,25 @@
                                  # and power_loss_policy (see host/docs/dynamixel.md)
     # The paper's servos (4 x AX-18A, MX-28 gripper) with their IDs (defaults 1-5):
     servo_ids = { base_yaw = 1, shoulder = 2, elbow = 3, wrist_pitch = 4, gripper = 5 }
-    # ...or a whole bus file (models, limits, gains), relative to this file:
+    # ...or a whole bus file (models, limits, gains, the joints' offsets and directions
+    # from `stiffgrip setup arm`), relative to this file:
     # bus_file = "dynamixel.toml"
+
+    [arm]                        # optional: the arm's link lengths, measured with a ruler
+    base_height_mm = 90.0        # d0: table to the shoulder axis
+    upper_arm_mm = 105.0         # l1: shoulder to elbow axis
+    forearm_mm = 100.0           # l2: elbow to wrist axis
+    tool_mm = 90.0               # l3: wrist axis to the grasp point between the jaws
+
+    [gripper]                    # optional: eq. 3's four-bar and the compliance k_g
+    a_mm = 60.0                  # (`stiffgrip calibrate gripper --rig` writes k_g_n_per_cm)
+    L_mm = 50.0
+    alpha_deg = 40.0
+    k_g_n_per_cm = 50.0
 
     [cameras]                    # optional: the stereo pair and the front camera
     base_from_left = "base_from_left.json"  # the left camera's pose in the arm's base frame
+                                 # (`stiffgrip calibrate extrinsics --rig FILE` writes it)
     block_size_mm = [25.0, 25.0, 25.0]       # the red block's size (default 25 mm cube)
     [cameras.stereo_left]        # stereo_left and stereo_right come together
     device = "/dev/v4l/by-id/usb-046d_0825-video-index0"  # a stable device path, or
@@ -24,21 +38,29 @@
     latency_ms = 60              # optional: exposure to delivery (default 0)
     [cameras.stereo_right]
     index = 1
-    [cameras.front]              # the EKF's camera (eq. 2's f/d and p0: the estimation config)
+    [cameras.front]              # the EKF's camera
     index = 2
-    jaw_axis = [1.0, 0.0]        # the jaw's direction in its image (`stiffgrip calibrate gripper`)
+    jaw_axis = [1.0, 0.0]        # the jaw's direction in its image, and eq. 2's f/d and p0
+    f_over_d_px_per_cm = 18.5    #   (`stiffgrip calibrate gripper --rig FILE` writes all three)
+    p0_px = 227.6
 
     [target]                     # optional: the object's place, instead of the stereo cameras
     position_mm = [200.0, 0.0, 40.0]
 
     [estimation]                 # optional: this rig's estimation config (host/docs/estimation.md)
-    file = "estimation.toml"     # its gripper (L, a, alpha, k_g) and front camera (f/d, p0)
+    file = "estimation.toml"     # the filter's tuning; [gripper] and [cameras.front] above
+                                 # override its gripper and camera
 
     [simulation]                 # only in the rig config of `stiffgrip emulate rig`: its side
     url = "http://127.0.0.1:PORT"  # channel (the truth, fault injection); hardware has none
 
 Everything is checked on loading; an error (`RigConfigError`) names the file, the key and what
 to write there. Units: the file is in millimetres where it has lengths; `RigConfig` is SI.
+
+Two modes: the session's (`load_rig_config(path)`) wants a stereo pair calibrated and placed
+(stereo.json and base_from_left exist); bring-up's (`require_calibration=False`, for the
+commands that make those files) accepts a pair without them, and names files that do not
+exist yet (the ones it is about to write).
 """
 
 from __future__ import annotations
@@ -51,11 +73,17 @@ from typing import Any
 
 from ...devices.dynamixel import BusConfig, DynamixelConfigError, load_bus_config
 from ...estimation.config import ConfigError, EstimationConfig, load_config
+from ...gripper_model import GripperConfig
+from ...kinematics import ArmGeometry
 from ...protocol import load_spec
 from ...toml_files import read_toml
 
 CAMERA_ROLES = ("stereo_left", "stereo_right", "front")
-_TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation", "simulation")
+_TOP_KEYS = ("force", "dynamixel", "arm", "gripper", "cameras", "target", "estimation",
+             "simulation")
+_ARM_KEYS = ("base_height_mm", "upper_arm_mm", "forearm_mm", "tool_mm")
+_GRIPPER_KEYS = ("a_mm", "L_mm", "alpha_deg", "k_g_n_per_cm")
+MAX_LINK_MM = 2000.0  # a desk arm's link; more is a unit slip (m or cm for mm)
 _SIMULATION_KEYS = ("url",)
 _ESTIMATION_KEYS = ("file",)
 _FORCE_KEYS = ("port", "baud")
@@ -63,7 +91,8 @@ _BUS_KEYS = ("port", "baud", "latency_timer_ms", "return_delay_us", "retries",
              "power_loss_policy")
 _DYNAMIXEL_KEYS = (*_BUS_KEYS, "servo_ids", "bus_file")
 CAMERA_SOURCE_KEYS = ("index", "device", "url")
-_CAMERA_KEYS = (*CAMERA_SOURCE_KEYS, "calibration", "jaw_axis", "latency_ms")
+_FRONT_ONLY_KEYS = ("jaw_axis", "f_over_d_px_per_cm", "p0_px")
+_CAMERA_KEYS = (*CAMERA_SOURCE_KEYS, "calibration", "latency_ms", *_FRONT_ONLY_KEYS)
 MAX_CAMERA_LATENCY_MS = 1000.0
 _CAMERAS_KEYS = (*CAMERA_ROLES, "base_from_left", "block_size_mm")
 DEFAULT_BLOCK_SIZE_M = (0.025, 0.025, 0.025)
@@ -72,6 +101,8 @@ _EXAMPLES = {
     "force.port": 'port = "/dev/ttyACM0" (the force board\'s serial device, or "sim:firmware")',
     "dynamixel.port": 'port = "/dev/ttyUSB0" (the Dynamixel adapter\'s serial device)',
 }
+CM = 0.01
+MM = 0.001
 
 
 class RigConfigError(ValueError):
@@ -82,12 +113,16 @@ class RigConfigError(ValueError):
 class CameraConfig:
     """One camera: where it is (an OpenCV index, /dev/videoN; a device path; or a stream URL),
     its calibration file, if any, (the front camera) the jaw's unit direction (u, v) in its
-    image, and its latency: how long a frame takes from exposure to delivery, s."""
+    image and eq. 2's f/d (px per m of jaw travel) and p0 (px) along it, and its latency: how
+    long a frame takes from exposure to delivery, s. calibration: in bring-up mode perhaps a
+    file still to be made."""
 
     source: int | str
     calibration: Path | None = None
     jaw_axis: tuple[float, float] | None = None
     latency_s: float = 0.0
+    f_over_d_px_per_m: float | None = None
+    p0_px: float | None = None
 
     @property
     def label(self) -> str:
@@ -98,10 +133,13 @@ class CameraConfig:
 @dataclass(frozen=True)
 class StereoSetup:
     """What locating the block with the stereo pair needs: the pair's calibration file, the
-    left camera's pose in the base frame (an extrinsics file) and the block's size, m."""
+    left camera's pose in the base frame (an extrinsics file) and the block's size, m.
 
-    calibration: Path
-    base_from_left: Path
+    The session's load mode gives both files, existing; bring-up's may give None for either
+    (not named yet) or name a file not made yet."""
+
+    calibration: Path | None
+    base_from_left: Path | None
     block_size_m: tuple[float, float, float]
 
 
@@ -114,7 +152,11 @@ class RigConfig:
     pair needs; estimation: the rig's estimation config (None: the defaults);
     target_position_m: the object's place in the base frame (m) when given instead of the
     stereo cameras; simulation_url: the side channel of a simulated rig (None on hardware);
-    path: the file read.
+    path: the file read; arm: the arm's link lengths (`[arm]`; the defaults without it).
+
+    estimation is the `[estimation] file` (or the defaults) with the gripper's `[gripper]`
+    and the front camera's eq. 2 (`[cameras.front]` f/d, p0) put in; None when the file
+    gives none of them.
     """
 
     force_port: str
@@ -126,6 +168,7 @@ class RigConfig:
     target_position_m: tuple[float, float, float] | None = None
     simulation_url: str | None = None
     path: Path | None = None
+    arm: ArmGeometry = dataclasses.field(default_factory=ArmGeometry)
 
 
 class _Reader:
@@ -163,18 +206,34 @@ class _Reader:
                              + (f", e.g. {example}" if example else ""))
         return float(value) if numeric else value
 
-    def path_value(self, key: str) -> Path | None:
-        """A file named relative to the config file; it must exist."""
+    def path_value(self, key: str, *, must_exist: bool = True, made_by: str = "") -> Path | None:
+        """A file named relative to the config file; it must exist unless must_exist is
+        False; made_by: the command that makes it, for the message."""
         text = self.get(key, str, example=f'{key} = "file.json"')
         if text is None:
             return None
         file = Path(text).expanduser()
         if not file.is_absolute():
             file = self.path.parent / file
-        if not file.is_file():
-            raise self.error(f"{self._key(key)} = {text!r}: no such file {file}; write the path "
-                             "of an existing file (relative to the rig config)")
+        if must_exist and not file.is_file():
+            what = (f"run {made_by} to make it, or write the path of the existing file"
+                    if made_by else "write the path of an existing file")
+            raise self.error(f"{self._key(key)} = {text!r}: no such file {file}; {what} "
+                             "(relative to the rig config)")
         return file
+
+    def number(self, key: str, *, positive: bool = False, maximum: float = math.inf,
+               example: str = "") -> float | None:
+        """A finite number (None when absent); positive: above 0; maximum in size."""
+        value = self.get(key, float, example=example)
+        if value is None:
+            return None
+        if not math.isfinite(value) or (positive and value <= 0) or abs(value) > maximum:
+            kind = "a positive number" if positive else "a finite number"
+            limit = f" up to {maximum:g}" if math.isfinite(maximum) else ""
+            raise self.error(f"{self._key(key)} = {value!r}: expected {kind}{limit}"
+                             + (f", e.g. {example}" if example else ""))
+        return value
 
 
 _KIND_NAMES = {str: "a string in quotes", int: "an integer", float: "a number",
@@ -244,7 +303,8 @@ def _numbers(table: _Reader, key: str, count: int, example: str, *, required: bo
     return [float(v) for v in values]
 
 
-def _cameras(path: Path, data: Any) -> tuple[dict[str, CameraConfig], StereoSetup | None]:
+def _cameras(path: Path, data: Any, strict: bool,
+             ) -> tuple[dict[str, CameraConfig], StereoSetup | None]:
     top = _Reader(path, "cameras", data, _CAMERAS_KEYS)
     cameras = {}
     for role in CAMERA_ROLES:
@@ -256,24 +316,31 @@ def _cameras(path: Path, data: Any) -> tuple[dict[str, CameraConfig], StereoSetu
         if not (math.isfinite(latency_ms) and 0 <= latency_ms <= MAX_CAMERA_LATENCY_MS):
             raise table.error(f"cameras.{role}.latency_ms = {latency_ms}: give the frames' "
                               f"delay in ms, 0 to {MAX_CAMERA_LATENCY_MS:g}")
+        front_only = [key for key in _FRONT_ONLY_KEYS if key in table.data]
+        if front_only and role != "front":
+            raise table.error(f"cameras.{role}.{front_only[0]}: only the front camera has "
+                              "one; move it to [cameras.front]")
         axis = _numbers(table, "jaw_axis", 2, "jaw_axis = [1.0, 0.0]")
         if axis is not None:
-            if role != "front":
-                raise table.error(f"cameras.{role}.jaw_axis: only the front camera has one")
             norm = math.hypot(*axis)
             if norm == 0:
                 raise table.error("cameras.front.jaw_axis = [0, 0]: give the jaw's direction "
                                   "in the image, e.g. jaw_axis = [1.0, 0.0]")
             axis = [v / norm for v in axis]
-        cameras[role] = CameraConfig(source, table.path_value("calibration"),
-                                     None if axis is None else (axis[0], axis[1]),
-                                     latency_ms / 1000)
+        f_over_d = table.number("f_over_d_px_per_cm", positive=True,
+                                example="f_over_d_px_per_cm = 18.5")
+        p0 = table.number("p0_px", example="p0_px = 227.6")
+        made_by = "`stiffgrip calibrate stereo`" if role.startswith("stereo") else ""
+        cameras[role] = CameraConfig(
+            source, table.path_value("calibration", must_exist=strict, made_by=made_by),
+            None if axis is None else (axis[0], axis[1]), latency_ms / 1000,
+            None if f_over_d is None else f_over_d / CM, p0)
     sources = [c.source for c in cameras.values()]
     duplicates = [c.label for c in cameras.values() if sources.count(c.source) > 1]
     if duplicates:
         raise top.error(f"camera {duplicates[0]} is used by two cameras; give each camera "
                         "its own")
-    return cameras, _stereo(top, cameras)
+    return cameras, _stereo(top, cameras, strict)
 
 
 def _camera_source(table: _Reader, role: str) -> int | str:
@@ -299,7 +366,8 @@ def _camera_source(table: _Reader, role: str) -> int | str:
     return text
 
 
-def _stereo(top: _Reader, cameras: dict[str, CameraConfig]) -> StereoSetup | None:
+def _stereo(top: _Reader, cameras: dict[str, CameraConfig], strict: bool,
+            ) -> StereoSetup | None:
     pair = [role for role in ("stereo_left", "stereo_right") if role in cameras]
     if not pair:
         return None
@@ -308,20 +376,79 @@ def _stereo(top: _Reader, cameras: dict[str, CameraConfig]) -> StereoSetup | Non
         raise top.error(f"[cameras.{pair[0]}] without [cameras.{other}]: the stereo pair "
                         f"needs both cameras; add [cameras.{other}] with its index")
     calibration = cameras["stereo_left"].calibration or cameras["stereo_right"].calibration
-    if calibration is None:
+    if calibration is None and strict:
         raise top.error("the stereo pair has no calibration: write calibration = "
                         '"stereo.json" in [cameras.stereo_left] (from `stiffgrip calibrate '
                         "stereo`)")
-    base_from_left = top.path_value("base_from_left")
-    if base_from_left is None:
-        raise top.error('missing cameras.base_from_left: write base_from_left = '
-                        '"base_from_left.json" (the left camera\'s pose in the arm\'s base '
-                        "frame) in [cameras]")
+    extrinsics = f"`stiffgrip calibrate extrinsics --rig {top.path}`"
+    base_from_left = top.path_value("base_from_left", must_exist=strict, made_by=extrinsics)
+    if base_from_left is None and strict:
+        raise top.error(f"missing cameras.base_from_left (the left camera's pose in the arm's "
+                        f"base frame): run {extrinsics}, which writes base_from_left.json and "
+                        "this key")
     size_mm = _numbers(top, "block_size_mm", 3, "block_size_mm = [25.0, 25.0, 25.0]")
     if size_mm is not None and min(size_mm) <= 0:
         raise top.error(f"cameras.block_size_mm = {size_mm}: sizes must be positive")
     size_m = DEFAULT_BLOCK_SIZE_M if size_mm is None else tuple(v / 1000 for v in size_mm)
     return StereoSetup(calibration, base_from_left, (size_m[0], size_m[1], size_m[2]))
+
+
+def _arm(path: Path, data: Any) -> ArmGeometry:
+    table = _Reader(path, "arm", data, _ARM_KEYS)
+    base = ArmGeometry()
+    lengths = {}
+    for key in _ARM_KEYS:
+        name = key.removesuffix("_mm")
+        value = table.number(key, positive=True, maximum=MAX_LINK_MM,
+                             example=f"{key} = {getattr(base, f'{name}_m') / MM:g}")
+        lengths[f"{name}_m"] = getattr(base, f"{name}_m") if value is None else value * MM
+    return dataclasses.replace(base, **lengths)
+
+
+def _gripper(path: Path, data: Any, base: GripperConfig) -> GripperConfig:
+    """[gripper] over the estimation file's gripper (`base`): eq. 3 must stay defined."""
+    table = _Reader(path, "gripper", data, _GRIPPER_KEYS)
+    a_mm = table.number("a_mm", positive=True, maximum=MAX_LINK_MM, example="a_mm = 60.0")
+    L_mm = table.number("L_mm", positive=True, maximum=MAX_LINK_MM, example="L_mm = 50.0")
+    alpha_deg = table.number("alpha_deg", maximum=180.0, example="alpha_deg = 40.0")
+    k_g = table.number("k_g_n_per_cm", positive=True, example="k_g_n_per_cm = 50.0")
+    gripper = dataclasses.replace(
+        base,
+        a_m=base.a_m if a_mm is None else a_mm * MM,
+        L_m=base.L_m if L_mm is None else L_mm * MM,
+        alpha_rad=base.alpha_rad if alpha_deg is None else math.radians(alpha_deg),
+        k_g_n_per_m=base.k_g_n_per_m if k_g is None else k_g / CM)
+    if gripper.max_ratio >= 1.0:
+        reach_mm = gripper.max_ratio * gripper.a_m / MM
+        raise table.error(
+            f"gripper.a_mm = {gripper.a_m / MM:g} must exceed max |x - L| = {reach_mm:g} mm "
+            f"over the jaw's travel {gripper.travel_min_m / MM:g}-{gripper.travel_max_m / MM:g}"
+            f" mm with L_mm = {gripper.L_m / MM:g} (eq. 3's acos((x - L)/a) is undefined "
+            "there); measure a and L again")
+    return gripper
+
+
+def _with_rig_values(estimation: EstimationConfig | None, path: Path, data: dict[str, Any],
+                     front: CameraConfig | None) -> EstimationConfig | None:
+    """The estimation config with the rig file's [gripper] and front camera's eq. 2 in."""
+    has_front = front is not None and (front.f_over_d_px_per_m is not None
+                                       or front.p0_px is not None)
+    if "gripper" not in data and not has_front:
+        return estimation
+    base = estimation or EstimationConfig.default()
+    gripper = _gripper(path, data["gripper"], base.gripper) if "gripper" in data \
+        else base.gripper
+    camera = base.camera
+    if front is not None and has_front:
+        camera = dataclasses.replace(
+            camera,
+            f_over_d_px_per_m=(camera.f_over_d_px_per_m if front.f_over_d_px_per_m is None
+                               else front.f_over_d_px_per_m),
+            p0_px=camera.p0_px if front.p0_px is None else front.p0_px)
+    try:
+        return dataclasses.replace(base, gripper=gripper, camera=camera)
+    except ConfigError as error:
+        raise RigConfigError(f"{path}: [gripper]: {error}") from None
 
 
 def _estimation(path: Path, data: Any) -> EstimationConfig:
@@ -355,16 +482,20 @@ def _simulation(path: Path, data: Any) -> str:
     return url
 
 
-def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
-    """Check and convert a parsed rig config; `path` is for messages and relative files."""
+def rig_config_from_dict(data: dict[str, Any], path: Path, *,
+                         require_calibration: bool = True) -> RigConfig:
+    """Check and convert a parsed rig config; `path` is for messages and relative files;
+    require_calibration: the session's mode (see the module docstring), or bring-up's."""
     top = _Reader(path, "", data, _TOP_KEYS)
     for table in ("force", "dynamixel"):
         if table not in data:
             raise top.error(f"missing [{table}] table: add [{table}] with "
                             f"{_EXAMPLES[table + '.port']}")
     force_port, force_baud = _force(path, data["force"])
-    cameras, stereo = _cameras(path, data["cameras"]) if "cameras" in data else ({}, None)
+    cameras, stereo = (_cameras(path, data["cameras"], require_calibration)
+                       if "cameras" in data else ({}, None))
     estimation = _estimation(path, data["estimation"]) if "estimation" in data else None
+    estimation = _with_rig_values(estimation, path, data, cameras.get("front"))
     return RigConfig(
         force_port=force_port,
         force_baud=force_baud,
@@ -375,10 +506,15 @@ def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
         target_position_m=_target(path, data["target"]) if "target" in data else None,
         simulation_url=_simulation(path, data["simulation"]) if "simulation" in data else None,
         path=path,
+        arm=_arm(path, data["arm"]) if "arm" in data else ArmGeometry(),
     )
 
 
-def load_rig_config(path: str | Path) -> RigConfig:
-    """Read and check the rig config at path; RigConfigError says what is wrong and where."""
+def load_rig_config(path: str | Path, *, require_calibration: bool = True) -> RigConfig:
+    """Read and check the rig config at path; RigConfigError says what is wrong and where.
+
+    require_calibration=False is bring-up's mode: a stereo pair without its calibration or
+    base_from_left yet (see the module docstring)."""
     path = Path(path)
-    return rig_config_from_dict(read_toml(path, RigConfigError, "the rig config"), path)
+    return rig_config_from_dict(read_toml(path, RigConfigError, "the rig config"), path,
+                                require_calibration=require_calibration)
