@@ -1,4 +1,5 @@
-"""`stiffgrip calibrate <what>`: camera intrinsics, stereo rig, force sensor, gripper."""
+"""`stiffgrip calibrate <what>`: camera intrinsics, stereo rig, the stereo pair's pose in the
+arm's base frame, force sensor, gripper."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import argparse
 import importlib
 
 # Each module under stiffgrip.cli adds one `calibrate` sub-command with register(subparsers).
-CALIBRATIONS = ("calibrate_camera", "calibrate_force", "calibrate_gripper")
+CALIBRATIONS = ("calibrate_camera", "calibrate_extrinsics", "calibrate_force",
+                "calibrate_gripper")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -15,7 +15,7 @@ from ..run_folders import RunFolderError
 from .errors import CliError
 
 SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "calibrate",
-                    "session", "replay", "export", "doctor")
+                    "session", "replay", "export", "doctor", "setup")
 
 
 def build_parser() -> argparse.ArgumentParser:

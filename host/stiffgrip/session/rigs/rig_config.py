@@ -152,7 +152,8 @@ class RigConfig:
     pair needs; estimation: the rig's estimation config (None: the defaults);
     target_position_m: the object's place in the base frame (m) when given instead of the
     stereo cameras; simulation_url: the side channel of a simulated rig (None on hardware);
-    path: the file read; arm: the arm's link lengths (`[arm]`; the defaults without it).
+    path: the file read; arm: the arm's link lengths (`[arm]`; the defaults without it);
+    bus_file: the `[dynamixel] bus_file` the bus came from (None: from [dynamixel] itself).
 
     estimation is the `[estimation] file` (or the defaults) with the gripper's `[gripper]`
     and the front camera's eq. 2 (`[cameras.front]` f/d, p0) put in; None when the file
@@ -169,6 +170,7 @@ class RigConfig:
     simulation_url: str | None = None
     path: Path | None = None
     arm: ArmGeometry = dataclasses.field(default_factory=ArmGeometry)
+    bus_file: Path | None = None
 
 
 class _Reader:
@@ -251,7 +253,8 @@ def _force(path: Path, data: Any) -> tuple[str, int]:
     return port, baud
 
 
-def _bus(path: Path, data: Any) -> BusConfig:
+def _bus(path: Path, data: Any) -> tuple[BusConfig, Path | None]:
+    """The bus, and the bus file it came from (None: from the table itself)."""
     table = _Reader(path, "dynamixel", data, _DYNAMIXEL_KEYS)
     port = table.get("port", str, required=True, example='port = "/dev/ttyUSB0"')
     if not port.strip():
@@ -266,7 +269,7 @@ def _bus(path: Path, data: Any) -> BusConfig:
             base = load_bus_config(bus_file)
         except DynamixelConfigError as error:
             raise table.error(f"dynamixel.bus_file: {error}") from None
-        return dataclasses.replace(base, port=port)
+        return dataclasses.replace(base, port=port), bus_file
     base = BusConfig.default_rig(port)
     kinds = {"baud": int, "latency_timer_ms": float, "return_delay_us": int, "retries": int,
              "power_loss_policy": str}
@@ -284,7 +287,7 @@ def _bus(path: Path, data: Any) -> BusConfig:
                               "expected an integer ID, e.g. 5")
     try:
         servos = tuple(dataclasses.replace(s, id=ids.get(s.name, s.id)) for s in servos)
-        return dataclasses.replace(base, servos=servos, **settings)
+        return dataclasses.replace(base, servos=servos, **settings), None
     except DynamixelConfigError as error:
         raise table.error(f"[dynamixel]: {error}") from None
 
@@ -496,10 +499,11 @@ def rig_config_from_dict(data: dict[str, Any], path: Path, *,
                        if "cameras" in data else ({}, None))
     estimation = _estimation(path, data["estimation"]) if "estimation" in data else None
     estimation = _with_rig_values(estimation, path, data, cameras.get("front"))
+    bus, bus_file = _bus(path, data["dynamixel"])
     return RigConfig(
         force_port=force_port,
         force_baud=force_baud,
-        bus=_bus(path, data["dynamixel"]),
+        bus=bus,
         cameras=cameras,
         stereo=stereo,
         estimation=estimation,
@@ -507,6 +511,7 @@ def rig_config_from_dict(data: dict[str, Any], path: Path, *,
         simulation_url=_simulation(path, data["simulation"]) if "simulation" in data else None,
         path=path,
         arm=_arm(path, data["arm"]) if "arm" in data else ArmGeometry(),
+        bus_file=bus_file,
     )
 
 
