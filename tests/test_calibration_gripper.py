@@ -232,3 +232,137 @@ def test_cli_refusals_are_messages_not_tracebacks(tmp_path, capsys) -> None:
     report = json.loads((out / "gripper_calibration.json").read_text())
     assert "saturated" in report["refusal"]  # ... but the measurements are kept
     assert math.isfinite(report["points"][0]["force_n"])
+
+
+# ------------------------------------------------------------------ --rig: the rig config
+def test_the_front_camera_fit_holds_when_the_jaw_is_not_along_u() -> None:
+    """The front camera turned 25 deg about its axis: the jaw closes along a slanted image
+    line, which the approach finds, and eq. 2 along it still has the camera's f/d."""
+    from stiffgrip.vision.synthetic_rig import front_camera
+
+    record = squeeze(RigidBlockParams(k_g_n_per_m=6000.0, seed=5,
+                                      camera_roll_rad=math.radians(25.0)))
+    scale = record.camera_scale
+    assert scale is not None and scale.jaw_axis is not None
+    assert math.degrees(math.atan2(scale.jaw_axis[1], scale.jaw_axis[0])) == \
+        pytest.approx(25.0, abs=0.5)
+    assert scale.rms_px < 0.5
+    # The pinhole's f/d: the focal length over the 25 cm to the jaw (lens distortion aside).
+    assert scale.f_over_d_px_per_m == pytest.approx(front_camera().intrinsics.fx_px / 0.25,
+                                                    rel=0.02)
+    fit = fit_gripper_compliance(record)
+    assert fit.camera is not None and abs(fit.camera.jaw_motion_m) < 50e-6
+    assert fit.camera.k_g_n_per_m == pytest.approx(6000.0, rel=TOLERANCE)
+
+
+RIG_WITH_FRONT = """\
+# the lab rig
+[force]
+port = "sim:firmware"
+
+[dynamixel]
+port = "/dev/ttyUSB0"   # the U2D2
+
+[gripper]
+a_mm = 60.0             # measured with calipers
+k_g_n_per_cm = 50
+
+[cameras.front]
+url = "http://127.0.0.1:9/front.mjpg"
+latency_ms = 60
+"""
+
+
+def test_cli_rig_writes_the_rig_config_which_the_session_then_reads(tmp_path, capsys,
+                                                                     monkeypatch) -> None:
+    """calibrate gripper --rig on the rigid-block rig (standing in for the rig config's
+    devices): k_g, the jaw axis, f/d and p0 land in the rig config, every other line stays,
+    and the session's load of it gets them."""
+    from contextlib import contextmanager
+
+    from stiffgrip.cli import calibrate_gripper
+    from stiffgrip.session.config import session_pipeline_config
+    from stiffgrip.session.rigs.rig_config import load_rig_config
+
+    used: dict[str, object] = {}
+
+    @contextmanager
+    def rigid_block_rig(args, config):
+        used["gripper"] = config.gripper  # what the rig config said
+        with RigidBlockRig(RigidBlockParams(k_g_n_per_m=7000.0, seed=3,
+                                            camera_roll_rad=math.radians(-6.0)), config) as rig:
+            yield calibrate_gripper._Rig(rig.gripper, rig.force, rig.camera, rig.sleep, {})
+
+    monkeypatch.setattr(calibrate_gripper, "_rig_config_rig", rigid_block_rig)
+    path = tmp_path / "rig.toml"
+    path.write_text(RIG_WITH_FRONT)
+    code = main(["calibrate", "gripper", "--rig", str(path), "--start-cm", "5",
+                 "--out", str(tmp_path / "out")])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    assert used["gripper"].a_m == pytest.approx(0.06)
+    text = path.read_text()
+    for kept in ("# the lab rig", 'port = "/dev/ttyUSB0"   # the U2D2',
+                 "a_mm = 60.0             # measured with calipers", "latency_ms = 60"):
+        assert kept in text
+    assert text.count("k_g_n_per_cm") == 1 and text.count("jaw_axis") == 1
+    report = json.loads((tmp_path / "out" / "gripper_calibration.json").read_text())
+    scale = report["camera_scale"]
+    rig = load_rig_config(path)  # the session's own (strict) load
+    estimation = session_pipeline_config(rig.estimation).estimation
+    assert estimation.gripper.k_g_n_per_m == pytest.approx(report["fit"]["k_g_n_per_m"],
+                                                           rel=1e-5)
+    assert estimation.gripper.k_g_n_per_m == pytest.approx(7000.0, rel=TOLERANCE)
+    assert estimation.camera.f_over_d_px_per_m == pytest.approx(scale["f_over_d_px_per_m"],
+                                                                rel=1e-5)
+    assert estimation.camera.p0_px == pytest.approx(scale["p0_px"], abs=1e-3)
+    axis = rig.cameras["front"].jaw_axis
+    assert axis == pytest.approx(tuple(scale["jaw_axis"]), abs=1e-6)
+    assert math.degrees(math.atan2(axis[1], axis[0])) == pytest.approx(-6.0, abs=0.5)
+    assert "[cameras.front] jaw_axis, f_over_d_px_per_cm, p0_px" in printed
+
+
+def test_cli_rig_uses_the_rig_configs_gripper_servo(tmp_path, capsys) -> None:
+    """On the rig config's own devices (a bus emulator's pty, sim:firmware): the gripper servo
+    is driven with the bus file's direction; no block between the jaws is refused."""
+    from stiffgrip.devices.dynamixel import BusConfig
+    from stiffgrip.devices.dynamixel.config import save_bus_config
+    from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
+    from stiffgrip.emulators.firmware_twin_pty import open_twin_port
+    from stiffgrip.gripper_model import GripperConfig, jaw_to_angle
+    from stiffgrip.sim.demo_board import factory_calibrated_eeprom
+
+    bus = BusConfig.default_rig()
+    reversed_gripper = dataclasses.replace(bus.servo("gripper"), direction=-1)
+    bus = dataclasses.replace(bus, servos=(*bus.servos[:4], reversed_gripper),
+                              latency_timer_ms=10, retries=5)
+    save_bus_config(tmp_path / "dynamixel.toml", bus, include_port=False)
+    core = DynamixelBusCore({s.id: s.model for s in bus.servos})
+    # A calibrated board with nothing on its sensor (sim:firmware is squeezed by a demo).
+    with open_pty_bus(core) as pty, open_twin_port(0.0, eeprom=factory_calibrated_eeprom()) \
+            as board:
+        path = tmp_path / "rig.toml"
+        path.write_text(f"[force]\nport = '{board.path}'\n[dynamixel]\nport = '{pty.path}'\n"
+                        "bus_file = 'dynamixel.toml'\n")
+        before = path.read_text()
+        code = main(["calibrate", "gripper", "--rig", str(path), "--start-cm", "9.5",
+                     "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 3 and "refused: no contact" in err, err
+        # The jaw ends open: the shaft at minus the open angle (direction -1).
+        open_angle = float(jaw_to_angle(0.0, GripperConfig()))
+        assert core.servo(5).angle_rad == pytest.approx(-open_angle, abs=math.radians(1))
+    assert path.read_text() == before
+
+
+def test_cli_sends_a_rig_config_to_rig(tmp_path, capsys) -> None:
+    path = tmp_path / "rig.toml"
+    path.write_text(RIG_WITH_FRONT)
+    assert main(["calibrate", "gripper", "--sim", "--config", str(path),
+                 "--out", str(tmp_path / "out")]) == 2
+    assert f"{path} is a rig config" in capsys.readouterr().err
+    assert main(["calibrate", "gripper", "--out", str(tmp_path / "out")]) == 2
+    assert "give --rig FILE" in capsys.readouterr().err
+    assert main(["calibrate", "gripper", "--rig", str(path), "--sim",
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "--rig uses the rig config's devices" in capsys.readouterr().err

@@ -272,3 +272,152 @@ def test_a_bad_estimation_entry_is_named(tmp_path, estimation, message) -> None:
     path = _write(tmp_path, "[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n" + estimation)
     with pytest.raises(RigConfigError, match=re.escape(message)):
         load_rig_config(path)
+
+
+# ------------------------------------------------------------------ [arm], [gripper], eq. 2
+_MEASURED = _BASE + textwrap.dedent("""
+    [arm]
+    base_height_mm = 95
+    upper_arm_mm = 118.5
+    forearm_mm = 92
+    tool_mm = 99
+    [gripper]
+    a_mm = 65
+    L_mm = 48
+    alpha_deg = 35
+    k_g_n_per_cm = 61.5
+    [cameras.front]
+    index = 2
+    jaw_axis = [0.8, 0.6]
+    f_over_d_px_per_cm = 21.25
+    p0_px = 201.5
+    """)
+
+
+def test_arm_gripper_and_front_camera_values_arrive_in_si(tmp_path) -> None:
+    (tmp_path / "estimation.toml").write_text("[process]\nsigma_cm = 0.02\n"
+                                              "[gripper]\na_cm = 7\nk_g_n_per_cm = 10\n"
+                                              "[camera]\nsigma_px = 2.5\n")
+    config = load_rig_config(_write(tmp_path, _MEASURED + "[estimation]\n"
+                                    "file = 'estimation.toml'\n"))
+    arm = config.arm
+    assert (arm.base_height_m, arm.upper_arm_m, arm.forearm_m, arm.tool_m) == \
+        pytest.approx((0.095, 0.1185, 0.092, 0.099))
+    estimation = config.estimation
+    assert estimation is not None
+    gripper, camera = estimation.gripper, estimation.camera
+    # The rig file's values win over the estimation file's; the rest is the file's.
+    assert (gripper.a_m, gripper.L_m, gripper.alpha_rad, gripper.k_g_n_per_m) == \
+        pytest.approx((0.065, 0.048, math.radians(35), 6150.0))
+    assert (camera.f_over_d_px_per_m, camera.p0_px) == pytest.approx((2125.0, 201.5))
+    assert camera.sigma_px == 2.5 and estimation.process.sigma_m == pytest.approx(2e-4)
+    front = config.cameras["front"]
+    assert front.jaw_axis == pytest.approx((0.8, 0.6))
+    # ... and reach the session's estimation, with the session's own choices kept.
+    pipeline = session_pipeline_config(estimation)
+    assert pipeline.estimation.gripper.k_g_n_per_m == pytest.approx(6150.0)
+    assert pipeline.estimation.camera.p0_px == pytest.approx(201.5)
+    assert pipeline.estimation.filter.compensate_compliance
+
+
+def test_without_the_tables_the_defaults_hold(tmp_path) -> None:
+    from stiffgrip.kinematics import ArmGeometry
+
+    config = load_rig_config(_write(tmp_path, _BASE))
+    assert config.arm == ArmGeometry() and config.estimation is None
+    only_k_g = load_rig_config(_write(tmp_path, _BASE + "[gripper]\nk_g_n_per_cm = 40\n"))
+    assert only_k_g.estimation is not None
+    assert only_k_g.estimation.gripper.k_g_n_per_m == pytest.approx(4000.0)
+    assert only_k_g.estimation.gripper.a_m == pytest.approx(0.06)  # the default's
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    (f"{_BASE}[arm]\nupper_arm_mm = -5\n", "arm.upper_arm_mm = -5.0: expected a positive"),
+    (f"{_BASE}[arm]\nforearm_mm = 100000\n", "expected a positive number up to 2000"),
+    (f"{_BASE}[arm]\ntool_mm = 'long'\n", "arm.tool_mm = 'long' has the wrong type"),
+    (f"{_BASE}[arm]\nelbow_mm = 3\n", "unknown key arm.elbow_mm; allowed [arm]: base_height_mm"),
+    (f"{_BASE}[gripper]\na_mm = 30\nL_mm = 60\n",
+     "gripper.a_mm = 30 must exceed max |x - L| = 60 mm"),
+    (f"{_BASE}[gripper]\nk_g_n_per_cm = 0\n", "gripper.k_g_n_per_cm = 0.0: expected a positive"),
+    (f"{_BASE}[gripper]\nalpha_deg = nan\n", "gripper.alpha_deg = nan"),
+    (f"{_BASE}[gripper]\nk_g = 5\n", "unknown key gripper.k_g"),
+    (f"{_BASE}[cameras.front]\nindex = 0\nf_over_d_px_per_cm = -2\n",
+     "cameras.front.f_over_d_px_per_cm = -2.0: expected a positive"),
+    (f"{_BASE}[cameras.front]\nindex = 0\np0_px = inf\n", "cameras.front.p0_px = inf"),
+    (f"{_BASE}[cameras.stereo_left]\nindex = 0\np0_px = 3\n[cameras.stereo_right]\nindex = 1\n",
+     "cameras.stereo_left.p0_px: only the front camera has one"),
+])
+def test_bad_measured_values_name_the_key(tmp_path, text: str, expected: str) -> None:
+    path = _write(tmp_path, text)
+    with pytest.raises(RigConfigError) as caught:
+        load_rig_config(path)
+    assert expected in str(caught.value) and str(caught.value).startswith(str(path))
+
+
+_UNCALIBRATED_PAIR = _BASE + textwrap.dedent("""
+    [cameras.stereo_left]
+    url = "http://127.0.0.1:9/left.mjpg"
+    [cameras.stereo_right]
+    url = "http://127.0.0.1:9/right.mjpg"
+    """)
+
+
+def test_bring_up_mode_takes_a_pair_without_its_files(tmp_path) -> None:
+    path = _write(tmp_path, _UNCALIBRATED_PAIR)
+    config = load_rig_config(path, require_calibration=False)
+    assert config.stereo is not None
+    assert config.stereo.calibration is None and config.stereo.base_from_left is None
+    # Files named but not made yet are the ones bring-up is about to write.
+    named = _UNCALIBRATED_PAIR.replace('right.mjpg"\n', 'right.mjpg"\ncalibration = '
+                                       '"stereo.json"\n') + "[cameras]\nbase_from_left = 'b.json'\n"
+    config = load_rig_config(_write(tmp_path, named), require_calibration=False)
+    assert config.stereo.calibration == tmp_path / "stereo.json"
+    assert config.stereo.base_from_left == tmp_path / "b.json"
+    with pytest.raises(RigConfigError, match="run `stiffgrip calibrate stereo` to make it"):
+        load_rig_config(tmp_path / "rig.toml")
+
+
+def test_the_session_mode_names_the_command_for_each_missing_file(tmp_path) -> None:
+    path = _write(tmp_path, _UNCALIBRATED_PAIR)
+    with pytest.raises(RigConfigError, match=r"the stereo pair has no calibration: .*"
+                                             r"`stiffgrip calibrate stereo`"):
+        load_rig_config(path)
+    (tmp_path / "stereo.json").write_text("{}")
+    path = _write(tmp_path, _UNCALIBRATED_PAIR.replace(
+        'left.mjpg"\n', 'left.mjpg"\ncalibration = "stereo.json"\n'))
+    with pytest.raises(RigConfigError) as caught:
+        load_rig_config(path)
+    assert "missing cameras.base_from_left" in str(caught.value)
+    assert f"`stiffgrip calibrate extrinsics --rig {path}`" in str(caught.value)
+    path.write_text(path.read_text() + "[cameras]\nbase_from_left = 'b.json'\n")
+    with pytest.raises(RigConfigError, match=r"no such file .*b\.json; run `stiffgrip "
+                                             r"calibrate extrinsics --rig"):
+        load_rig_config(path)
+
+
+def test_a_hardware_rig_uses_the_configs_arm_and_gripper(tmp_path) -> None:
+    bus_config = BusConfig.default_rig()
+    core = DynamixelBusCore({s.id: s.model for s in bus_config.servos})
+    with open_pty_bus(core) as bus:
+        path = _write(tmp_path, f"""
+            [force]
+            port = "sim:firmware"
+            [dynamixel]
+            port = "{bus.path}"
+            latency_timer_ms = 10
+            retries = 5
+            [arm]
+            upper_arm_mm = 118.5
+            tool_mm = 99
+            [gripper]
+            a_mm = 65
+            k_g_n_per_cm = 61.5
+            [target]
+            position_mm = [150, 20, 30]
+        """)
+        with HardwareRig(load_rig_config(path)) as rig:
+            geometry = rig.arm_geometry
+            assert (geometry.upper_arm_m, geometry.tool_m) == pytest.approx((0.1185, 0.099))
+            assert geometry.forearm_m == pytest.approx(0.10)  # not given: the default
+            assert rig.gripper.geometry.a_m == pytest.approx(0.065)
+            assert rig.config.gripper.k_g_n_per_m == pytest.approx(6150.0)

@@ -351,7 +351,8 @@ def _camera_view(approach: _Approach, points: list[SqueezePoint],
                                stall_tolerance_m=count_m)
     except CalibrationError:
         return points, [float(p) for p in approach_p], None
-    scale = CameraScale(fit.model.f_over_d_px_per_m, fit.model.p0_px, fit.rms_px)
+    scale = CameraScale(fit.model.f_over_d_px_per_m, fit.model.p0_px, fit.rms_px,
+                        (float(axis[0]), float(axis[1])))
     seen = [replace(point, marker_px=float(np.mean(along_axis_px(uv, axis))) if uv else None)
             for point, uv in zip(points, frames, strict=True)]
     return seen, [float(p) for p in approach_p], scale

@@ -63,11 +63,14 @@ class SqueezePoint:
 
 @dataclass(frozen=True)
 class CameraScale:
-    """Eq. 2 fitted on the unloaded approach (where x_jaw = x_motor): p = (f/d) x + p0."""
+    """Eq. 2 fitted on the unloaded approach (where x_jaw = x_motor): p = (f/d) x + p0, p the
+    marker's pixel along jaw_axis, the unit (u, v) direction the jaw closes along in the image
+    (None: not recorded)."""
 
     f_over_d_px_per_m: float
     p0_px: float
     rms_px: float
+    jaw_axis: tuple[float, float] | None = None
 
     def travel_m(self, p_px: np.ndarray) -> np.ndarray:
         return (np.asarray(p_px, dtype=float) - self.p0_px) / self.f_over_d_px_per_m

@@ -29,6 +29,7 @@ from ..devices.dynamixel import BusConfig, Gripper
 from ..emulators.inprocess_rig import open_force_board, open_servo_chain
 from ..estimation.config import EstimationConfig
 from ..gripper_model import angle_to_jaw
+from ..vision.geometry import RigidTransform
 from ..vision.sources import FrameSource, RawFrame
 from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene
 from ..vision.synthetic_rig import front_camera
@@ -46,7 +47,9 @@ class RigidBlockParams:
     k_g_n_per_m: the gripper's true stiffness, N/m; contact_m: the jaw travel where the jaw
     meets the block, m; block_k_n_per_m: the block's stiffness (inf: rigid), N/m;
     force_noise_n: the FlexiForce's noise, N; camera: render a front camera;
-    camera_noise_dn: its read noise, grey levels; seed: every random draw.
+    camera_noise_dn: its read noise, grey levels; camera_roll_rad: the front camera turned
+    about its optical axis (the jaw then closes along a slanted line in its image, not along
+    u); seed: every random draw.
     """
 
     k_g_n_per_m: float = 5250.0
@@ -55,6 +58,7 @@ class RigidBlockParams:
     force_noise_n: float = 0.05
     camera: bool = True
     camera_noise_dn: float = 2.0
+    camera_roll_rad: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -82,6 +86,12 @@ class _FrontView(FrameSource):
         self.rig = rig
         self.camera = front_camera(effects)
         self.camera.supersample = 2  # 2x is enough for a sub-pixel centroid, and 4x faster
+        roll = rig.params.camera_roll_rad
+        if roll:
+            about_axis = RigidTransform(np.array([[math.cos(roll), -math.sin(roll), 0.0],
+                                                  [math.sin(roll), math.cos(roll), 0.0],
+                                                  [0.0, 0.0, 1.0]]), np.zeros(3))
+            self.camera.camera_from_world = about_axis @ self.camera.camera_from_world
         self._rng = np.random.default_rng(seed)
 
     def _grab(self) -> RawFrame:

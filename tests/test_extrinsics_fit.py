@@ -1,0 +1,203 @@
+"""`calibrate extrinsics`: the hand-eye fit recovers a stereo pair's hidden pose in the arm's
+base frame from poses it plans itself (synthetic cameras rendering the red marker at the
+arm's true grasp point), and refuses pose sets that cannot fix it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from stiffgrip.calibration.extrinsics import (
+    ExtrinsicsError,
+    ExtrinsicsSettings,
+    PoseRecord,
+    fit_poses,
+    report_dict,
+    run_extrinsics,
+)
+from stiffgrip.calibration.extrinsics_plan import (
+    Workspace,
+    inverse_kinematics,
+    predicted_visible,
+    workspace_candidates,
+)
+from stiffgrip.cli.main import main
+from stiffgrip.kinematics import ArmGeometry, forward
+from stiffgrip.sim.rig_cameras import base_from_camera, stereo_calibration_of
+from stiffgrip.sim.world_file import WorldTruth, random_world
+from stiffgrip.vision.geometry import RigidTransform
+from stiffgrip.vision.synthetic import Disc, ImagingEffects, Scene
+
+MARKER_RADIUS_M = 0.006
+
+
+class CommandedArm:
+    """An arm that goes where it is told and reports the commanded angles."""
+
+    def __init__(self) -> None:
+        self.theta = np.zeros(4)
+        self.moves = 0
+
+    def move_to(self, theta_rad: np.ndarray) -> None:
+        self.theta = np.array(theta_rad, dtype=float)
+        self.moves += 1
+
+    def read_joint_angles(self) -> np.ndarray:
+        return self.theta.copy()
+
+
+class SyntheticPair:
+    """The world's stereo pair rendering the red marker at the TRUE grasp point (the world's
+    arm geometry); `hidden` marks poses where something blocks the view."""
+
+    def __init__(self, world: WorldTruth, arm: CommandedArm, seed: int,
+                 hidden: set[int] | None = None) -> None:
+        effects = ImagingEffects(noise_sigma_dn=2.0)
+        self.left = world.stereo["stereo_left"].camera(effects)
+        self.right = world.stereo["stereo_right"].camera(effects)
+        for camera in (self.left, self.right):
+            camera.supersample = 2  # enough for a sub-pixel centroid, 4x faster than 4
+        self.world, self.arm = world, arm
+        self.rng = np.random.default_rng(seed)
+        self.hidden = hidden or set()
+        self.grabs = 0
+
+    def grab(self) -> tuple[np.ndarray, np.ndarray]:
+        self.grabs += 1
+        point = forward(self.arm.theta, self.world.arm)
+        objects = () if self.grabs in self.hidden else (
+            Disc("marker", tuple(point), (0.0, 0.0, 1.0), MARKER_RADIUS_M),)
+        scene = Scene(objects)
+        return self.left.render(scene, self.rng).image, self.right.render(scene, self.rng).image
+
+
+def _angle_deg(a: RigidTransform, b: RigidTransform) -> float:
+    relative = a.rotation @ b.rotation.T
+    return math.degrees(math.acos(min(1.0, (np.trace(relative) - 1.0) / 2.0)))
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_the_fit_recovers_the_hidden_pose_of_the_pair(seed: int) -> None:
+    world = random_world(seed)  # its own arm lengths and camera poses, hidden from the fit
+    arm = CommandedArm()
+    cameras = SyntheticPair(world, arm, seed, hidden={2})  # one pose blocked from view
+    stereo = stereo_calibration_of(cameras.left, cameras.right)
+    lines: list[str] = []
+    result = run_extrinsics(arm, cameras, stereo, world.arm, ExtrinsicsSettings(poses=10),
+                            say=lines.append)
+    truth = base_from_camera(cameras.left)
+    assert np.linalg.norm(result.base_from_left.translation_m - truth.translation_m) < 2e-3
+    assert _angle_deg(result.base_from_left, truth) < 0.5
+    used = [p for p in result.poses if p.used]
+    assert len(used) == 10 and result.fit.rms_m < 1e-3
+    assert all(p.residual_m is not None and p.residual_m < 2e-3 for p in used)
+    assert any("not seen" in p.skipped for p in result.poses)  # the blocked pose
+    assert len(lines) == len(result.poses) == arm.moves
+    base = np.array([p.base_m for p in used])
+    extent = np.linalg.svd(base - base.mean(axis=0), compute_uv=False) / math.sqrt(len(base))
+    assert extent[2] > 0.01  # heights vary: not one plane
+    report = report_dict(result.poses, result)
+    assert report["fit"]["poses_used"] == 10 and report["refusal"] is None
+    assert report["poses"][0]["grasp_point_base_mm"] == pytest.approx(
+        [v * 1000 for v in result.poses[0].base_m])
+
+
+def test_wrong_link_lengths_are_refused_by_the_residual() -> None:
+    world = random_world(2)
+    arm = CommandedArm()
+    cameras = SyntheticPair(world, arm, 2)
+    stereo = stereo_calibration_of(cameras.left, cameras.right)
+    measured_badly = dataclasses.replace(world.arm, upper_arm_m=world.arm.upper_arm_m + 0.03,
+                                         forearm_m=world.arm.forearm_m - 0.03)
+    with pytest.raises(ExtrinsicsError) as caught:
+        run_extrinsics(arm, cameras, stereo, measured_badly, ExtrinsicsSettings(poses=8),
+                       say=lambda _line: None)
+    message = str(caught.value)
+    assert "RMS residual" in message and "measure the [arm] link lengths again" in message
+    assert len([p for p in caught.value.poses if p.used]) >= 8  # what was measured is kept
+
+
+class EmptyTable:
+    """Cameras that never see a red thing (the marker is not held)."""
+
+    def grab(self) -> tuple[np.ndarray, np.ndarray]:
+        grey = np.full((480, 640, 3), 110, dtype=np.uint8)
+        return grey, grey.copy()
+
+
+def test_a_marker_never_seen_is_refused_with_what_to_check() -> None:
+    world = random_world(3)
+    arm = CommandedArm()
+    left, right = (world.stereo[role].camera() for role in ("stereo_left", "stereo_right"))
+    with pytest.raises(ExtrinsicsError) as caught:
+        run_extrinsics(arm, EmptyTable(), stereo_calibration_of(left, right), world.arm,
+                       say=lambda _line: None)
+    assert "the marker was not seen by both cameras at any" in str(caught.value)
+    assert "held between the jaws" in str(caught.value)
+    assert len(caught.value.poses) == arm.moves > 10  # the whole sweep, then it stopped
+
+
+def _records(points_m: np.ndarray, pose: RigidTransform) -> list[PoseRecord]:
+    left = pose.inverse().apply(points_m)
+    return [PoseRecord((0.0,) * 4, (0.0,) * 4, tuple(b), (1.0, 1.0), (1.0, 1.0), tuple(c),
+                       (0.1, 0.1)) for b, c in zip(points_m, left, strict=True)]
+
+
+def test_too_few_collinear_or_coplanar_poses_are_refused() -> None:
+    pose = RigidTransform.from_rvec((2.9, 0.1, 0.2), (0.2, 0.1, 0.45))
+    rng = np.random.default_rng(0)
+    spread = rng.uniform([0.1, -0.1, 0.04], [0.3, 0.1, 0.14], size=(12, 3))
+    settings = ExtrinsicsSettings()
+    assert fit_poses(_records(spread, pose), settings).fit.rms_m < 1e-9
+    few = _records(spread[:5], pose) + [dataclasses.replace(r, skipped="not seen")
+                                        for r in _records(spread[5:], pose)]
+    with pytest.raises(ExtrinsicsError, match="only 5 of 12 poses saw the marker in both "
+                                              "cameras, need 6"):
+        fit_poses(few, settings)
+    line = np.outer(np.linspace(0, 1, 8), [0.15, 0.1, 0.05]) + np.array([0.1, -0.05, 0.05])
+    with pytest.raises(ExtrinsicsError, match="nearly on a line"):
+        fit_poses(_records(line + rng.normal(0, 2e-4, line.shape), pose), settings)
+    flat = spread.copy()
+    flat[:, 2] = 0.08 + rng.normal(0, 1e-3, len(flat))
+    with pytest.raises(ExtrinsicsError, match=r"nearly on one plane .* give the heights more"):
+        fit_poses(_records(flat, pose), settings)
+
+
+def test_the_planned_poses_reach_their_points_within_the_limits() -> None:
+    geometry = random_world(5).arm
+    candidates = workspace_candidates(geometry, Workspace())
+    assert len(candidates) > 100
+    margin = Workspace().margin_rad
+    for pose in candidates[::17]:
+        assert forward(pose.theta_rad, geometry) == pytest.approx(pose.point_m, abs=1e-6)
+        assert np.all(pose.theta_rad >= geometry.lower + margin - 1e-9)
+        assert np.all(pose.theta_rad <= geometry.upper - margin + 1e-9)
+    # Out of reach: no pose.
+    assert inverse_kinematics(np.array([0.5, 0.0, 0.1]), ArmGeometry(), math.pi / 2) is None
+
+
+def test_visibility_is_predicted_from_the_calibration_and_a_pose() -> None:
+    world = random_world(1)
+    left = world.stereo["stereo_left"].camera()
+    right = world.stereo["stereo_right"].camera()
+    stereo = stereo_calibration_of(left, right)
+    in_view = np.array([world.stereo["stereo_left"].look_at_m]) + np.array([0.0, 0.0, 0.05])
+    far_off = np.array([[-0.4, 0.5, 0.05]])
+    seen = predicted_visible(np.vstack([in_view, far_off]), left.camera_from_world, stereo, 40.0)
+    assert seen.tolist() == [True, False]
+
+
+def test_the_cli_says_what_the_rig_lacks(tmp_path, capsys) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[force]\nport = 'sim:firmware'\n[dynamixel]\nport = '/dev/ttyNOPE'\n")
+    assert main(["calibrate", "extrinsics", "--rig", str(rig), "--out", str(tmp_path / "o")]) == 2
+    assert "has no stereo pair: add [cameras.stereo_left]" in capsys.readouterr().err
+    rig.write_text(rig.read_text() + "[cameras.stereo_left]\nurl = 'http://127.0.0.1:9/l'\n"
+                   "[cameras.stereo_right]\nurl = 'http://127.0.0.1:9/r'\n")
+    assert main(["calibrate", "extrinsics", "--rig", str(rig), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "the stereo pair's calibration names none: run `stiffgrip calibrate stereo`" in err
+    assert not (tmp_path / "o").exists()
