@@ -5,6 +5,7 @@ arm's true grasp point), and refuses pose sets that cannot fix it."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -201,3 +202,64 @@ def test_the_cli_says_what_the_rig_lacks(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "the stereo pair's calibration names none: run `stiffgrip calibrate stereo`" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_cli_writes_the_pose_where_the_rig_config_will_find_it(tmp_path, capsys,
+                                                                   monkeypatch) -> None:
+    """The CLI's files, with the measurement done on the synthetic pair (standing in for the
+    rig's servos and cameras): base_from_left.json beside the rig config, the key added in
+    place, the report in --out; then the session's strict load of the rig config works."""
+    from stiffgrip.cli import calibrate_extrinsics
+    from stiffgrip.session.rigs.rig_config import load_rig_config
+    from stiffgrip.vision.extrinsics import load_extrinsics
+
+    world = random_world(6)
+    configured = world.arm  # the rig config's [arm]
+    arm = CommandedArm()
+    cameras = SyntheticPair(world, arm, 6)
+    stereo = stereo_calibration_of(cameras.left, cameras.right)
+    stereo.save(tmp_path / "stereo.json")
+    outcomes = []
+
+    def measure(rig, loaded_stereo, args):
+        assert loaded_stereo.baseline_m == pytest.approx(stereo.baseline_m)
+        assert args.poses == 8
+        try:
+            outcomes.append((run_extrinsics(arm, cameras, loaded_stereo, configured,
+                                            ExtrinsicsSettings(poses=args.poses),
+                                            say=lambda _line: None), None))
+        except ExtrinsicsError as error:
+            outcomes.append((None, error))
+        return outcomes[-1]
+
+    monkeypatch.setattr(calibrate_extrinsics, "_measure", measure)
+    rig = tmp_path / "rig.toml"
+    text = ("# the lab rig\n[force]\nport = 'sim:firmware'\n[dynamixel]\nport = '/dev/x'\n"
+            "[cameras.stereo_left]\nurl = 'http://127.0.0.1:9/l'  # left\n"
+            "calibration = 'stereo.json'\n[cameras.stereo_right]\nurl = 'http://127.0.0.1:9/r'\n")
+    rig.write_text(text)
+    code = main(["calibrate", "extrinsics", "--rig", str(rig), "--poses", "8",
+                 "--out", str(tmp_path / "out")])
+    printed = capsys.readouterr().out
+    assert code == 0, printed
+    assert "residual" in printed and "RMS residual" in printed
+    saved = load_extrinsics(tmp_path / "base_from_left.json")
+    truth = base_from_camera(cameras.left)
+    assert np.linalg.norm(saved.translation_m - truth.translation_m) < 2e-3
+    assert "url = 'http://127.0.0.1:9/l'  # left" in rig.read_text()
+    config = load_rig_config(rig)  # the session's mode: calibrated and placed
+    assert config.stereo.base_from_left == tmp_path / "base_from_left.json"
+    report = json.loads((tmp_path / "out" / "extrinsics_calibration.json").read_text())
+    assert report["fit"]["poses_used"] == 8 and len(report["poses"]) == len(outcomes[0][0].poses)
+    # A refused run writes its report, and no pose.
+    (tmp_path / "base_from_left.json").unlink()
+    cameras.world = dataclasses.replace(world, arm=dataclasses.replace(  # not as configured
+        configured, upper_arm_m=configured.upper_arm_m + 0.03,
+        forearm_m=configured.forearm_m - 0.03))
+    code = main(["calibrate", "extrinsics", "--rig", str(rig), "--poses", "8",
+                 "--out", str(tmp_path / "refused")])
+    err = capsys.readouterr().err
+    assert code == 3 and "refused: the fit's RMS residual" in err and err.count("\n") == 1
+    assert not (tmp_path / "base_from_left.json").exists()
+    refused = json.loads((tmp_path / "refused" / "extrinsics_calibration.json").read_text())
+    assert "RMS residual" in refused["refusal"] and "fit" not in refused
