@@ -109,9 +109,7 @@ def test_setup_md_shows_every_picture() -> None:
 # to parse (when it parses, it has landed: take it off this list, so that its flags are
 # checked from then on).
 PENDING = (
-    (("setup", "arm"), None),
-    (("capture",), None), (("calibrate", "extrinsics"), None),
-    (("calibrate", "gripper"), "--rig"),
+    (("capture",), None),
 )
 # A command in an indented block, or in a code span (which may wrap onto the next line).
 COMMAND_LINE = re.compile(r"^    (stiffgrip .+)$", re.MULTILINE)
