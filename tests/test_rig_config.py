@@ -3,6 +3,8 @@ HardwareRig opened from one (on a Dynamixel bus emulator's pty and `sim:firmware
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import re
 import textwrap
@@ -10,14 +12,17 @@ from pathlib import Path
 
 import pytest
 
+from stiffgrip.cli import session as cli_session
 from stiffgrip.cli.main import main
 from stiffgrip.devices.dynamixel import BusConfig
+from stiffgrip.devices.dynamixel.tables import RPM
 from stiffgrip.emulators.dynamixel import DynamixelBusCore, open_pty_bus
 from stiffgrip.protocol import load_spec
-from stiffgrip.session.config import session_pipeline_config
+from stiffgrip.session.config import SessionConfig, session_pipeline_config
 from stiffgrip.session.interfaces import SessionError
 from stiffgrip.session.rigs.hardware_rig import HardwareRig
 from stiffgrip.session.rigs.rig_config import RigConfigError, load_rig_config
+from stiffgrip.session.rigs.sim_rig import SimRig
 
 GOOD = """
 [force]
@@ -272,3 +277,111 @@ def test_a_bad_estimation_entry_is_named(tmp_path, estimation, message) -> None:
     path = _write(tmp_path, "[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n" + estimation)
     with pytest.raises(RigConfigError, match=re.escape(message)):
         load_rig_config(path)
+
+
+# ---------------------------------------------------------------- [session]
+def test_the_session_table_gives_the_limits_in_si(tmp_path) -> None:
+    config = load_rig_config(_write(tmp_path, _BASE + textwrap.dedent("""
+        [session]
+        force_limit_n = 12
+        torque_limit_percent = 40
+        target_compression_mm = 4.5
+        home_pose_deg = [10, 20, 60, -5]
+        home_speed_rpm = 20
+        first_move_speed_rpm = 3
+        contact_force_n = 0.4
+        zero_tolerance_n = 0.25
+        load_check_force_n = 2.5
+        load_check_travel_mm = 1.5
+        """)))
+    s = config.session
+    assert s.force_limit_n == 12.0 and s.torque_limit == pytest.approx(0.4)
+    assert s.target_compression_m == pytest.approx(4.5e-3)
+    assert s.home_joint_rad == pytest.approx([math.radians(v) for v in (10, 20, 60, -5)])
+    assert s.home_speed_rad_s == pytest.approx(20 * RPM)
+    assert s.first_move_speed_rad_s == pytest.approx(3 * RPM)
+    assert (s.contact_force_n, s.zero_tolerance_n, s.load_check_force_n) == (0.4, 0.25, 2.5)
+    assert s.load_check_travel_m == pytest.approx(1.5e-3)
+
+
+def test_without_a_session_table_the_defaults_and_a_slow_first_move(tmp_path) -> None:
+    defaults = SessionConfig()
+    for text in (_BASE, _BASE + "[session]\n"):
+        s = load_rig_config(_write(tmp_path, text)).session
+        assert s.first_move_speed_rad_s == pytest.approx(5 * RPM)
+        assert s.home_speed_rad_s is None  # the servos' own configured speeds
+        assert dataclasses.replace(s, first_move_speed_rad_s=None, pipeline=defaults.pipeline) \
+            == defaults
+
+
+def test_a_low_force_limit_brings_the_load_check_with_it(tmp_path) -> None:
+    s = load_rig_config(_write(tmp_path, _BASE + "[session]\nforce_limit_n = 4\n")).session
+    assert s.force_limit_n == 4.0 and s.load_check_force_n == 2.0
+    s = load_rig_config(_write(tmp_path, _BASE + "[session]\ncontact_force_n = 0.15\n")).session
+    assert s.zero_tolerance_n == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize(("session", "expected"), [
+    ("force_limit_n = 0", "session.force_limit_n = 0: give the squeeze's force limit in N, "
+                          "above 0 and at most 100, e.g. force_limit_n = 15.0"),
+    ("force_limit_n = 500", "at most 100"),
+    ("force_limit_n = 'hard'", "session.force_limit_n = 'hard' has the wrong type: expected "
+                               "a number, e.g. force_limit_n = 15.0"),
+    ("force_limit_n = nan", "session.force_limit_n = nan"),
+    ("torque_limit_percent = 150", "session.torque_limit_percent = 150: give the gripper's "
+                                   "torque cap in % of its stall torque"),
+    ("target_compression_mm = -1", "session.target_compression_mm = -1: give how far"),
+    ("home_pose_deg = [0, 10]", "session.home_pose_deg = [0, 10]: expected 4 angles in "
+                                "degrees (base_yaw, shoulder, elbow, wrist_pitch), e.g. "
+                                "home_pose_deg = [0.0, 11.5, 68.8, 9.7]"),
+    ("home_pose_deg = [0, 0, 170, 0]", "session.home_pose_deg: elbow at 170 deg is outside "
+                                       "its limits [-140, 140] deg"),
+    ("home_speed_rpm = 0", "session.home_speed_rpm = 0: give every joint's speed cap"),
+    ("first_move_speed_rpm = 0", "session.first_move_speed_rpm = 0: give the arm's speed for "
+                                 "its first move after start, in rpm, above 0 and at most 120"),
+    ("first_move_speed_rpm = 'slow'", "session.first_move_speed_rpm = 'slow' has the wrong "
+                                      "type"),
+    ("contact_force_n = 20", "session.contact_force_n = 20 must be below "
+                             "session.force_limit_n (15)"),
+    ("force_limit_n = 5\ncontact_force_n = 6", "session.contact_force_n = 6 must be below "
+                                               "session.force_limit_n (5)"),
+    ("zero_tolerance_n = 0.5", "session.zero_tolerance_n = 0.5 must be below "
+                               "session.contact_force_n (0.3): a sensor off by that much would "
+                               "read as contact at once; e.g. zero_tolerance_n = 0.2"),
+    ("load_check_force_n = 15", "session.load_check_force_n = 15 must be below "
+                                "session.force_limit_n (15)"),
+    ("load_check_travel_mm = 0", "session.load_check_travel_mm = 0"),
+    ("force_limit = 15", "unknown key session.force_limit; allowed [session]: force_limit_n"),
+])
+def test_a_bad_session_table_names_the_key_the_range_and_an_example(tmp_path, session,
+                                                                    expected) -> None:
+    path = _write(tmp_path, f"{_BASE}[session]\n{session}\n")
+    with pytest.raises(RigConfigError) as caught:
+        load_rig_config(path)
+    message = str(caught.value)
+    assert expected in message and message.startswith(str(path))
+    assert "\n" not in message
+
+
+def test_the_session_tables_force_limit_reaches_the_session(tmp_path, monkeypatch,
+                                                            capsys) -> None:
+    """`stiffgrip session --rig FILE` squeezes up to the file's force limit, with its torque
+    cap. The rig behind the file is the fast simulated one (a hardware rig's ports are not
+    there): the config path from the file to the session is the CLI's own."""
+    rigs: list[SimRig] = []
+
+    def sim_rig(_rig_config) -> SimRig:
+        rigs.append(SimRig())
+        return rigs[-1]
+
+    monkeypatch.setattr(cli_session, "HardwareRig", sim_rig)
+    path = _write(tmp_path, _BASE + "[session]\nforce_limit_n = 4\ntorque_limit_percent = 40\n")
+    assert main(["session", "--rig", str(path), "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["stop_reason"] == "force_limit", summary["stop_detail"]
+    assert summary["force_limit_n"] == 4.0 and summary["torque_limit"] == pytest.approx(0.4)
+    # Stopped at 4 N (the default limit is 15 N; the 5 mm target needs ~11 N).
+    assert summary["max_force_n"] <= 1.05 * 4.0
+    assert rigs[0].truth.max_force_n <= 1.05 * 4.0
+    assert rigs[0].bus_core.servo(5).get("torque_limit") == round(0.4 * 1023)
+    assert "stop: force_limit" in capsys.readouterr().out

@@ -128,7 +128,9 @@ def test_a_servo_failure_mid_squeeze_stops_safely_and_keeps_the_streams() -> Non
     session = run_fast_session(seed=4, on_phase=fault)
     s = session.summary
     assert s["stop_reason"] == "dynamixel_failure"
-    assert "torque off" in s["stop_detail"]
+    # The gripper cannot be released (nor switched off); the arm is held, never let fall.
+    assert s["stop_detail"].endswith("the arm holds where it is; the gripper does not answer "
+                                     "(ServoTimeoutError)")
     assert len(session.result.feed.recording().force_t_s) > 1000  # the squeeze's, all kept
     assert s["coefficients_cm_n"] is not None
 

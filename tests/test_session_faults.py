@@ -60,9 +60,10 @@ def test_losing_the_marker_for_a_second_leaves_the_ekf_on_the_encoder() -> None:
     assert counts["fused"] == counts["camera_frames"] - counts["camera_missing"]
     assert counts["encoder_only"] == counts["encoder_readings"] - counts["fused"]
     start, end = lost[0], lost[0] + 1.0
-    inside = [value for t, value in fed.camera if start + TICK_S < t < end]
+    # A frame is fed at the encoder reading nearest its capture, up to half a tick either way.
+    inside = [value for t, value in fed.camera if start + TICK_S < t < end - TICK_S]
     assert len(inside) >= 28 and all(math.isnan(value) for value in inside)
-    outside = [value for t, value in fed.camera if t < start or t > end + TICK_S]
+    outside = [value for t, value in fed.camera if t < start - TICK_S or t > end + TICK_S]
     assert all(math.isfinite(value) for value in outside)
     assert s["compression_rmse_m"] < 60e-6 and s["r2"] >= 0.98
 
@@ -133,11 +134,18 @@ def test_a_long_timeout_storm_stops_safely_and_the_summary_is_written(tmp_path) 
     assert s["servos"]["bus"]["failures"] >= 1
     assert "retreat" not in s["phase_durations_s"]  # a bus that failed does not move the arm
     rig = session.rig
-    # The storm outlasts the release: opening fails, so every servo was told torque off
-    # (the writes reach the servos; only their replies are lost).
-    assert "torque off" in s["stop_detail"]
-    assert all(rig.bus_core.servo(servo.id).get("torque_enable") == 0
-               for servo in rig.bus_config.servos)
+    # The storm outlasts the first try to open; once it ends, every servo is held where it
+    # is (torque on, goal at the present position: the arm is never let fall) and the
+    # gripper opens.
+    assert s["stop_detail"].endswith("the release failed at first (ServoTimeoutError); once "
+                                     "the servos answered again they held where they were "
+                                     "and the gripper opened")
+    for servo in rig.bus_config.servos:
+        emulated = rig.bus_core.servo(servo.id)
+        assert emulated.get("torque_enable") == 1, servo.name
+        if servo.name != "gripper":
+            assert emulated.get("goal_position") == emulated.angle_to_count(emulated.angle_rad)
+    assert _opened(rig)
     assert s["coefficients_cm_n"] is not None
 
 
@@ -145,7 +153,7 @@ def test_a_storm_that_ends_before_the_release_lets_the_gripper_open() -> None:
     session = run_fast_session(seed=5, on_phase=_storm_at_squeeze(1.0, 0.03))
     s = session.summary
     assert s["stop_reason"] == "dynamixel_failure"
-    assert "torque off" not in s["stop_detail"]
+    assert "release" not in s["stop_detail"]  # it opened at the first try
     assert _opened(session.rig)
 
 
@@ -158,7 +166,7 @@ def test_a_storm_during_the_approach_ends_the_session_with_a_result() -> None:
     s = session.summary
     assert s["stop_reason"] == "dynamixel_failure"
     assert list(s["phase_durations_s"])[-2:] == ["approach", "release"]
-    assert "torque off" in s["stop_detail"]
+    assert "once the servos answered again they held where they were" in s["stop_detail"]
     assert s["max_force_n"] < SessionConfig().contact_force_n
 
 

@@ -11,11 +11,17 @@
 
 Exit status: 0 when the grasp ended as planned (target_compression, force_limit, travel_end);
 3 when it ended on a fault (watchdog, dynamixel_failure, camera_failure, device_error,
-no_contact, no_backoff), with every file written; 1 when the session could not start or go
-on (a device missing, the health check, locate or approach failed); 2 for bad usage; 130 or
-143 after SIGINT or SIGTERM. Ctrl-C or SIGTERM asks the session to stop safely: the squeeze
-ends, the gripper opens and the summary and recording are written. A second signal aborts at
-once (torque off). A signal while the rig is still starting ends the run with nothing written.
+no_contact, no_backoff, sensor_not_zero, force_mismatch), with every file written; 1 when
+the session could not start or go on (a device missing, the health check, locate or approach
+failed); 2 for bad usage; 130 or 143 after SIGINT or SIGTERM. Ctrl-C or SIGTERM asks the
+session to stop safely: the squeeze ends, the gripper opens and the summary and recording are
+written. A second signal aborts at once: the arm holds where it is and the gripper is told to
+open (the arm is never let fall). A signal while the rig is still starting ends the run with
+nothing written.
+
+On a rig config (--rig, and the default session's) the limits are its `[session]` table's
+(force, torque, compression, home pose and speeds, the sensor checks; host/docs/rigs.md);
+--fast runs with `SessionConfig`'s defaults.
 
 --out follows the run-folder policy (host/docs/cli.md): one that holds files is refused
 unless --overwrite; the run is written beside it as <out>.partial-<random> and renamed into
@@ -40,7 +46,7 @@ from typing import Any
 
 from ..emulators.simavr import SimavrError
 from ..run_folders import StagedFolder, fresh_folder
-from ..session.config import SessionConfig, session_pipeline_config
+from ..session.config import session_pipeline_config
 from ..session.fast_session import run_fast_session
 from ..session.interfaces import SessionError
 from ..session.machine import GraspSession
@@ -61,7 +67,7 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 EXIT_FAILED = 1  # the session could not start or go on
 EXIT_FAULT = 3  # the grasp ended on a fault, safely
 FAULT_STOPS = ("watchdog", "dynamixel_failure", "camera_failure", "device_error", "no_contact",
-               "no_backoff")
+               "no_backoff", "sensor_not_zero", "force_mismatch")
 
 
 class _InterruptedBeforeStart(Exception):
@@ -257,7 +263,9 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
             soften = None if args.soften_at is None else (args.soften_at,
                                                            1.0 - args.soften_by)
             channel.schedule(args.fault, soften)
-        session_config = SessionConfig(pipeline=session_pipeline_config(rig_config.estimation))
+        # The rig's limits ([session]) with the rig's estimation.
+        session_config = dataclasses.replace(
+            rig_config.session, pipeline=session_pipeline_config(rig_config.estimation))
         try:
             printer = ProgressPrinter(link_stats=rig.force.stats, servo_stats=rig.servo_stats)
             run = run_session(rig, session_config, observers=[printer, *observers],
@@ -265,7 +273,7 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
                               images=args.images,
                               scoring=None if channel is None else channel.scoring)
         except KeyboardInterrupt:
-            rig.safe_stop()  # aborted by a second signal: let the servos go limp
+            rig.safe_stop()  # aborted by a second signal: the arm holds, the gripper opens
             raise
     return run.summary
 

@@ -177,6 +177,18 @@ class Rig(Protocol):
 
     def servo_stats(self) -> dict[str, Any]: ...
 
-    def safe_stop(self) -> None:
-        """Torque off on every servo that still answers."""
+    def hold_still(self) -> None:
+        """Every servo (the arm's joints and the gripper) holds where it is: its goal set to
+        its present position and its torque on, so that servos a power loss or a stop left
+        limp hold again without moving. Raises when a servo does not answer."""
+        ...
+
+    def set_arm_speed(self, speed_rad_s: float | None) -> None:
+        """Cap every arm joint's speed at speed_rad_s (rad/s); None: the configured speeds."""
+        ...
+
+    def safe_stop(self) -> str:
+        """After a fault, at once and best effort: the arm holds where it is (its joints keep
+        or regain their torque, at their present position) and the gripper is told to open,
+        or, if it cannot be, goes limp. Never lets the arm fall. Returns what was done."""
         ...

@@ -3,8 +3,11 @@
     health -> home -> locate (stereo) -> approach (PBVS) -> open -> close (until contact)
       -> squeeze (steps u_t) -> hold -> release -> retreat (lift, home)
 
-The close is fast (coarse contact); the squeeze opens by `backoff_m` and meets the object again
-at its own slow pace, and only from there are the streams fed to the estimation.
+The first home goes at `first_move_speed_rad_s` (the arm may start anywhere). Before the close,
+with the jaws open, the sensor must read ~0 (`safety.zero_check`). The close is fast (coarse
+contact); the squeeze opens by `backoff_m` and meets the object again at its own slow pace,
+and only from there are the streams fed to the estimation. After a fault the arm holds where
+it is (torque on, again if a power loss left it limp) and only the gripper lets go.
 
 What each tick reads and feeds, and the safety checks that end a grasp, are in
 host/docs/session.md, "Every tick, and the safety checks".
@@ -40,18 +43,22 @@ from .interfaces import (
     SessionError,
 )
 from .observer import SessionObserver, SessionObservers
-from .safety import ForceSafety
+from .safety import ForceSafety, LoadCrossCheck, servo_jaw_force_n, zero_check
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
           "release", "retreat")
 # Failures after which the arm stays where it is: a bus that cannot be trusted (and after
-# any requested stop: whoever asked wants the rig still).
+# any requested stop: whoever asked wants the rig still). After them every servo is first
+# made to hold where it is (a power loss leaves them limp) before the gripper opens.
 NO_RETREAT = ("dynamixel_failure", "device_error")
 # The grasp: the watchdog, the force limit and the front camera's watch are armed.
 GRASP_PHASES = ("close", "squeeze", "hold")
 # A requested stop ends the session (from the release on it is ignored).
 STOPPABLE_PHASES = ("home", "locate", "approach", "open", *GRASP_PHASES)
 ENCODER_HISTORY = 64  # encoder readings kept for frames to join: far more than a latency
+# While the servos do not answer after a bus failure, they are asked again this often (s):
+# a power loss keeps them silent for a while, and each try costs a transaction's retries.
+RECOVER_RETRY_S = 0.1
 # A frame may wait this much beyond its camera's latency to reach the session (transport and
 # decoding jitter); later ones are counted late and not fused.
 CAMERA_ARRIVAL_MARGIN_S = 0.02
@@ -122,6 +129,7 @@ class GraspSession:
         self.rig = rig
         self.config = config or SessionConfig()
         self.safety = ForceSafety.of(self.config)
+        self.load_check = LoadCrossCheck.of(self.config)
         self.on_phase = on_phase or (lambda _name: None)
         self.observers = SessionObservers(observers)
         self.arm = _ObservedArm(rig.arm, rig.clock, self.observers)
@@ -138,6 +146,7 @@ class GraspSession:
         self._last_force_t_s = -math.inf
         self._latest_force_n = 0.0
         self._max_force_n = 0.0
+        self._zero_forces_n: list[float] | None = None  # collected while the zero is checked
         self._estimating = False  # streams go to the pipeline (and the recording)
         self._last_frame_t_s = -math.inf
         # The encoder readings fed lately (their times), which camera frames join.
@@ -166,7 +175,7 @@ class GraspSession:
         reason, detail = "released", ""
         try:
             self._enter("home")
-            self._home()
+            self._home(self._first_move_speed_rad_s())
             self._enter("locate")
             goal = self._locate()
             self._enter("approach")
@@ -174,6 +183,7 @@ class GraspSession:
             self._enter("open")
             self.rig.gripper.set_torque_limit(self.config.torque_limit)
             self._open()
+            self._check_zero()
             self._enter("close")
             self._start_camera()
             self._close_to_contact()
@@ -193,13 +203,16 @@ class GraspSession:
                 raise
             reason, detail = "device_error", f"{type(error).__name__}: {error}"
         self._estimating = False
-        if not self._grasping:
+        bus_failed = reason in NO_RETREAT
+        if bus_failed:
+            self._hold_still()
+        elif not self._grasping:
             self._hold_arm()
         # The estimation ends with the grasp: the release (the jaw leaving the sponge, force 0
         # at negative compression) is not the object's law and would bend the fit.
         self.feed.finish()
         self._enter("release")
-        failure = self._release()
+        failure = self._release(bus_failed)
         if not failure and reason not in NO_RETREAT and self._stop_request is None:
             self._enter("retreat")
             failure = self._retreat()
@@ -241,9 +254,29 @@ class GraspSession:
     def _hold_arm(self) -> None:
         """Stopped before the grasp: keep the arm where it is (the approach's last goal may
         be ahead of it). Best effort: the bus may be what failed."""
-        # Nothing more to do if this fails too: the release torques off if it must.
+        # Nothing more to do if this fails too: the release's safe stop holds it if it can.
         with contextlib.suppress(Exception):
             self.arm.command_joint_angles(self.arm.read_joint_angles())
+
+    def _hold_still(self) -> bool:
+        """Every servo holds where it is, torque on (`Rig.hold_still`), and the gripper's
+        torque cap is set again (a power loss resets it to full); whether that worked."""
+        try:
+            self.rig.hold_still()
+            self.rig.gripper.set_torque_limit(self.config.torque_limit)
+        except Exception:  # the bus may still be out: the caller says what to do next
+            return False
+        return True
+
+    def _recover(self) -> bool:
+        """`_hold_still` again and again for up to recover_timeout_s (s) of the rig's clock:
+        servos whose power is out do not answer, and come back limp. Whether it worked."""
+        deadline = Deadline(self.rig.clock, self.config.recover_timeout_s)
+        while not self._hold_still():
+            if deadline.expired():
+                return False
+            self.rig.sleep(RECOVER_RETRY_S)
+        return True
 
     # ------------------------------------------------------------------ phases
     def _enter(self, phase: str | None) -> None:
@@ -291,17 +324,43 @@ class GraspSession:
                                f"devices): {lines}")
         return report
 
-    def _home(self) -> None:
-        arm, home = self.arm, np.asarray(self.config.home_joint_rad, dtype=float)
+    def _first_move_speed_rad_s(self) -> float | None:
+        """The first home's speed cap (rad/s): the first move's, or a home's if slower."""
+        caps = [cap for cap in (self.config.first_move_speed_rad_s,
+                                self.config.home_speed_rad_s) if cap is not None]
+        return min(caps, default=None)
+
+    def _home(self, speed_rad_s: float | None) -> None:
+        """The arm to home_joint_rad, every joint's speed capped at speed_rad_s (rad/s; None:
+        the configured speeds), which come back once it is there."""
+        home = np.asarray(self.config.home_joint_rad, dtype=float)
+        timeout_s = self.config.home_timeout_s
+        if speed_rad_s is not None:
+            self.rig.set_arm_speed(speed_rad_s)
+            distance_rad = float(np.max(np.abs(self.arm.read_joint_angles() - home)))
+            timeout_s += distance_rad / speed_rad_s
+        try:
+            self._reach(home, timeout_s)
+        except BaseException:
+            if speed_rad_s is not None:
+                self._hold_arm()  # stopped where it is before its speed goes back up
+                with contextlib.suppress(Exception):  # the bus may be what failed
+                    self.rig.set_arm_speed(None)
+            raise
+        if speed_rad_s is not None:
+            self.rig.set_arm_speed(None)
+
+    def _reach(self, home: np.ndarray, timeout_s: float) -> None:
+        """Command home (rad) and wait until the arm is within home_tolerance_rad of it."""
+        arm = self.arm
         arm.command_joint_angles(home)
-        deadline = Deadline(self.rig.clock, self.config.home_timeout_s)
+        deadline = Deadline(self.rig.clock, timeout_s)
         while True:
             error = float(np.max(np.abs(arm.read_joint_angles() - home)))
             if error <= self.config.home_tolerance_rad:
                 return
             if deadline.expired():
-                raise SessionError(f"the arm did not reach home in "
-                                   f"{self.config.home_timeout_s:g} s (off by "
+                raise SessionError(f"the arm did not reach home in {timeout_s:g} s (off by "
                                    f"{math.degrees(error):.1f} deg)")
             self._sleep(self.config.tick_s)
 
@@ -360,7 +419,7 @@ class GraspSession:
                 if not converged:
                     return (f"retreat: the lift stopped {error_m * 1000:.1f} mm short; the arm "
                             "stays there")
-            self._home()
+            self._home(self.config.home_speed_rad_s)
         except (SessionError, ServoingError, UnreachableTargetError, DynamixelError) as error:
             return f"retreat failed ({type(error).__name__}: {error}); the arm stays there"
         return ""
@@ -383,6 +442,19 @@ class GraspSession:
 
         if not self._tick_until(opened, self.config.open_timeout_s):
             raise SessionError(f"the gripper did not open in {self.config.open_timeout_s:g} s")
+
+    def _check_zero(self) -> None:
+        """With the jaws open and still, before the close: the sensor's mean over
+        zero_window_s must be within zero_tolerance_n of zero (`safety.zero_check`)."""
+        self._zero_forces_n = []
+        try:
+            self._tick_until(lambda: False, self.config.zero_window_s)
+            forces_n = self._zero_forces_n
+        finally:
+            self._zero_forces_n = None
+        why = zero_check(forces_n, self.config.zero_tolerance_n)
+        if why is not None:
+            raise _SafeStop("sensor_not_zero", why)
 
     def _close_to_contact(self) -> None:
         g = self.rig.gripper.geometry
@@ -428,21 +500,35 @@ class GraspSession:
             force_before = force
             self._step(self._target_m + c.squeeze_step_m)
 
-    def _release(self) -> str:
-        """Open; if that fails, torque off everything. Returns "" or what went wrong."""
+    def _release(self, bus_failed: bool) -> str:
+        """Open the gripper; the arm is never let go. After a bus failure every servo is
+        first made to hold where it is (`_hold_still`: a power loss leaves them limp, and a
+        limp arm falls). If opening fails, the servos get recover_timeout_s to answer
+        again (a power loss) and the gripper is opened again; failing that, the rig's safe
+        stop (the arm holds, the gripper is told to open or goes limp). The session still
+        ends normally, so that what was recorded reaches the summary and the recording.
+        Returns "" or what went wrong."""
+        if bus_failed:
+            self._hold_still()
         try:
             self._open()
+            return ""
         except PortLostError:
             # Nothing reaches the servos any more, not even a torque off: they hold their
             # last goal until their power goes. Say so plainly.
             return ("release impossible, the bus's port is gone: the servos hold their last "
                     "goal; switch their power off")
         except Exception as error:
-            # Opening failed: nothing left but to let the servos go limp. The session still
-            # ends normally so that what was recorded reaches the summary and the recording.
-            self.rig.safe_stop()
-            return f"release failed ({type(error).__name__}: {error}): torque off"
-        return ""
+            failure = f"{type(error).__name__}: {error}"
+        if self._recover():
+            try:
+                self._open()
+                return (f"the release failed at first ({failure.partition(':')[0]}); once the "
+                        "servos answered again they held where they were and the gripper "
+                        "opened")
+            except Exception as error:
+                failure = f"{failure}; again: {type(error).__name__}: {error}"
+        return f"release failed ({failure}): {self.rig.safe_stop()}"
 
     # ------------------------------------------------------------------ one tick
     def _step(self, target_m: float) -> None:
@@ -538,6 +624,8 @@ class GraspSession:
         if self._estimating:
             for reading in readings:
                 self.feed.push(FORCE, reading.t_host_s, reading.force_n)
+        if self._zero_forces_n is not None:
+            self._zero_forces_n.extend(reading.force_n for reading in readings)
         peak = max(reading.force_n for reading in readings)
         self._max_force_n = max(self._max_force_n, peak)
         self._last_force_t_s = readings[-1].t_host_s
@@ -591,3 +679,9 @@ class GraspSession:
             self._step(max(self._target_m - self.config.squeeze_step_m,
                            self.rig.gripper.geometry.travel_min_m))
             raise _SafeStop("force_limit", stop)
+        if not self._force_stale:
+            servo_n = servo_jaw_force_n(state.servo.torque_nm, state.theta_rad,
+                                        self.rig.gripper.geometry)
+            stop = self.load_check.judge(self._target_m, self._latest_force_n, servo_n)
+            if stop is not None:
+                raise _SafeStop("force_mismatch", stop)

@@ -1,7 +1,8 @@
 """The files a simulated rig hands a session: an ordinary rig config and what it names.
 
     rig.toml             [force] and [dynamixel] ports (ptys), [cameras] by URL with their
-                         latency, [estimation] file, and [simulation] url (the side channel)
+                         latency, [estimation] file, [session] (a quicker first move than
+                         hardware's default) and [simulation] url (the side channel)
     estimation.toml      the gripper's geometry and compliance, the front camera's eq. 2
     stereo.json          the stereo pair's calibration (`stiffgrip calibrate stereo`'s format)
     base_from_left.json  the left camera's pose in the arm's base frame (the extrinsics)
@@ -28,6 +29,10 @@ RIG_FILE = "rig.toml"
 ESTIMATION_FILE = "estimation.toml"
 STEREO_FILE = "stereo.json"
 EXTRINSICS_FILE = "base_from_left.json"
+# The simulated arm's first move (home, from its power-up pose at 0 rad) at this speed: the
+# slow first move is exercised, and the session's timeline stays that of the docs (the squeeze
+# about 5 s in); hardware's default of 5 rpm would add ~2 s to every simulated session.
+FIRST_MOVE_SPEED_RPM = 30.0
 # The config's names for the rig's cameras.
 CAMERA_ROLES = {LEFT: "stereo_left", RIGHT: "stereo_right", FRONT: "front"}
 
@@ -68,6 +73,7 @@ def write_rig_files(folder: Path, endpoints: RigEndpoints, estimation: Estimatio
     if target_mm is not None:
         config["target"] = {"position_mm": target_mm}
     config["estimation"] = {"file": ESTIMATION_FILE}
+    config["session"] = {"first_move_speed_rpm": FIRST_MOVE_SPEED_RPM}
     config["simulation"] = {"url": endpoints.simulation_url}
     path = folder / RIG_FILE
     header = "".join(f"# {line}\n" for line in comment.splitlines())

@@ -36,6 +36,7 @@ from ...vision.extrinsics import load_extrinsics
 from ...vision.sources import LiveCamera
 from ..interfaces import SessionCamera, SessionError
 from .cameras import LiveSessionCamera
+from .chain_controls import ChainRigControls
 from .health import ChainRigReports
 from .link_force_sensor import LinkForceSensor
 from .locate import StereoLocator
@@ -63,7 +64,7 @@ def open_chain(bus_config: BusConfig) -> ServoChain:
     return chain
 
 
-class SerialRig(ChainRigReports):
+class SerialRig(ChainRigReports, ChainRigControls):
     """The real drivers on serial ports (see the module docstring). Call `close()` when done.
 
     bus_config: the Dynamixel bus (`port` a device or a pty path); force_port: the force

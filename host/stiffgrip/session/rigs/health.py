@@ -45,8 +45,9 @@ def vision_health(camera: SessionCamera | None,
 
 
 class ChainRigReports:
-    """`Rig.health`, `Rig.servo_stats` and `Rig.safe_stop` for a rig whose servos are a
-    `ServoChain` (every rig here): the force sensor, each servo, the cameras."""
+    """`Rig.health` and `Rig.servo_stats` for a rig whose servos are a `ServoChain` (every
+    rig here): the force sensor, each servo, the cameras. (`chain_controls.ChainRigControls`
+    is the other half: holding the arm, its speed, the safe stop.)"""
 
     force: ForceSensor
     chain: ServoChain
@@ -59,7 +60,3 @@ class ChainRigReports:
 
     def servo_stats(self) -> dict[str, Any]:
         return chain_stats(self.chain)
-
-    def safe_stop(self) -> None:
-        """Torque off on every servo that still answers."""
-        self.chain.safe_stop()

@@ -34,6 +34,18 @@
     [estimation]                 # optional: this rig's estimation config (host/docs/estimation.md)
     file = "estimation.toml"     # its gripper (L, a, alpha, k_g) and front camera (f/d, p0)
 
+    [session]                    # optional: the grasp's limits (each key optional; defaults
+    force_limit_n = 15.0         #   shown). The squeeze never passes this force, N
+    torque_limit_percent = 50    # the gripper's torque cap, % of stall torque
+    target_compression_mm = 5.0  # squeeze the object this far, mm
+    home_pose_deg = [0.0, 11.5, 68.8, 9.7]  # base_yaw, shoulder, elbow, wrist_pitch, degrees
+    # home_speed_rpm = 20        # every joint's speed cap when homing (default: the servos')
+    first_move_speed_rpm = 5     # the arm's first move after start (home), every joint, rpm
+    contact_force_n = 0.3        # contact when the force reaches this, N
+    zero_tolerance_n = 0.2       # before the close, the open jaws' force must be this near 0
+    load_check_force_n = 3.0     # the gripper servo's load and the sensor must agree from
+    load_check_travel_mm = 1.0   #   this force on, over this much jaw travel
+
     [simulation]                 # only in the rig config of `stiffgrip emulate rig`: its side
     url = "http://127.0.0.1:PORT"  # channel (the truth, fault injection); hardware has none
 
@@ -51,11 +63,13 @@ from typing import Any
 
 from ...devices.dynamixel import BusConfig, DynamixelConfigError, load_bus_config
 from ...estimation.config import ConfigError, EstimationConfig, load_config
+from ...kinematics import JOINT_NAMES
 from ...protocol import load_spec
 from ...toml_files import read_toml
+from ..config import SessionConfig
 
 CAMERA_ROLES = ("stereo_left", "stereo_right", "front")
-_TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation", "simulation")
+_TOP_KEYS = ("force", "dynamixel", "cameras", "target", "estimation", "session", "simulation")
 _SIMULATION_KEYS = ("url",)
 _ESTIMATION_KEYS = ("file",)
 _FORCE_KEYS = ("port", "baud")
@@ -68,6 +82,17 @@ MAX_CAMERA_LATENCY_MS = 1000.0
 _CAMERAS_KEYS = (*CAMERA_ROLES, "base_from_left", "block_size_mm")
 DEFAULT_BLOCK_SIZE_M = (0.025, 0.025, 0.025)
 _TARGET_KEYS = ("position_mm",)
+_SESSION_KEYS = ("force_limit_n", "torque_limit_percent", "target_compression_mm",
+                 "home_pose_deg", "home_speed_rpm", "first_move_speed_rpm", "contact_force_n",
+                 "zero_tolerance_n", "load_check_force_n", "load_check_travel_mm")
+RPM = 2 * math.pi / 60  # rad/s per rpm
+# A rig config's arm makes its first move (home) this slowly unless it says otherwise: at
+# start the arm may be anywhere, and a person beside it should see it coming.
+DEFAULT_FIRST_MOVE_SPEED_RPM = 5.0
+MAX_SPEED_RPM = 120.0  # above the AX-18A's (97 rpm) and MX-28's (55 rpm) top speeds
+MAX_FORCE_LIMIT_N = 100.0  # the A201 FlexiForce's range: 111 N
+MAX_COMPRESSION_MM = 50.0  # half the jaws' travel
+MAX_LOAD_CHECK_TRAVEL_MM = 10.0
 _EXAMPLES = {
     "force.port": 'port = "/dev/ttyACM0" (the force board\'s serial device, or "sim:firmware")',
     "dynamixel.port": 'port = "/dev/ttyUSB0" (the Dynamixel adapter\'s serial device)',
@@ -113,8 +138,10 @@ class RigConfig:
     cameras: by role (`CAMERA_ROLES`), only those configured; stereo: what locating with the
     pair needs; estimation: the rig's estimation config (None: the defaults);
     target_position_m: the object's place in the base frame (m) when given instead of the
-    stereo cameras; simulation_url: the side channel of a simulated rig (None on hardware);
-    path: the file read.
+    stereo cameras; session: the grasp's limits and safety settings from `[session]` (its
+    defaults without it: `SessionConfig`'s, with a slow first move), its pipeline the default
+    one (`stiffgrip session` puts the rig's estimation in it); simulation_url: the side
+    channel of a simulated rig (None on hardware); path: the file read.
     """
 
     force_port: str
@@ -124,6 +151,8 @@ class RigConfig:
     stereo: StereoSetup | None = None
     estimation: EstimationConfig | None = None
     target_position_m: tuple[float, float, float] | None = None
+    session: SessionConfig = dataclasses.field(default_factory=lambda: SessionConfig(
+        first_move_speed_rad_s=DEFAULT_FIRST_MOVE_SPEED_RPM * RPM))
     simulation_url: str | None = None
     path: Path | None = None
 
@@ -345,6 +374,91 @@ def _target(path: Path, data: Any) -> tuple[float, float, float]:
     return x, y, z
 
 
+def _bounded(table: _Reader, key: str, default: float, low: float, high: float, what: str,
+             example: str, *, low_allowed: bool = False) -> float:
+    """A number in (low, high] ([low, high] with low_allowed); what: its unit and meaning
+    for the message."""
+    value = table.get(key, float, default, example=f"{key} = {example}")
+    above = value >= low if low_allowed else value > low
+    if not (math.isfinite(value) and above and value <= high):
+        low_text = f"{low:g} or more" if low_allowed else f"above {low:g}"
+        raise table.error(f"session.{key} = {value:g}: give {what}, {low_text} and at most "
+                          f"{high:g}, e.g. {key} = {example}")
+    return value
+
+
+def _below(table: _Reader, key: str, value: float, other: str, other_value: float,
+           why: str, example: str) -> None:
+    """value must be below other_value (the key `other`); why: what goes wrong otherwise."""
+    if value >= other_value:
+        raise table.error(f"session.{key} = {value:g} must be below session.{other} "
+                          f"({other_value:g}): {why}; e.g. {key} = {example}")
+
+
+def _session(path: Path, data: Any, bus: BusConfig) -> SessionConfig:
+    """The [session] table as a `SessionConfig` (SI); `bus` for the joints' limits."""
+    table = _Reader(path, "session", data, _SESSION_KEYS)
+    base = SessionConfig()
+    force_limit_n = _bounded(table, "force_limit_n", base.force_limit_n, 0, MAX_FORCE_LIMIT_N,
+                             "the squeeze's force limit in N", "15.0")
+    torque_percent = _bounded(table, "torque_limit_percent", base.torque_limit * 100, 0, 100,
+                              "the gripper's torque cap in % of its stall torque", "50")
+    compression_mm = _bounded(table, "target_compression_mm",
+                              base.target_compression_m * 1000, 0, MAX_COMPRESSION_MM,
+                              "how far to squeeze the object, in mm", "5.0")
+    home_deg = _numbers(table, "home_pose_deg", 4, "home_pose_deg = [0.0, 11.5, 68.8, 9.7]",
+                        what=f"4 angles in degrees ({', '.join(JOINT_NAMES)})")
+    home_rad = (base.home_joint_rad if home_deg is None
+                else tuple(math.radians(v) for v in home_deg))
+    servos = {servo.name: servo for servo in bus.servos}
+    for name, theta in zip(JOINT_NAMES, home_rad, strict=True):
+        servo = servos.get(name)
+        if servo is None:  # a bus without the arm: the session says so when it opens it
+            continue
+        if not servo.min_rad - 1e-9 <= theta <= servo.max_rad + 1e-9:
+            raise table.error(f"session.home_pose_deg: {name} at {math.degrees(theta):g} deg is "
+                              f"outside its limits [{math.degrees(servo.min_rad):g}, "
+                              f"{math.degrees(servo.max_rad):g}] deg (the bus config's); give "
+                              "an angle inside them, e.g. home_pose_deg = [0.0, 11.5, 68.8, 9.7]")
+    home_speed = None
+    if "home_speed_rpm" in table.data:
+        home_speed = _bounded(table, "home_speed_rpm", 0.0, 0, MAX_SPEED_RPM,
+                              "every joint's speed cap when homing, in rpm", "20")
+    first_speed = _bounded(table, "first_move_speed_rpm", DEFAULT_FIRST_MOVE_SPEED_RPM, 0,
+                           MAX_SPEED_RPM, "the arm's speed for its first move after start, "
+                           "in rpm", "5")
+    contact_n = _bounded(table, "contact_force_n", base.contact_force_n, 0, MAX_FORCE_LIMIT_N,
+                         "the force that counts as contact, in N", "0.3")
+    _below(table, "contact_force_n", contact_n, "force_limit_n", force_limit_n,
+           "contact is a light touch, well before the limit", "0.3")
+    # The defaults of the two below follow a lower contact force or limit, where needed.
+    zero_default_n = (base.zero_tolerance_n if base.zero_tolerance_n < contact_n
+                      else contact_n * 2 / 3)
+    zero_n = _bounded(table, "zero_tolerance_n", zero_default_n, 0, MAX_FORCE_LIMIT_N,
+                      "how far from 0 N the open jaws' force may be, in N", "0.2")
+    _below(table, "zero_tolerance_n", zero_n, "contact_force_n", contact_n,
+           "a sensor off by that much would read as contact at once", "0.2")
+    load_default_n = min(base.load_check_force_n, force_limit_n / 2)
+    load_n = _bounded(table, "load_check_force_n", load_default_n, 0, MAX_FORCE_LIMIT_N,
+                      "the force from which the gripper servo's load and the sensor must "
+                      "agree, in N", "3.0")
+    _below(table, "load_check_force_n", load_n, "force_limit_n", force_limit_n,
+           "above the limit they would never be compared", "3.0")
+    load_travel_mm = _bounded(table, "load_check_travel_mm", base.load_check_travel_m * 1000,
+                              0, MAX_LOAD_CHECK_TRAVEL_MM, "the jaw travel over which the "
+                              "servo's load and the sensor may disagree, in mm", "1.0")
+    try:
+        return dataclasses.replace(
+            base, force_limit_n=force_limit_n, torque_limit=torque_percent / 100,
+            target_compression_m=compression_mm / 1000, home_joint_rad=home_rad,
+            home_speed_rad_s=None if home_speed is None else home_speed * RPM,
+            first_move_speed_rad_s=first_speed * RPM, contact_force_n=contact_n,
+            zero_tolerance_n=zero_n, load_check_force_n=load_n,
+            load_check_travel_m=load_travel_mm / 1000)
+    except ValueError as error:  # what the checks above missed; SessionConfig says it
+        raise table.error(f"[session]: {error}") from None
+
+
 def _simulation(path: Path, data: Any) -> str:
     table = _Reader(path, "simulation", data, _SIMULATION_KEYS)
     url = table.get("url", str, required=True, example='url = "http://127.0.0.1:PORT"')
@@ -365,14 +479,16 @@ def rig_config_from_dict(data: dict[str, Any], path: Path) -> RigConfig:
     force_port, force_baud = _force(path, data["force"])
     cameras, stereo = _cameras(path, data["cameras"]) if "cameras" in data else ({}, None)
     estimation = _estimation(path, data["estimation"]) if "estimation" in data else None
+    bus = _bus(path, data["dynamixel"])
     return RigConfig(
         force_port=force_port,
         force_baud=force_baud,
-        bus=_bus(path, data["dynamixel"]),
+        bus=bus,
         cameras=cameras,
         stereo=stereo,
         estimation=estimation,
         target_position_m=_target(path, data["target"]) if "target" in data else None,
+        session=_session(path, data.get("session", {}), bus),
         simulation_url=_simulation(path, data["simulation"]) if "simulation" in data else None,
         path=path,
     )

@@ -19,6 +19,10 @@ is the object's true place.
 Faults, each from a simulated time on:
 - `mute_force_at(t_s)`: the force board falls silent, its port still there (a hung board);
 - `unplug_force_at(t_s)`: the force board's port goes away (an unplugged board);
+- `disconnect_sensor_at(t_s)`: the FlexiForce's leads come off the board: it reads 0 N (with
+  its noise) whatever the jaws push, the board streaming on;
+- `offset_sensor(offset_n, from_s)`: the FlexiForce reads offset_n more than it feels (a
+  drifted sensor, or something pressing on it);
 - `hide_marker(start_s, duration_s)`: the front camera loses the marker (a hand in front);
 - `fail_camera_at(t_s, silent)`: the front camera stops delivering, or its driver fails;
 - `dynamixel_storm(start_s, duration_s, drop_rate, corrupt_rate)`: the bus emulator drops or
@@ -47,6 +51,7 @@ from ...sim import rig_faults
 from ...sim.rig_faults import Fault
 from ...sim.rig_world import SimRigParams, SimWorld
 from .cameras import SimCamera, sim_front_camera
+from .chain_controls import ChainRigControls
 from .health import ChainRigReports
 from .link_force_sensor import LinkForceSensor
 from .locate import StereoLocator, sim_stereo_locator
@@ -117,13 +122,15 @@ class _StormClock(SimulatedClock):
         self._next_change_s = min(later, default=math.inf)
 
 
-class SimRig(ChainRigReports):
+class SimRig(ChainRigReports, ChainRigControls):
     """The simulated rig (see the module docstring). Call `close()` when done."""
 
     def __init__(self, params: SimRigParams | None = None,
                  config: EstimationConfig | None = None) -> None:
         self.params = params or SimRigParams()
         self.config = config or EstimationConfig.default()
+        self._sensor_off_from_s = math.inf
+        self._sensor_offset: tuple[float, float] = (0.0, math.inf)  # (N, from s)
         self.clock = _StormClock()
         self.bus_config = BusConfig.default_rig("sim:dynamixel")
         self.servo_config = self.bus_config.servo("gripper")
@@ -168,6 +175,15 @@ class SimRig(ChainRigReports):
     def unplug_force_at(self, t_s: float) -> None:
         """From t_s (s) on, the force board's port is gone (a pulled USB cable)."""
         self._transport.unplug_from_s = t_s
+
+    def disconnect_sensor_at(self, t_s: float) -> None:
+        """From t_s (s) on, the FlexiForce's leads are off the board: it reads 0 N (and its
+        noise) while the jaws push on the object as before."""
+        self._sensor_off_from_s = t_s
+
+    def offset_sensor(self, offset_n: float, from_s: float = 0.0) -> None:
+        """From from_s (s) on, the FlexiForce reads offset_n (N) more than it feels."""
+        self._sensor_offset = (offset_n, from_s)
 
     def hide_marker(self, start_s: float, duration_s: float) -> None:
         """The front camera does not see the marker in [start_s, start_s + duration_s)."""
@@ -222,7 +238,11 @@ class SimRig(ChainRigReports):
         """The contact force (N) at time t_s, for the twin's FlexiForce."""
         servo = self._servo()
         servo.advance_to(t_s)  # a no-op when the bus has already moved it past t_s
-        return self.world.sample_force(servo.angle_rad, t_s)
+        force_n = self.world.sample_force(servo.angle_rad, t_s)  # the truth, logged
+        if t_s >= self._sensor_off_from_s:
+            return 0.0
+        offset_n, from_s = self._sensor_offset
+        return force_n + offset_n if t_s >= from_s else force_n
 
     def close(self) -> None:
         self.link.close()
