@@ -30,7 +30,7 @@ def _load_bus(path: Path) -> BusConfig:
     # Here, not at the top: the session package (the rig config's home) loads in ~0.2 s.
     from ..session.rigs.rig_config import load_rig_config
 
-    return load_rig_config(path).bus
+    return load_rig_config(path, require_calibration=False).bus
 
 
 def run(args: argparse.Namespace) -> int:

@@ -75,7 +75,7 @@ def _bus_config(args: argparse.Namespace) -> BusConfig | None:
         from ..session.rigs.rig_config import RigConfigError, load_rig_config
 
         try:
-            bus = load_rig_config(args.rig).bus
+            bus = load_rig_config(args.rig, require_calibration=False).bus
         except RigConfigError as error:
             raise CliError(str(error)) from None
     elif args.bus_file is not None:
