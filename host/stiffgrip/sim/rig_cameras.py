@@ -10,13 +10,16 @@ Both simulated rigs render these: the fast one frame by frame on its simulated c
 (`session.rigs.cameras.SimCamera`), the real-time rig process as MJPEG streams on the wall clock
 (`simrig.camera_streams`). The pair's exact calibration and the left camera's pose in the
 base frame are what `stiffgrip calibrate stereo` and the extrinsics fit would give on a rig.
+A world rig's cameras (`sim.world_cameras`) see the world file's truth instead, and give
+their scene in parts (`SceneParts`): what changes now and then, and what moves every frame.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -24,7 +27,15 @@ from ..gripper_model import CameraConfig
 from ..vision.calibration import StereoCalibration
 from ..vision.camera_model import CameraIntrinsics
 from ..vision.geometry import RigidTransform, look_at
-from ..vision.synthetic import JAW_GREY_BGR, Box, Disc, ImagingEffects, Scene, SyntheticCamera
+from ..vision.synthetic import (
+    JAW_GREY_BGR,
+    Box,
+    Checkerboard,
+    Disc,
+    ImagingEffects,
+    Scene,
+    SyntheticCamera,
+)
 from ..vision.synthetic_rig import stereo_cameras
 from .rig_world import SimRigParams, SimWorld
 
@@ -35,16 +46,60 @@ MARKER_RADIUS_M = 0.004  # a 8 mm sticker: ~15 px across at 0.30 m
 JAW_FACE_RADIUS_M = 0.012  # the jaw's face around it: ~44 px across
 FRONT_JAW_AXIS = (1.0, 0.0)  # the jaw moves along the front image's u axis
 FRONT_BAND_ROWS = 64  # the front camera draws this band each frame (the jaw's face fits)
+STEREO_SUPERSAMPLE = 2  # sharp enough edges for a sub-millimetre triangulation
+WINDOW_MARGIN_PX = 3  # a moving part's window reaches this far past its bounds
+
+SceneObject = Box | Disc | Checkerboard
+
+
+@dataclass(frozen=True)
+class SceneParts:
+    """A camera's scene at one time, in two parts. still: what changes only now and then
+    (the block, a held board), named by `key` (hashable: the same key, the same still
+    objects); moving: small things that move from frame to frame (a held marker, the jaw),
+    whose outlines lie inside the convex hull of the points `bounds_m` (N x 3, m, the
+    camera's world frame), so that only a window around them is drawn each frame."""
+
+    key: Hashable
+    still: tuple[SceneObject, ...] = ()
+    moving: tuple[SceneObject, ...] = ()
+    bounds_m: NDArray[np.float64] | None = None
+
+    def scene(self) -> Scene:
+        return Scene(self.still + self.moving)
 
 
 @dataclass(frozen=True)
 class CameraView:
     """One simulated camera: its renderer (lens and pose) and scene_at(t_s), the scene at
-    capture time t_s (s, the rig's clock)."""
+    capture time t_s (s, the rig's clock); parts_at(t_s), if given, is the same scene in
+    parts (`SceneParts`), which a stream draws part by part (`parts_view`)."""
 
     name: str
     camera: SyntheticCamera
     scene_at: Callable[[float], Scene]
+    parts_at: Callable[[float], SceneParts] | None = None
+
+
+def parts_view(name: str, camera: SyntheticCamera,
+               parts_at: Callable[[float], SceneParts]) -> CameraView:
+    """A view whose scene comes in parts."""
+    return CameraView(name, camera, lambda t_s: parts_at(t_s).scene(), parts_at)
+
+
+def window_camera(camera: SyntheticCamera, left_px: int, top_px: int, width_px: int,
+                  height_px: int) -> SyntheticCamera:
+    """The same camera (lens, pose, effects) drawing only the window of width_px x height_px
+    whose top left pixel is (left_px, top_px) of its image: its principal point moves by
+    as much (distortion acts before the camera matrix, so every pixel just shifts)."""
+    intrinsics = camera.intrinsics
+    matrix = intrinsics.camera_matrix.copy()
+    matrix[0, 2] -= left_px
+    matrix[1, 2] -= top_px
+    return SyntheticCamera(CameraIntrinsics(matrix, intrinsics.dist_coeffs,
+                                            (width_px, height_px)),
+                           camera.camera_from_world, camera.effects, camera.supersample,
+                           camera.background_bgr)
 
 
 class BandCamera:
@@ -59,12 +114,7 @@ class BandCamera:
         self.camera = camera
         self.top_px = min(max(0, round(intrinsics.principal_point_px[1]) - rows // 2),
                           height - rows)
-        matrix = intrinsics.camera_matrix.copy()
-        matrix[1, 2] -= self.top_px  # the same lens, its principal point moved up
-        self.band_camera = SyntheticCamera(
-            CameraIntrinsics(matrix, intrinsics.dist_coeffs, (width, rows)),
-            camera.camera_from_world, camera.effects, camera.supersample,
-            camera.background_bgr)
+        self.band_camera = window_camera(camera, 0, self.top_px, width, rows)
         self._background: NDArray[np.uint8] | None = None
 
     def render_band(self, scene: Scene, rng: np.random.Generator) -> NDArray[np.uint8]:
@@ -81,13 +131,67 @@ class BandCamera:
         return image
 
 
-def front_intrinsics(camera: CameraConfig) -> CameraIntrinsics:
+class PartsCamera:
+    """Draws a scene that comes in parts (`SceneParts`): the still part once per key, the
+    moving part each frame in a window around its bounds (all objects drawn there, so that
+    what hides what is right), of which the hull of the bounds (a pixel wider) is pasted
+    into the still frame: the window's own background, drawn afresh, is left out. A held
+    marker then costs ~5 ms of CPU a frame instead of ~20 (measured, with the block in
+    view)."""
+
+    def __init__(self, camera: SyntheticCamera) -> None:
+        self.camera = camera
+        self._key: Hashable = object()  # no frame drawn yet
+        self._still: NDArray[np.uint8] | None = None
+
+    def render(self, parts: SceneParts, rng: np.random.Generator
+               ) -> tuple[NDArray[np.uint8], bool]:
+        """The frame, and whether it is the still part alone (then the very image returned
+        for the last frame of the same key: a caller may reuse what it made of it)."""
+        if self._still is None or parts.key != self._key:
+            self._still = self.camera.render(Scene(parts.still), rng).image
+            self._key = parts.key
+        if not parts.moving or parts.bounds_m is None or np.any(
+                self.camera.camera_from_world.apply(parts.bounds_m)[:, 2] <= 1e-3):
+            return self._still, True  # partly behind the camera: not drawn (as the renderer)
+        pixels = self.camera.project(parts.bounds_m)
+        window = self._window(pixels)
+        if window is None:
+            return self._still, True
+        left, top, width, height = window
+        drawn = window_camera(self.camera, left, top, width, height).render(
+            parts.scene(), rng).image
+        mask = np.zeros((height, width), np.uint8)
+        hull = cv2.convexHull(np.round(pixels - (left, top)).astype(np.int32))
+        cv2.fillConvexPoly(mask, hull, 1)
+        mask = cv2.dilate(mask, np.ones((3, 3), np.uint8)).astype(bool)
+        image = self._still.copy()
+        image[top:top + height, left:left + width][mask] = drawn[mask]
+        return image, False
+
+    def _window(self, pixels: NDArray[np.float64]) -> tuple[int, int, int, int] | None:
+        """(left, top, width, height) px of the image round the pixels; None if none of it
+        is in view."""
+        width, height = self.camera.intrinsics.image_size_px
+        left, top = np.floor(pixels.min(axis=0) - WINDOW_MARGIN_PX).astype(int)
+        right, bottom = np.ceil(pixels.max(axis=0) + WINDOW_MARGIN_PX).astype(int)
+        left, top = max(0, int(left)), max(0, int(top))
+        right, bottom = min(width, int(right)), min(height, int(bottom))
+        if right <= left or bottom <= top:
+            return None
+        return left, top, right - left, bottom - top
+
+
+def front_intrinsics(camera: CameraConfig,
+                     principal_point_px: tuple[float, float] | None = None) -> CameraIntrinsics:
     """A distortion-free pinhole whose marker pixel follows the estimation config's eq. 2
     exactly: a disc at world x = jaw travel, distance_m in front of the camera, appears at
-    u = (f/d) x + p0 (fx = (f/d) d, cx = p0)."""
+    u = (f/d) x + p0 (fx = (f/d) d, cx = p0, cy the middle row; or principal_point_px)."""
     focal = camera.f_over_d_px_per_m * camera.distance_m
-    matrix = np.array([[focal, 0.0, camera.p0_px],
-                       [0.0, focal, (camera.height_px - 1) / 2],
+    cx, cy = ((camera.p0_px, (camera.height_px - 1) / 2) if principal_point_px is None
+              else principal_point_px)
+    matrix = np.array([[focal, 0.0, cx],
+                       [0.0, focal, cy],
                        [0.0, 0.0, 1.0]])
     return CameraIntrinsics(matrix, np.zeros(5), (camera.width_px, camera.height_px))
 
@@ -129,7 +233,7 @@ def stereo_views(params: SimRigParams,
     seeing the red block (`block_size_m`) centred on target_m (m, base frame)."""
     left, right = stereo_cameras(look_at_m=params.stereo_look_at_m)
     for camera in (left, right):
-        camera.supersample = 2  # sharp enough edges for a sub-millimetre triangulation
+        camera.supersample = STEREO_SUPERSAMPLE
     block = Box(TARGET, tuple(float(v) for v in target_m), params.block_size_m)
 
     def scene_at(_t_s: float) -> Scene:

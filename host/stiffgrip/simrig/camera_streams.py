@@ -8,7 +8,10 @@ gets the newest frame, not a backlog, as with a webcam's small driver queue.
 
 Rendering is the expensive part, so a stream draws only what changes: the front camera a band
 of rows around the jaw (`sim.rig_cameras.BandCamera`); a static scene (the stereo pair's block
-on the table) a few noisy variants drawn once and cycled.
+on the table) a few noisy variants drawn once and cycled; a scene in parts (a world rig's
+cameras, `sim.world_cameras`) its still part once each time it changes, and its moving part
+in a window round it each frame (`sim.rig_cameras.PartsCamera`); a frame that is the still
+part alone is encoded once.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..clock import RigClock
-from ..sim.rig_cameras import BandCamera, CameraView
+from ..sim.rig_cameras import BandCamera, CameraView, PartsCamera
 
 DEFAULT_FPS = 30.0
 DEFAULT_DELAY_S = 0.06  # exposure to host, a USB webcam's typical figure
@@ -57,9 +60,10 @@ class PublishedFrame:
 class CameraStream:
     """One simulated camera's frames on the rig's clock (see the module docstring).
 
-    view: what it sees; fps, delay_s: its rate (Hz) and delivery delay (s); static: the scene
-    never changes (render STATIC_VARIANTS frames once); band_rows: draw only this band of rows
-    each frame (the front camera); seed: the sensor noise. Call `start()`, then `close()`.
+    view: what it sees (a view with parts_at is drawn in parts); fps, delay_s: its rate (Hz)
+    and delivery delay (s); static: the scene never changes (render STATIC_VARIANTS frames
+    once); band_rows: draw only this band of rows each frame (the front camera); seed: the
+    sensor noise. Call `start()`, then `close()`.
     """
 
     def __init__(self, view: CameraView, clock: RigClock, *, fps: float = DEFAULT_FPS,
@@ -67,11 +71,16 @@ class CameraStream:
                  band_rows: int | None = None, seed: int = 0) -> None:
         if not fps > 0 or not delay_s >= 0:
             raise ValueError(f"fps {fps} must be positive and delay_s {delay_s} not negative")
+        if view.parts_at is not None and (static or band_rows is not None):
+            raise ValueError(f"camera {view.name}: a view in parts is neither static nor "
+                             "drawn in a band")
         self.view, self.clock, self.fps, self.delay_s = view, clock, fps, delay_s
         self.name = view.name
         self.counters = StreamCounters()
         self._rng = np.random.default_rng(seed)
         self._band = None if band_rows is None else BandCamera(view.camera, band_rows)
+        self._parts = None if view.parts_at is None else PartsCamera(view.camera)
+        self._still_jpeg: tuple[NDArray[np.uint8] | None, bytes] = (None, b"")
         self._variants = ([self._encode(self._render(0.0)) for _ in range(STATIC_VARIANTS)]
                           if static else None)
         self._condition = threading.Condition()
@@ -117,8 +126,7 @@ class CameraStream:
             t_k = k * period_s
             if self._stop.wait(max(0.0, t_k - self.clock.now())):
                 return
-            jpeg = (self._variants[k % len(self._variants)] if self._variants is not None
-                    else self._encode(self._render(t_k)))
+            jpeg = self._frame_jpeg(k, t_k)
             if self._stop.wait(max(0.0, t_k + self.delay_s - self.clock.now())):
                 return
             self._publish(jpeg, t_k)
@@ -138,6 +146,19 @@ class CameraStream:
             self._newest = PublishedFrame(self._sequence, t_k, jpeg)
             self.counters.frames_published += 1
             self._condition.notify_all()
+
+    def _frame_jpeg(self, k: int, t_k: float) -> bytes:
+        """Frame k's JPEG, taken at t_k (s)."""
+        if self._variants is not None:
+            return self._variants[k % len(self._variants)]
+        if self._parts is None or self.view.parts_at is None:
+            return self._encode(self._render(t_k))
+        image, still_alone = self._parts.render(self.view.parts_at(t_k), self._rng)
+        if not still_alone:
+            return self._encode(image)
+        if self._still_jpeg[0] is not image:
+            self._still_jpeg = (image, self._encode(image))
+        return self._still_jpeg[1]
 
     def _render(self, t_s: float) -> NDArray[np.uint8]:
         scene = self.view.scene_at(t_s)
