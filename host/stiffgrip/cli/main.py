@@ -14,8 +14,8 @@ from collections.abc import Sequence
 from ..run_folders import RunFolderError
 from .errors import CliError
 
-SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "calibrate",
-                    "session", "replay", "export", "doctor")
+SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "capture",
+                    "calibrate", "session", "replay", "export", "doctor")
 
 
 def build_parser() -> argparse.ArgumentParser:
