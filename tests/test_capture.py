@@ -25,8 +25,9 @@ from stiffgrip.sim.world_file import WorldTruth, random_world
 from stiffgrip.simrig.camera_process import CameraOptions, CameraProcess
 from stiffgrip.vision.calibration import BoardSpec
 from stiffgrip.vision.capture import CaptureSettings, capture_board_views
+from stiffgrip.vision.detection import RedBlobDetector
 from stiffgrip.vision.errors import EndOfStream
-from stiffgrip.vision.sources import FrameSource, RawFrame
+from stiffgrip.vision.sources import FrameSource, LiveCamera, RawFrame
 from stiffgrip.vision.synthetic import Scene
 
 WORLD = random_world(2)
@@ -96,6 +97,35 @@ def test_captured_pairs_calibrate_to_the_worlds_true_cameras(cameras, tmp_path, 
     true_baseline_m = np.linalg.norm(
         (right.camera_from_world @ left.camera_from_world.inverse()).translation_m)
     assert stereo["baseline_m"] == pytest.approx(true_baseline_m, abs=0.002)
+
+
+def _newest_frame(url: str) -> np.ndarray:
+    camera = LiveCamera(url)
+    try:
+        frames = [camera.read() for _ in range(20)]  # the first ones were buffered earlier
+    finally:
+        camera.close()
+    return frames[-1].image
+
+
+def test_the_camera_process_shows_what_the_rig_tells_it(cameras) -> None:
+    """send_tool and set_scene reach the streams: the marker at the grasp point sent, the
+    block gone, then back."""
+    cameras.show_board("stereo", 0, 0.5, seed=0)  # no board held up in front
+    truth = WORLD.stereo["stereo_left"].camera()
+    point = np.array(WORLD.block_center_m) + np.array([0.02, -0.03, 0.07])
+    now_s = time.monotonic() - cameras.options.epoch_s
+    cameras.send_tool([(now_s - 1.0, tuple(point - 0.01)), (now_s, tuple(point))])
+    cameras.set_scene(block_present=False, marker_held=True)
+    hit = RedBlobDetector().detect(_newest_frame(cameras.urls["left"]))
+    assert hit.found
+    assert np.hypot(hit.u_px - truth.project(point)[0][0],
+                    hit.v_px - truth.project(point)[0][1]) < 1.0
+    cameras.set_scene(block_present=True, marker_held=False)
+    hit = RedBlobDetector().detect(_newest_frame(cameras.urls["left"]))
+    assert hit.found
+    assert np.hypot(*(np.array([hit.u_px, hit.v_px])
+                      - truth.project(np.array(WORLD.block_center_m))[0])) < 4.0
 
 
 def test_no_board_in_view_is_a_one_line_error_and_no_folder(cameras, tmp_path, capsys) -> None:
@@ -182,8 +212,9 @@ def poses():
 
 
 def _settings(**changes) -> CaptureSettings:
+    # settle_s 0: these cameras' first frames are as good as any
     return CaptureSettings(BoardSpec(BOARD_INNER_CORNERS, BOARD_SQUARE_M), **{
-        "count": 10, "interval_s": 0.0, "timeout_s": GUARD_S, **changes})
+        "count": 10, "interval_s": 0.0, "timeout_s": GUARD_S, "settle_s": 0.0, **changes})
 
 
 def _pose_of(corners: np.ndarray, poses: list[dict], side: int) -> int:
