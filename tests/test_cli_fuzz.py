@@ -60,6 +60,7 @@ NUMBER_OPTIONS = [
     (["experiment", "fusion"], ["--runs", "--seed"]),
     (["experiment", "sweep"], ["--runs", "--seed"]),
     (["vision", "detect", "x.jpg"], ["--saturation-min", "--value-min", "--min-area"]),
+    (["capture", "--camera", "0", "--out", "o"], ["--count", "--interval", "--timeout"]),
 ]
 NUMBER_CASES = [(template, option) for template, options in NUMBER_OPTIONS
                 for option in options]
