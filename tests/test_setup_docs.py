@@ -108,9 +108,7 @@ def test_setup_md_shows_every_picture() -> None:
 # Commands of the procedure whose code other work in progress is adding: each must still fail
 # to parse (when it parses, it has landed: take it off this list, so that its flags are
 # checked from then on).
-PENDING = (
-    (("capture",), None),
-)
+PENDING: tuple[tuple[tuple[str, ...], str | None], ...] = ()
 # A command in an indented block, or in a code span (which may wrap onto the next line).
 COMMAND_LINE = re.compile(r"^    (stiffgrip .+)$", re.MULTILINE)
 COMMAND_SPAN = re.compile(r"`(stiffgrip [^`]+)`")

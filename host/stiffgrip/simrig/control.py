@@ -253,7 +253,10 @@ class RigControl:
         seed = request.get("seed", self.world.params.seed)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ControlError(f"{SHOW_BOARD}: seed = {seed!r}: give a whole number, 0 or more")
-        self._cameras(SHOW_BOARD).show_board(camera, views, period_s, seed)
+        try:
+            self._cameras(SHOW_BOARD).show_board(camera, views, period_s, seed)
+        except ValueError as error:  # no room in the views for that many distinct poses
+            raise ControlError(f"{SHOW_BOARD}: {error}") from None
 
     def _cameras(self, action: str) -> Cameras:
         if self.cameras is None:
