@@ -39,7 +39,9 @@ CLI = [sys.executable, "-m", "stiffgrip.cli.main"]
 COMMAND_TIMEOUT_S = 600.0  # a hang guard, not a timing bound
 GRAVITY = 9.80665
 RULER_SIGMA_MM = 0.3  # a person with a steel rule
-EYE_SIGMA_DEG = 0.15  # a person lining a joint up with its mark
+EYE_SIGMA_DEG = 0.1  # a person lining a joint up with its mark
+MARK_TOLERANCE_DEG = 0.15  # off by more, a person lining a joint up with its mark sees it
+JOGS_TO_MARK = 3
 LOADS_GRAMS = (200, 500, 1000, 2000)
 BOARD = ("9x6", "0.025")  # the checkerboard's inner corners and square side (m)
 
@@ -209,9 +211,14 @@ class BringUp:
             self._settle()
             after = self._seen_joint_deg(name)
             reversed_ = after < before
-            jog_deg = after if reversed_ else -after
-            self.run("setup", "arm", "--rig", rig, "--jog", f"{name}={jog_deg:.2f}")
-            self._settle()
+            seen = after
+            for _ in range(JOGS_TO_MARK):  # a person jogs again while it is visibly off
+                if abs(seen) < MARK_TOLERANCE_DEG:
+                    break
+                jog_deg = seen if reversed_ else -seen
+                self.run("setup", "arm", "--rig", rig, "--jog", f"{name}={jog_deg:.2f}")
+                self._settle()
+                seen = self._seen_joint_deg(name)
             mark = ["--mark", name] + (["--reversed", name] if reversed_ else [])
             self.run("setup", "arm", "--rig", rig, *mark)
 
@@ -219,11 +226,18 @@ class BringUp:
         """The checkerboard held up to the stereo pair; views captured in pairs; each
         camera's intrinsics and the pair's pose; the pair's file named in the rig config."""
         pairs = self.folder / "pairs"
-        self.person.show_board("stereo", views, period_s)
+        shown = []
+
+        def hold_up_the_board(line: str) -> None:
+            # The person holds the board up once the capture watches (a show started before
+            # would be partly over when it opens its streams).
+            if not shown and "capturing" in line:
+                shown.append(self.person.show_board("stereo", views, period_s))
+
         self.run("capture", "--camera", self.camera_urls["stereo_left"], "--right",
                  self.camera_urls["stereo_right"], "--out", str(pairs), "--count",
-                 str(views - 4), "--interval", str(period_s), "--board", BOARD[0],
-                 "--timeout", str(views * period_s * 3))
+                 str(views - 4), "--interval", "0.2", "--board", BOARD[0],
+                 "--timeout", str(views * period_s * 3), stdout_line=hold_up_the_board)
         self.person.show_board("stereo", 0)
         board = ["--board", BOARD[0], "--square", BOARD[1]]
         rig_folder = self.rig_file.parent

@@ -100,9 +100,9 @@ def _stereo_files(rig: RigConfig) -> tuple[StereoCalibration, Path, bool]:
 
 
 class _StereoPair:
-    """The `StereoDevice` of the rig: its two cameras read on demand by the session's
-    `LiveSessionCamera`s, which skip the stale frames a paused stream or driver keeps; each
-    image is the first taken (exposure time, the camera's latency_ms off) after the request."""
+    """The `StereoDevice` of the rig: its two cameras read all along by the session's
+    `LiveSessionCamera`s; each image is the first taken (exposure time, the camera's
+    latency_ms off) after the request."""
 
     def __init__(self, left: LiveSessionCamera, right: LiveSessionCamera,
                  clock: MonotonicClock) -> None:
@@ -132,7 +132,10 @@ def _cameras(rig: RigConfig, clock: MonotonicClock) -> Iterator[_StereoPair]:
                 source = LiveCamera(camera.source, clock=clock, latency_s=camera.latency_s)
             except CameraUnavailable as error:
                 raise CliError(f"the {role} camera ({camera.label}): {error}") from None
-            opened.append(LiveSessionCamera(role, source, track=False, on_demand=True))
+            # Read all along, not on demand: a stream left unread fills its socket with old
+            # frames, which then arrive in a burst that looks new (seen: the marker where
+            # the arm was two poses before, in one camera of the two).
+            opened.append(LiveSessionCamera(role, source, track=False))
             opened[-1].start()
         yield _StereoPair(opened[0], opened[1], clock)
     finally:

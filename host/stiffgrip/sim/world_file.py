@@ -415,13 +415,16 @@ def random_world(seed: int, *, length_spread: float = 0.2, offset_spread_deg: fl
     center[2] = block_z  # on the table: the block's centre half its height up
     look = (float(center[0] + rng.uniform(-0.03, 0.03)), float(center[1] +
             rng.uniform(-0.03, 0.03)), 0.0)
-    stereo = default_stereo(look, height_m=0.45 + rng.uniform(-camera_shift_m, camera_shift_m),
+    # Higher than the default rig's 0.45 m, never lower: a pair mounted lower leaves too little
+    # room for a whole checkerboard in both views (bring-up's stereo calibration needs ~15).
+    stereo = default_stereo(look, height_m=0.50 + rng.uniform(-camera_shift_m / 2,
+                                                                camera_shift_m),
                             baseline_m=0.16 + rng.uniform(-0.03, 0.03))
     stereo = {role: replace(camera,
                             eye_m=tuple(float(v + rng.uniform(-camera_shift_m / 2,
                                                                camera_shift_m / 2))
                                         for v in camera.eye_m),
-                            horizontal_fov_rad=math.radians(58 + rng.uniform(-5, 5)))
+                            horizontal_fov_rad=math.radians(58 + rng.uniform(-3, 5)))
               for role, camera in stereo.items()}
     front_base = CameraConfig()
     front = FrontCameraTruth(replace(
