@@ -1,13 +1,18 @@
 """Red blob detection: the jaw marker in the front camera and the target in the stereo cameras.
 
-Pipeline: HSV threshold with hue wrap-around (red straddles hue 0, so two bands), a small
-opening and closing, connected components, each candidate scored by area times circularity
-squared, a sub-pixel centroid from the blob's image moments, and a confidence in [0, 1].
+Pipeline: HSV threshold with hue wrap-around (red straddles hue 0, so two bands); a redness map
+(how close the hue is to the bands' centre, times saturation) and, per pixel, the redness of the
+surroundings, so that only red that stands out from what is around it counts (a red sticker on a
+salmon, orange-red or pink surface, not the surface); a small opening and closing; connected
+components; each candidate's contrast (its redness above its surroundings), circularity and area;
+among the blobs nearly as contrasted as the best one, the biggest and roundest (area times
+circularity squared) wins; a sub-pixel centroid from the blob's image moments, and a confidence
+in [0, 1].
 
 Speed: a full-frame search first looks at a 2x area-averaged copy (a quarter of the pixels for
-the colour conversion, the dominant cost), then measures the few best candidates at full
-resolution in a small region; `RedBlobTracker` searches only a region around the last hit and
-falls back to the full frame by itself after a loss.
+the colour conversion, the dominant cost), then measures the best few candidates, ranked by
+contrast and size, at full resolution in a small region; `RedBlobTracker` searches only a region
+around the last hit and falls back to the full frame by itself after a loss.
 """
 
 from __future__ import annotations
@@ -19,15 +24,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 Roi = tuple[int, int, int, int]  # x, y, width, height in pixels
+HUE_FALLOFF = 5  # OpenCV hues beyond the bands' edges over which redness fades to zero
+SPARSE_RED_FRACTION = 0.02  # below this share of red pixels the coarse contrast map is skipped
+NEST_AREA = 8  # blobs of this many min_area_px or more are searched for a redder blob inside
 
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Thresholds for the red detector. Hue is OpenCV's 0-179, saturation and value 0-255.
+    """Thresholds for the red detector. Hue is OpenCV's 0-179; saturation, value, redness and
+    contrast are 0-255.
 
     Defaults suit a red sticker under office light on a C170: the two hue bands catch red on
-    both sides of 0; the saturation floor rejects pink, skin and wood; the hue edges reject
-    orange (hue about 15 and up) and magenta (below 170).
+    both sides of 0; the saturation floor rejects pale pink, skin and light wood; the hue edges
+    reject orange (hue about 15 and up) and magenta (below 170). Surfaces that pass those
+    thresholds anyway (salmon, orange-red, red-brown wood, dark skin) are rejected by contrast:
+    a blob must be redder than its surroundings by `contrast_min`.
     """
 
     hue_bands: tuple[tuple[int, int], ...] = ((0, 10), (170, 179))
@@ -38,9 +49,17 @@ class DetectorConfig:
     min_circularity: float = 0.6  # 4 pi A / P^2: a disc ~0.9, a cube seen from above ~0.8
     morphology_kernel_px: int = 3  # opening then closing; 0 or 1 switches it off
     search_downscale: int = 2  # the full-frame search looks at a copy this many times smaller
-    candidates: int = 3  # how many coarse candidates are measured at full resolution
+    candidates: int = 6  # how many coarse candidates are measured at full resolution
     roi_scale: float = 2.5  # the tracking region is this many blob sizes across
     roi_margin_px: int = 10  # ... plus this margin on each side (covers motion between frames)
+    # Redness is hue closeness to the bands' centre times saturation (a 0-255 map); a red
+    # pixel counts only if it is this much redder than its surroundings. 40 is about 3 noise
+    # sigmas on a skin-toned surface, and half what the marker has over orange-red.
+    contrast_min: int = 40
+    background_px: int = 61  # the full-frame search averages surroundings over this window
+    # A blob less contrasted than this fraction of the best blob's contrast cannot win, however
+    # big: a salmon or tomato-red object beside the marker is bigger but less red.
+    rival_redness_ratio: float = 0.85
 
     def __post_init__(self) -> None:
         problems = []
@@ -65,6 +84,12 @@ class DetectorConfig:
             problems.append("candidates must be 1 or more")
         if self.roi_scale < 1.0 or self.roi_margin_px < 0:
             problems.append("roi_scale must be >= 1 and roi_margin_px >= 0")
+        if not 0 <= self.contrast_min <= 255:
+            problems.append(f"contrast_min must be 0-255, got {self.contrast_min}")
+        if self.background_px < 3:
+            problems.append("background_px must be 3 or more (a window several blobs wide)")
+        if not 0.0 <= self.rival_redness_ratio <= 1.0:
+            problems.append("rival_redness_ratio must be between 0 and 1")
         if problems:
             raise ValueError("invalid detector configuration: " + "; ".join(problems))
 
@@ -81,6 +106,7 @@ class Detection:
     circularity: float = 0.0
     bbox_px: Roi | None = None
     searched_px: Roi | None = None  # the region that was searched
+    redness: float = 0.0  # the blob's mean redness (0-255), see `RedBlobDetector.redness`
     reason: str = ""  # why nothing was found
 
     @property
@@ -106,17 +132,29 @@ class RedBlobDetector:
         self._bands = [(np.array([lo, self.config.saturation_min, self.config.value_min],
                                  np.uint8), np.array([hi, 255, 255], np.uint8))
                        for lo, hi in self.config.hue_bands]
+        self._hue_weight = _hue_weights(self.config.hue_bands)
         size = self.config.morphology_kernel_px
         self._kernel = (cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
                         if size > 1 else None)
+        self._core_kernel = np.ones((3, 3), np.uint8)
 
     def red_mask(self, image_bgr: NDArray[np.uint8]) -> NDArray[np.uint8]:
-        """255 where a pixel is red enough, before any clean-up."""
-        hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
+        """255 where a pixel is red enough, before any clean-up or contrast test."""
+        return self._threshold(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV))
+
+    def redness(self, image_bgr: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """0-255 per pixel: the hue's closeness to the bands' centre times the saturation."""
+        return self._redness(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV))
+
+    def _threshold(self, hsv: NDArray[np.uint8]) -> NDArray[np.uint8]:
         mask = cv2.inRange(hsv, *self._bands[0])
         for lower, upper in self._bands[1:]:
             mask |= cv2.inRange(hsv, lower, upper)
         return mask
+
+    def _redness(self, hsv: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        hue, saturation, _ = cv2.split(hsv)
+        return cv2.multiply(cv2.LUT(hue, self._hue_weight), saturation, scale=1.0 / 255.0)
 
     def _clean(self, mask: NDArray[np.uint8]) -> NDArray[np.uint8]:
         if self._kernel is None:
@@ -135,67 +173,161 @@ class RedBlobDetector:
             return self._measure(image_bgr, full)
         small = cv2.resize(image_bgr, (width // scale, height // scale),
                            interpolation=cv2.INTER_AREA)
+        boxes, reason = self._coarse_candidates(small)
+        if not boxes:
+            return _not_found(reason, full)
+        blobs: list[Detection] = []
+        for box in boxes:
+            x, y, w, h = (v * scale for v in box)
+            # The surroundings ring lies outside the blob's box plus the clean-up's reach.
+            ring = max(3, max(w, h) // 4)
+            pad = 2 * scale + self.config.morphology_kernel_px + ring
+            region = _clip_roi((x - pad, y - pad, w + 2 * pad, h + 2 * pad), width, height)
+            found, reason = self._blobs(image_bgr, region, ring)
+            blobs += found
+        if not blobs:
+            return _not_found(reason, full)
+        return self._choose(blobs, full)
+
+    def _coarse_candidates(self, small: NDArray[np.uint8]) -> tuple[list[Roi], str]:
+        """Boxes (in `small`'s pixels) of the most promising red regions, best first."""
+        config = self.config
+        scale = config.search_downscale
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        red = self._threshold(hsv)
+        red_pixels = cv2.countNonZero(red)
+        if red_pixels == 0:
+            return [], "no red pixels"
+        redness = None
+        nominated = red
+        if red_pixels > SPARSE_RED_FRACTION * red.size:
+            # Surroundings: a box mean over a window several markers wide. The marker itself
+            # adds only a few percent to it; a red surface is its own surroundings and drops
+            # out. With red this sparse, every red blob is an island in non-red surroundings,
+            # so the map is skipped (it costs about 0.2 ms).
+            redness = self._redness(hsv)
+            window = max(3, config.background_px // scale) | 1
+            surroundings = cv2.blur(redness, (window, window), borderType=cv2.BORDER_REFLECT)
+            nominated = red & cv2.compare(redness, cv2.add(surroundings, config.contrast_min),
+                                          cv2.CMP_GE)
         # The coarse mask only nominates regions; keep it permissive (no opening, which would
         # erase a small marker at half size) and let the full-resolution pass judge. Outer
         # contours, not connected components: on a 320x240 mask they cost ~60 us, not ~800 us.
-        contours, _ = cv2.findContours(self.red_mask(small), cv2.RETR_EXTERNAL,
-                                       cv2.CHAIN_APPROX_SIMPLE)
-        if not contours:
-            return _not_found("no red pixels", full)
-        boxes = [cv2.boundingRect(c) for c in contours]
-        min_coarse_area = max(1, self.config.min_area_px // (2 * scale * scale))
-        boxes = sorted((b for b in boxes if b[2] * b[3] >= min_coarse_area),
-                       key=lambda b: -b[2] * b[3])
+        # Two levels (CCOMP), not external only: a marker inside a red patch stands out from
+        # the patch, but lies in the hole of the patch's own edge band.
+        contours, hierarchy = cv2.findContours(nominated, cv2.RETR_CCOMP,
+                                               cv2.CHAIN_APPROX_SIMPLE)
+        min_coarse_area = max(1, config.min_area_px // (2 * scale * scale))
+        boxes = [box for box, links in zip(map(cv2.boundingRect, contours),
+                                           hierarchy[0] if contours else [], strict=True)
+                 if links[3] < 0 and box[2] * box[3] >= min_coarse_area]
         if not boxes:
-            return _not_found("red pixels, but no blob of min_area_px", full)
-        results = []
-        for box in boxes[: self.config.candidates]:
-            x, y, w, h = (v * scale for v in box)
-            pad = 2 * scale + self.config.morphology_kernel_px
-            results.append(self._measure(image_bgr, _clip_roi((x - pad, y - pad, w + 2 * pad,
-                                                               h + 2 * pad), width, height)))
-        found = [r for r in results if r.found]
-        if not found:
-            return _not_found(results[0].reason, full)
-        best = max(found, key=_score)
-        runner_up = max((_score(r) for r in found if r is not best), default=0.0)
-        return self._finish(best, full, runner_up)
+            return [], ("red pixels, but none redder than their surroundings" if not contours
+                        else "red pixels, but no blob of min_area_px")
+        if len(boxes) <= config.candidates:
+            return boxes, ""
+        # Too many to measure them all: redness first; size counts only up to a blob worth
+        # full confidence (4 min_area_px), so a big pale patch does not outrank the marker.
+        if redness is None:
+            redness = self._redness(hsv)
+        full_size = 4 * config.min_area_px // (scale * scale)
+        ranked = []
+        for x, y, w, h in boxes:
+            inside = nominated[y:y + h, x:x + w]
+            ranked.append((cv2.mean(redness[y:y + h, x:x + w], inside)[0]
+                           * min(cv2.countNonZero(inside), full_size), (x, y, w, h)))
+        ranked.sort(key=lambda entry: -entry[0])
+        return [box for _, box in ranked[: config.candidates]], ""
 
     def _measure(self, image_bgr: NDArray[np.uint8], roi: Roi) -> Detection:
+        _, _, w, h = roi
+        blobs, reason = self._blobs(image_bgr, roi, max(2, min(w, h) // 8))
+        if not blobs:
+            return _not_found(reason, roi)
+        return self._choose(blobs, roi)
+
+    def _blobs(self, image_bgr: NDArray[np.uint8], roi: Roi,
+               ring_px: int) -> tuple[list[Detection], str]:
+        """Every acceptable blob in `roi` at full resolution, or none and why. The surroundings
+        are the `ring_px` wide frame of the region."""
         x0, y0, w, h = roi
         if w <= 0 or h <= 0:
-            return _not_found("empty search region", roi)
-        mask = self._clean(self.red_mask(image_bgr[y0:y0 + h, x0:x0 + w]))
-        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            return [], "empty search region"
+        hsv = cv2.cvtColor(image_bgr[y0:y0 + h, x0:x0 + w], cv2.COLOR_BGR2HSV)
+        red = self._threshold(hsv)
+        if not red.any():
+            return [], "no red pixels"
+        redness = self._redness(hsv)
+        return self._components(red, redness, _ring_level(redness, ring_px), (x0, y0), roi,
+                                nest=True)
+
+    def _components(self, red: NDArray[np.uint8], redness: NDArray[np.uint8], level: float,
+                    origin: tuple[int, int], roi: Roi,
+                    nest: bool) -> tuple[list[Detection], str]:
+        """The blobs of `red` that stand out from redness `level`. With `nest`, a large blob is
+        searched again at its own redness, for a marker inside a red patch."""
         config = self.config
-        best: Detection | None = None
-        runner_up = 0.0
-        reason = "no red pixels" if count <= 1 else "no blob of min_area_px"
+        x0, y0 = origin
+        # Hysteresis: a pixel needs half the contrast, the blob's core all of it; a marker
+        # barely redder than a tomato-red surface stays whole instead of falling apart in noise.
+        gate = min(255, int(level + config.contrast_min / 2))
+        mask = self._clean(red & cv2.compare(redness, gate, cv2.CMP_GE))
+        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        reason = ("red pixels, but none redder than their surroundings" if count <= 1
+                  else "no blob of min_area_px")
+        blobs = []
         for label in range(1, count):
             area = int(stats[label, cv2.CC_STAT_AREA])
             if area < config.min_area_px:
                 continue
+            bx, by, bw, bh = (int(v) for v in stats[label, :4])
+            blob = labels[by:by + bh, bx:bx + bw] == label
+            inside = redness[by:by + bh, bx:bx + bw]
+            # A blob's redness is the mean over its core (the blob eroded once): its
+            # anti-aliased rim would otherwise make a small marker look paler than a big block
+            # of the same red.
+            core = cv2.erode(blob.view(np.uint8), self._core_kernel)
+            mean_redness = cv2.mean(inside, core if core.any() else blob.view(np.uint8))[0]
+            # A redder blob inside needs pixels contrast_min above the blob's level; when even
+            # the reddest pixel is not that far above the mean, there is none (a cheap test).
+            if (nest and area >= NEST_AREA * config.min_area_px
+                    and cv2.minMaxLoc(inside, blob.view(np.uint8))[1]
+                    >= mean_redness + config.contrast_min):
+                # Inside, the level is the blob's upper quartile, not its mean: a patch's
+                # own level, and above most of a marker's own shading and JPEG blotches.
+                values = inside[blob]
+                inner_level = _upper_quartile(values)
+                if (np.count_nonzero(values >= inner_level + config.contrast_min / 2)
+                        >= config.min_area_px):
+                    inner = red[by:by + bh, bx:bx + bw] & blob.view(np.uint8) * 255
+                    nested, _ = self._components(inner, inside, inner_level,
+                                                 (x0 + bx, y0 + by), roi, nest=False)
+                    blobs += nested
             if area > config.max_area_px:
                 reason = "red area larger than max_area_px"
                 continue
-            bx, by, bw, bh = (int(v) for v in stats[label, :4])
-            circularity = _circularity(labels[by:by + bh, bx:bx + bw] == label, area)
+            circularity = _circularity(blob, area)
             if circularity < config.min_circularity:
                 reason = f"best red blob not round enough (circularity {circularity:.2f})"
+                continue
+            if mean_redness - level < config.contrast_min:
+                reason = "red pixels, but none redder than their surroundings"
                 continue
             # Connected-component centroids are the blob's first image moments over its
             # pixels (m10/m00, m01/m00): sub-pixel, and unbiased for a symmetric blob.
             cu, cv = centroids[label]
-            candidate = Detection(True, float(cu) + x0, float(cv) + y0, 0.0, area, circularity,
-                                  (bx + x0, by + y0, bw, bh), roi)
-            if best is None or _score(candidate) > _score(best):
-                runner_up = _score(best) if best is not None else runner_up
-                best = candidate
-            else:
-                runner_up = max(runner_up, _score(candidate))
-        if best is None:
-            return _not_found(reason, roi)
-        return self._finish(best, roi, runner_up)
+            blobs.append(Detection(True, float(cu) + x0, float(cv) + y0, 0.0, area, circularity,
+                                   (bx + x0, by + y0, bw, bh), roi,
+                                   redness=float(mean_redness)))
+        return blobs, reason
+
+    def _choose(self, blobs: list[Detection], roi: Roi) -> Detection:
+        """The winner among the blobs nearly as contrasted as the most contrasted one: the
+        biggest and roundest; its confidence counts the others in that group as rivals."""
+        floor = self.config.rival_redness_ratio * max(b.redness for b in blobs)
+        rivals = sorted((b for b in blobs if b.redness >= floor), key=_score, reverse=True)
+        runner_up = _score(rivals[1]) if len(rivals) > 1 else 0.0
+        return self._finish(rivals[0], roi, runner_up)
 
     def _finish(self, best: Detection, roi: Roi, runner_up: float) -> Detection:
         """Attach the confidence: roundness x size x uniqueness, each in [0, 1]. A blob that is
@@ -205,11 +337,52 @@ class RedBlobDetector:
         size = min(1.0, best.area_px / (4.0 * self.config.min_area_px))
         uniqueness = 1.0 - 0.5 * min(1.0, runner_up / max(_score(best), 1e-9))
         return Detection(True, best.u_px, best.v_px, roundness * size * uniqueness,
-                         best.area_px, best.circularity, best.bbox_px, roi)
+                         best.area_px, best.circularity, best.bbox_px, roi,
+                         redness=best.redness)
 
 
 def _score(detection: Detection) -> float:
     return detection.area_px * detection.circularity**2
+
+
+def _hue_weights(bands: tuple[tuple[int, int], ...]) -> NDArray[np.uint8]:
+    """A 256-entry LUT over OpenCV hue: 255 at the centre of the bands' union, falling linearly
+    to 0 at HUE_FALLOFF hues outside it (about half at a band's edge)."""
+    hues = np.arange(180)
+    inside = np.zeros(180, bool)
+    for low, high in bands:
+        inside[low:high + 1] = True
+    if inside.all():
+        return np.full(256, 255, np.uint8)
+    # Circular distance from every hue to the bands' edge (half-way to the nearest hue of the
+    # other kind): positive depth inside the bands, negative outside.
+    gap = np.abs(hues[:, None] - hues[None, :])
+    gap = np.minimum(gap, 180 - gap)
+    depth = np.where(inside, np.min(np.where(~inside[None, :], gap, 999), axis=1) - 0.5,
+                     0.5 - np.min(np.where(inside[None, :], gap, 999), axis=1))
+    weight = np.clip((depth + HUE_FALLOFF) / (depth.max() + HUE_FALLOFF), 0.0, 1.0)
+    lut = np.zeros(256, np.uint8)
+    lut[:180] = np.round(255 * weight).astype(np.uint8)
+    return lut
+
+
+def _ring_level(redness: NDArray[np.uint8], ring_px: int) -> int:
+    """The surroundings' redness: the upper quartile of the region's outer frame, so a
+    reddish region on a quarter of the frame or more sets the level (robust, not the mean)."""
+    h, w = redness.shape
+    ring_px = min(ring_px, h // 2, w // 2)
+    if ring_px < 1:
+        return _upper_quartile(redness.ravel())
+    frame = np.concatenate([redness[:ring_px].ravel(), redness[h - ring_px:].ravel(),
+                            redness[ring_px:h - ring_px, :ring_px].ravel(),
+                            redness[ring_px:h - ring_px, w - ring_px:].ravel()])
+    return _upper_quartile(frame)
+
+
+def _upper_quartile(values: NDArray[np.uint8]) -> int:
+    # A partial sort is enough for one order statistic (np.percentile sorts fully).
+    index = (3 * (values.size - 1)) // 4
+    return int(np.partition(values, index)[index])
 
 
 def _circularity(blob: NDArray[np.bool_], area: int) -> float:
