@@ -133,6 +133,14 @@ class RedBlobDetector:
                                  np.uint8), np.array([hi, 255, 255], np.uint8))
                        for lo, hi in self.config.hue_bands]
         self._hue_weight = _hue_weights(self.config.hue_bands)
+        self._tint_sine = _tint_sines(self._hue_weight)
+        # The least redness a pixel passing the HSV threshold can have: surroundings below
+        # it minus the pixel contrast cannot exclude any red pixel.
+        in_bands = np.zeros(256, bool)
+        for low, high in self.config.hue_bands:
+            in_bands[low:high + 1] = True
+        self._least_red_redness = (int(self._hue_weight[in_bands].min())
+                                   * self.config.saturation_min // 255)
         size = self.config.morphology_kernel_px
         self._kernel = (cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
                         if size > 1 else None)
@@ -144,7 +152,7 @@ class RedBlobDetector:
 
     def redness(self, image_bgr: NDArray[np.uint8]) -> NDArray[np.uint8]:
         """0-255 per pixel: the hue's closeness to the bands' centre times the saturation."""
-        return self._redness(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV))
+        return self._colours(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)).redness
 
     def _threshold(self, hsv: NDArray[np.uint8]) -> NDArray[np.uint8]:
         mask = cv2.inRange(hsv, *self._bands[0])
@@ -152,9 +160,9 @@ class RedBlobDetector:
             mask |= cv2.inRange(hsv, lower, upper)
         return mask
 
-    def _redness(self, hsv: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    def _colours(self, hsv: NDArray[np.uint8]) -> _Colours:
         hue, saturation, _ = cv2.split(hsv)
-        return cv2.multiply(cv2.LUT(hue, self._hue_weight), saturation, scale=1.0 / 255.0)
+        return _Colours(hue, saturation, self._hue_weight, self._tint_sine)
 
     def _clean(self, mask: NDArray[np.uint8]) -> NDArray[np.uint8]:
         if self._kernel is None:
@@ -166,11 +174,14 @@ class RedBlobDetector:
         """The best red blob in `roi` (the whole image if None)."""
         height, width = image_bgr.shape[:2]
         if roi is not None:
-            return self._measure(image_bgr, _clip_roi(roi, width, height))
+            # A region a few blob sizes across, as the tracker's: its ring is the blob's own
+            # surroundings, so the nested search (for a marker inside a large red patch) is
+            # left to the full-frame search.
+            return self._measure(image_bgr, _clip_roi(roi, width, height), nest=False)
         scale = self.config.search_downscale
         full = (0, 0, width, height)
         if scale == 1 or min(width, height) < 8 * scale:
-            return self._measure(image_bgr, full)
+            return self._measure(image_bgr, full, nest=True)
         small = cv2.resize(image_bgr, (width // scale, height // scale),
                            interpolation=cv2.INTER_AREA)
         boxes, reason = self._coarse_candidates(small)
@@ -183,7 +194,7 @@ class RedBlobDetector:
             ring = max(3, max(w, h) // 4)
             pad = 2 * scale + self.config.morphology_kernel_px + ring
             region = _clip_roi((x - pad, y - pad, w + 2 * pad, h + 2 * pad), width, height)
-            found, reason = self._blobs(image_bgr, region, ring)
+            found, reason = self._blobs(image_bgr, region, ring, nest=True)
             blobs += found
         if not blobs:
             return _not_found(reason, full)
@@ -198,18 +209,20 @@ class RedBlobDetector:
         red_pixels = cv2.countNonZero(red)
         if red_pixels == 0:
             return [], "no red pixels"
-        redness = None
+        colours = None
         nominated = red
         if red_pixels > SPARSE_RED_FRACTION * red.size:
             # Surroundings: a box mean over a window several markers wide. The marker itself
             # adds only a few percent to it; a red surface is its own surroundings and drops
             # out. With red this sparse, every red blob is an island in non-red surroundings,
             # so the map is skipped (it costs about 0.2 ms).
-            redness = self._redness(hsv)
-            window = max(3, config.background_px // scale) | 1
-            surroundings = cv2.blur(redness, (window, window), borderType=cv2.BORDER_REFLECT)
-            nominated = red & cv2.compare(redness, cv2.add(surroundings, config.contrast_min),
-                                          cv2.CMP_GE)
+            colours = self._colours(hsv)
+            window = (max(3, config.background_px // scale) | 1,) * 2
+            nominated = _stands_out(
+                red, colours.redness, colours.tint,
+                cv2.blur(colours.redness, window, borderType=cv2.BORDER_REFLECT),
+                cv2.blur(colours.tint, window, borderType=cv2.BORDER_REFLECT),
+                config.contrast_min)
         # The coarse mask only nominates regions; keep it permissive (no opening, which would
         # erase a small marker at half size) and let the full-resolution pass judge. Outer
         # contours, not connected components: on a 320x240 mask they cost ~60 us, not ~800 us.
@@ -222,14 +235,13 @@ class RedBlobDetector:
                                            hierarchy[0] if contours else [], strict=True)
                  if links[3] < 0 and box[2] * box[3] >= min_coarse_area]
         if not boxes:
-            return [], ("red pixels, but none redder than their surroundings" if not contours
+            return [], ("red pixels, but none standing out from their surroundings" if not contours
                         else "red pixels, but no blob of min_area_px")
         if len(boxes) <= config.candidates:
             return boxes, ""
         # Too many to measure them all: redness first; size counts only up to a blob worth
         # full confidence (4 min_area_px), so a big pale patch does not outrank the marker.
-        if redness is None:
-            redness = self._redness(hsv)
+        redness = (colours or self._colours(hsv)).redness
         full_size = 4 * config.min_area_px // (scale * scale)
         ranked = []
         for x, y, w, h in boxes:
@@ -239,15 +251,15 @@ class RedBlobDetector:
         ranked.sort(key=lambda entry: -entry[0])
         return [box for _, box in ranked[: config.candidates]], ""
 
-    def _measure(self, image_bgr: NDArray[np.uint8], roi: Roi) -> Detection:
+    def _measure(self, image_bgr: NDArray[np.uint8], roi: Roi, nest: bool) -> Detection:
         _, _, w, h = roi
-        blobs, reason = self._blobs(image_bgr, roi, max(2, min(w, h) // 8))
+        blobs, reason = self._blobs(image_bgr, roi, max(2, min(w, h) // 8), nest)
         if not blobs:
             return _not_found(reason, roi)
         return self._choose(blobs, roi)
 
-    def _blobs(self, image_bgr: NDArray[np.uint8], roi: Roi,
-               ring_px: int) -> tuple[list[Detection], str]:
+    def _blobs(self, image_bgr: NDArray[np.uint8], roi: Roi, ring_px: int,
+               nest: bool) -> tuple[list[Detection], str]:
         """Every acceptable blob in `roi` at full resolution, or none and why. The surroundings
         are the `ring_px` wide frame of the region."""
         x0, y0, w, h = roi
@@ -257,23 +269,27 @@ class RedBlobDetector:
         red = self._threshold(hsv)
         if not red.any():
             return [], "no red pixels"
-        redness = self._redness(hsv)
-        return self._components(red, redness, _ring_level(redness, ring_px), (x0, y0), roi,
-                                nest=True)
+        colours = self._colours(hsv)
+        return self._components(red, colours, _Surroundings(colours, _frame(h, w, ring_px)),
+                                (x0, y0), roi, nest)
 
-    def _components(self, red: NDArray[np.uint8], redness: NDArray[np.uint8], level: float,
-                    origin: tuple[int, int], roi: Roi,
+    def _components(self, red: NDArray[np.uint8], colours: _Colours,
+                    surroundings: _Surroundings, origin: tuple[int, int], roi: Roi,
                     nest: bool) -> tuple[list[Detection], str]:
-        """The blobs of `red` that stand out from redness `level`. With `nest`, a large blob is
-        searched again at its own redness, for a marker inside a red patch."""
+        """The blobs of `red` that stand out from `surroundings`. With `nest`, a large blob is
+        searched again against itself, for a marker inside a red patch."""
         config = self.config
         x0, y0 = origin
         # Hysteresis: a pixel needs half the contrast, the blob's core all of it; a marker
-        # barely redder than a tomato-red surface stays whole instead of falling apart in noise.
-        gate = min(255, int(level + config.contrast_min / 2))
-        mask = self._clean(red & cv2.compare(redness, gate, cv2.CMP_GE))
-        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        reason = ("red pixels, but none redder than their surroundings" if count <= 1
+        # barely different from a tomato-red surface stays whole instead of falling apart.
+        pixel_contrast = (config.contrast_min + 1) // 2
+        if surroundings.level + pixel_contrast > self._least_red_redness:
+            red = _stands_out(red, colours.redness, colours.tint, surroundings.level,
+                              surroundings.tint, pixel_contrast)
+        # (else every red pixel is redder than such pale surroundings: no test needed)
+        count, labels, stats, centroids = cv2.connectedComponentsWithStats(self._clean(red),
+                                                                           connectivity=8)
+        reason = ("red pixels, but none standing out from their surroundings" if count <= 1
                   else "no blob of min_area_px")
         blobs = []
         for label in range(1, count):
@@ -281,44 +297,40 @@ class RedBlobDetector:
             if area < config.min_area_px:
                 continue
             bx, by, bw, bh = (int(v) for v in stats[label, :4])
-            blob = labels[by:by + bh, bx:bx + bw] == label
-            inside = redness[by:by + bh, bx:bx + bw]
-            # A blob's redness is the mean over its core (the blob eroded once): its
+            window = slice(by, by + bh), slice(bx, bx + bw)
+            blob = (labels[window] == label).view(np.uint8)
+            # A blob's colour is measured over its core (the blob eroded once): its
             # anti-aliased rim would otherwise make a small marker look paler than a big block
             # of the same red.
-            core = cv2.erode(blob.view(np.uint8), self._core_kernel)
-            mean_redness = cv2.mean(inside, core if core.any() else blob.view(np.uint8))[0]
-            # A redder blob inside needs pixels contrast_min above the blob's level; when even
-            # the reddest pixel is not that far above the mean, there is none (a cheap test).
-            if (nest and area >= NEST_AREA * config.min_area_px
-                    and cv2.minMaxLoc(inside, blob.view(np.uint8))[1]
-                    >= mean_redness + config.contrast_min):
-                # Inside, the level is the blob's upper quartile, not its mean: a patch's
-                # own level, and above most of a marker's own shading and JPEG blotches.
-                values = inside[blob]
-                inner_level = _upper_quartile(values)
-                if (np.count_nonzero(values >= inner_level + config.contrast_min / 2)
-                        >= config.min_area_px):
-                    inner = red[by:by + bh, bx:bx + bw] & blob.view(np.uint8) * 255
-                    nested, _ = self._components(inner, inside, inner_level,
-                                                 (x0 + bx, y0 + by), roi, nest=False)
+            core = cv2.erode(blob, self._core_kernel)
+            if not core.any():
+                core = blob
+            redness = cv2.mean(colours.redness[window], core)[0]
+            if nest and area >= NEST_AREA * config.min_area_px:
+                inside = colours.part(window)
+                nested, _ = self._components(red[window] & blob * 255, inside,
+                                             _Surroundings(inside, blob),
+                                             (x0 + bx, y0 + by), roi, nest=False)
+                if nested:  # this blob is their surroundings, not a marker itself
                     blobs += nested
+                    continue
             if area > config.max_area_px:
                 reason = "red area larger than max_area_px"
                 continue
-            circularity = _circularity(blob, area)
+            circularity = _circularity(blob.view(np.bool_), area)
             if circularity < config.min_circularity:
                 reason = f"best red blob not round enough (circularity {circularity:.2f})"
                 continue
-            if mean_redness - level < config.contrast_min:
-                reason = "red pixels, but none redder than their surroundings"
+            if not (redness - surroundings.level >= config.contrast_min
+                    or _other_red(cv2.mean(colours.tint[window], core)[0], surroundings.tint,
+                                  config.contrast_min)):
+                reason = "red pixels, but none standing out from their surroundings"
                 continue
             # Connected-component centroids are the blob's first image moments over its
             # pixels (m10/m00, m01/m00): sub-pixel, and unbiased for a symmetric blob.
             cu, cv = centroids[label]
             blobs.append(Detection(True, float(cu) + x0, float(cv) + y0, 0.0, area, circularity,
-                                   (bx + x0, by + y0, bw, bh), roi,
-                                   redness=float(mean_redness)))
+                                   (bx + x0, by + y0, bw, bh), roi, redness=redness))
         return blobs, reason
 
     def _choose(self, blobs: list[Detection], roi: Roi) -> Detection:
@@ -366,23 +378,94 @@ def _hue_weights(bands: tuple[tuple[int, int], ...]) -> NDArray[np.uint8]:
     return lut
 
 
-def _ring_level(redness: NDArray[np.uint8], ring_px: int) -> int:
-    """The surroundings' redness: the upper quartile of the region's outer frame, so a
-    reddish region on a quarter of the frame or more sets the level (robust, not the mean)."""
-    h, w = redness.shape
-    ring_px = min(ring_px, h // 2, w // 2)
-    if ring_px < 1:
-        return _upper_quartile(redness.ravel())
-    frame = np.concatenate([redness[:ring_px].ravel(), redness[h - ring_px:].ravel(),
-                            redness[ring_px:h - ring_px, :ring_px].ravel(),
-                            redness[ring_px:h - ring_px, w - ring_px:].ravel()])
-    return _upper_quartile(frame)
+def _tint_sines(hue_weight: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """A 256-entry LUT over OpenCV hue: the sine of the hue angle from the bands' centre
+    (the hue of greatest weight); positive towards orange, negative towards magenta."""
+    centre = int(np.argmax(hue_weight[:180]))
+    angle = ((np.arange(256) - centre + 90) % 180 - 90) * (np.pi / 90.0)
+    return np.sin(angle).astype(np.float32)
 
 
-def _upper_quartile(values: NDArray[np.uint8]) -> int:
-    # A partial sort is enough for one order statistic (np.percentile sorts fully).
-    index = (3 * (values.size - 1)) // 4
-    return int(np.partition(values, index)[index])
+class _Colours:
+    """A region's colour measures from its hue and saturation: the redness map at once, the
+    tint map (which side of red, orange + or magenta -, -255 to 255) when first asked for."""
+
+    def __init__(self, hue: NDArray[np.uint8], saturation: NDArray[np.uint8],
+                 hue_weight: NDArray[np.uint8], tint_sine: NDArray[np.float32],
+                 redness: NDArray[np.uint8] | None = None) -> None:
+        self._hue, self._saturation, self._hue_weight = hue, saturation, hue_weight
+        self._tint_sine = tint_sine
+        self.redness = (cv2.multiply(cv2.LUT(hue, hue_weight), saturation, scale=1.0 / 255.0)
+                        if redness is None else redness)
+        self._tint: NDArray[np.float32] | None = None
+
+    @property
+    def tint(self) -> NDArray[np.float32]:
+        if self._tint is None:
+            self._tint = cv2.multiply(cv2.LUT(self._hue, self._tint_sine), self._saturation,
+                                      dtype=cv2.CV_32F)
+        return self._tint
+
+    def part(self, window: tuple[slice, slice]) -> _Colours:
+        part = _Colours(self._hue[window], self._saturation[window], self._hue_weight,
+                        self._tint_sine, self.redness[window])
+        if self._tint is not None:
+            part._tint = self._tint[window]
+        return part
+
+
+class _Surroundings:
+    """What a blob must stand out from, measured where `where` (a 0/nonzero mask) is set: the
+    upper quartile of the redness (robust, not the mean: a reddish region under a quarter of
+    those pixels or more sets it; above most of a marker's own shading and JPEG blotches), and
+    the mean tint of the pixels at or above it (only worked out when asked for)."""
+
+    def __init__(self, colours: _Colours, where: NDArray[np.uint8]) -> None:
+        counts = cv2.calcHist([colours.redness], [0], where, [256], [0, 256]).ravel().cumsum()
+        self.level = int(np.searchsorted(counts, 0.75 * counts[-1]))
+        self._colours, self._where = colours, where
+        self._tint: float | None = None
+
+    @property
+    def tint(self) -> float:
+        if self._tint is None:
+            reddest = cv2.bitwise_and(self._where, cv2.compare(self._colours.redness,
+                                                               self.level, cv2.CMP_GE))
+            self._tint = cv2.mean(self._colours.tint, reddest)[0]
+        return self._tint
+
+
+def _frame(height: int, width: int, ring_px: int) -> NDArray[np.uint8]:
+    """A mask of a region's outer frame, `ring_px` wide."""
+    ring_px = max(1, min(ring_px, height // 2, width // 2))
+    frame = np.zeros((height, width), np.uint8)
+    frame[:ring_px] = frame[height - ring_px:] = 255
+    frame[:, :ring_px] = frame[:, width - ring_px:] = 255
+    return frame
+
+
+def _stands_out(red: NDArray[np.uint8], redness: NDArray[np.uint8], tint: NDArray[np.float32],
+                level: NDArray[np.uint8] | int, tint_level: NDArray[np.float32] | float,
+                contrast: int) -> NDArray[np.uint8]:
+    """Red pixels `contrast` redder than their surroundings (`level`, `tint_level`: maps or
+    numbers), or leaning `contrast` less or the other way to orange or magenta than them, and
+    no further from the bands' centre (up to `contrast`): a marker on a salmon surface, or a
+    crimson one on an orange-red surface, but not a salmon speck on a red one."""
+    if isinstance(level, np.ndarray):
+        redder = cv2.compare(redness, cv2.add(level, contrast), cv2.CMP_GE)
+        nearer = cv2.compare(np.abs(tint), np.abs(tint_level) + contrast, cv2.CMP_LE)
+    else:
+        redder = cv2.compare(redness, min(255, level + contrast), cv2.CMP_GE)
+        nearer = cv2.compare(np.abs(tint), abs(tint_level) + contrast, cv2.CMP_LE)
+    other_red = cv2.bitwise_and(
+        nearer, cv2.compare(cv2.absdiff(tint, tint_level), float(contrast), cv2.CMP_GE))
+    return cv2.bitwise_and(red, cv2.bitwise_or(redder, other_red))
+
+
+def _other_red(tint: float, tint_level: float, contrast: float) -> bool:
+    """A blob of `tint` leans `contrast` less or the other way to orange or magenta than its
+    surroundings, and is no further from the bands' centre: a crimson sticker on orange-red."""
+    return abs(tint - tint_level) >= contrast and abs(tint) <= abs(tint_level)
 
 
 def _circularity(blob: NDArray[np.bool_], area: int) -> float:
