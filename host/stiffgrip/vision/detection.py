@@ -1,17 +1,23 @@
 """Red blob detection: the jaw marker in the front camera and the target in the stereo cameras.
 
-Pipeline: HSV threshold with hue wrap-around (red straddles hue 0, so two bands); a redness map
-(how close the hue is to the bands' centre, times saturation) and, per pixel, the redness of the
-surroundings, so that only red that stands out from what is around it counts (a red sticker on a
-salmon, orange-red or pink surface, not the surface); a small opening and closing; connected
-components; each candidate's contrast (its redness above its surroundings), circularity and area;
-among the blobs nearly as contrasted as the best one, the biggest and roundest (area times
-circularity squared) wins; a sub-pixel centroid from the blob's image moments, and a confidence
-in [0, 1].
+Pipeline:
+1. HSV threshold with hue wrap-around (red straddles hue 0, so two bands).
+2. Contrast with the surroundings, in two colour measures: redness (how close the hue is to the
+   bands' centre, times saturation) and tint (which side of red the hue leans to, orange or
+   magenta, times saturation). A red pixel counts where it is redder than its surroundings, or
+   of a truer red and another tint (a crimson sticker on an orange-red surface). So a red
+   surface is its own surroundings and drops out, and a marker on a salmon, pink or orange-red
+   surface, or among large reddish regions, stands out.
+3. A small opening and closing, then connected components: each blob's area, circularity and
+   core redness. A large blob is searched again against its own colour; one with a marker in
+   it is that marker's surroundings, not a rival.
+4. Among the blobs nearly as red as the reddest, the biggest and roundest (area times
+   circularity squared) wins; a sub-pixel centroid from its image moments, and a confidence
+   in [0, 1].
 
 Speed: a full-frame search first looks at a 2x area-averaged copy (a quarter of the pixels for
 the colour conversion, the dominant cost), then measures the best few candidates, ranked by
-contrast and size, at full resolution in a small region; `RedBlobTracker` searches only a region
+redness and size, at full resolution in a small region; `RedBlobTracker` searches only a region
 around the last hit and falls back to the full frame by itself after a loss.
 """
 
@@ -31,14 +37,14 @@ NEST_AREA = 8  # blobs of this many min_area_px or more are searched for a redde
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Thresholds for the red detector. Hue is OpenCV's 0-179; saturation, value, redness and
-    contrast are 0-255.
+    """Thresholds for the red detector. Hue is OpenCV's 0-179; saturation, value, redness,
+    tint and contrast are 0-255 (redness and tint are saturation, weighted by hue).
 
     Defaults suit a red sticker under office light on a C170: the two hue bands catch red on
     both sides of 0; the saturation floor rejects pale pink, skin and light wood; the hue edges
     reject orange (hue about 15 and up) and magenta (below 170). Surfaces that pass those
-    thresholds anyway (salmon, orange-red, red-brown wood, dark skin) are rejected by contrast:
-    a blob must be redder than its surroundings by `contrast_min`.
+    thresholds anyway (salmon, orange-red, red-brown wood, dark skin) are told apart by
+    contrast: a blob must stand out from its surroundings by `contrast_min`.
     """
 
     hue_bands: tuple[tuple[int, int], ...] = ((0, 10), (170, 179))
@@ -52,13 +58,14 @@ class DetectorConfig:
     candidates: int = 6  # how many coarse candidates are measured at full resolution
     roi_scale: float = 2.5  # the tracking region is this many blob sizes across
     roi_margin_px: int = 10  # ... plus this margin on each side (covers motion between frames)
-    # Redness is hue closeness to the bands' centre times saturation (a 0-255 map); a red
-    # pixel counts only if it is this much redder than its surroundings. 40 is about 3 noise
-    # sigmas on a skin-toned surface, and half what the marker has over orange-red.
+    # How much redder than its surroundings a blob must be, or how much further its tint
+    # (pixels: half of it). 40 is 2-4 noise sigmas of either measure on skin, wood or salmon
+    # with 4 grey levels of sensor noise; a red sticker has 60-90 of redness over salmon and
+    # orange-red, and 50-80 of tint over orange-red.
     contrast_min: int = 40
-    background_px: int = 61  # the full-frame search averages surroundings over this window
-    # A blob less contrasted than this fraction of the best blob's contrast cannot win, however
-    # big: a salmon or tomato-red object beside the marker is bigger but less red.
+    background_px: int = 61  # the full-frame search's surroundings: a window this wide
+    # A blob less red than this fraction of the reddest blob's redness cannot win, however
+    # big: a salmon or tomato-red object beside the marker is bigger but paler.
     rival_redness_ratio: float = 0.85
 
     def __post_init__(self) -> None:
@@ -106,7 +113,7 @@ class Detection:
     circularity: float = 0.0
     bbox_px: Roi | None = None
     searched_px: Roi | None = None  # the region that was searched
-    redness: float = 0.0  # the blob's mean redness (0-255), see `RedBlobDetector.redness`
+    redness: float = 0.0  # the blob's core's mean redness (0-255), see `RedBlobDetector.redness`
     reason: str = ""  # why nothing was found
 
     @property
@@ -270,8 +277,8 @@ class RedBlobDetector:
         if not red.any():
             return [], "no red pixels"
         colours = self._colours(hsv)
-        return self._components(red, colours, _Surroundings(colours, _frame(h, w, ring_px)),
-                                (x0, y0), roi, nest)
+        surroundings = _Surroundings(colours, _frame(h, w, ring_px), self.config.contrast_min)
+        return self._components(red, colours, surroundings, (x0, y0), roi, nest)
 
     def _components(self, red: NDArray[np.uint8], colours: _Colours,
                     surroundings: _Surroundings, origin: tuple[int, int], roi: Roi,
@@ -282,11 +289,12 @@ class RedBlobDetector:
         x0, y0 = origin
         # Hysteresis: a pixel needs half the contrast, the blob's core all of it; a marker
         # barely different from a tomato-red surface stays whole instead of falling apart.
+        # Around grey, every red pixel is that much redder: the test (and the tint) is skipped,
+        # the tracker's usual case.
         pixel_contrast = (config.contrast_min + 1) // 2
         if surroundings.level + pixel_contrast > self._least_red_redness:
             red = _stands_out(red, colours.redness, colours.tint, surroundings.level,
                               surroundings.tint, pixel_contrast)
-        # (else every red pixel is redder than such pale surroundings: no test needed)
         count, labels, stats, centroids = cv2.connectedComponentsWithStats(self._clean(red),
                                                                            connectivity=8)
         reason = ("red pixels, but none standing out from their surroundings" if count <= 1
@@ -309,7 +317,8 @@ class RedBlobDetector:
             if nest and area >= NEST_AREA * config.min_area_px:
                 inside = colours.part(window)
                 nested, _ = self._components(red[window] & blob * 255, inside,
-                                             _Surroundings(inside, blob),
+                                             _Surroundings(inside, blob,
+                                                           config.contrast_min),
                                              (x0 + bx, y0 + by), roi, nest=False)
                 if nested:  # this blob is their surroundings, not a marker itself
                     blobs += nested
@@ -321,9 +330,8 @@ class RedBlobDetector:
             if circularity < config.min_circularity:
                 reason = f"best red blob not round enough (circularity {circularity:.2f})"
                 continue
-            if not (redness - surroundings.level >= config.contrast_min
-                    or _other_red(cv2.mean(colours.tint[window], core)[0], surroundings.tint,
-                                  config.contrast_min)):
+            if not _stands_out_as_blob(redness, cv2.mean(colours.tint[window], core)[0],
+                                       surroundings, config.contrast_min):
                 reason = "red pixels, but none standing out from their surroundings"
                 continue
             # Connected-component centroids are the blob's first image moments over its
@@ -334,7 +342,7 @@ class RedBlobDetector:
         return blobs, reason
 
     def _choose(self, blobs: list[Detection], roi: Roi) -> Detection:
-        """The winner among the blobs nearly as contrasted as the most contrasted one: the
+        """The winner among the blobs at least `rival_redness_ratio` as red as the reddest: the
         biggest and roundest; its confidence counts the others in that group as rivals."""
         floor = self.config.rival_redness_ratio * max(b.redness for b in blobs)
         rivals = sorted((b for b in blobs if b.redness >= floor), key=_score, reverse=True)
@@ -415,23 +423,27 @@ class _Colours:
 
 
 class _Surroundings:
-    """What a blob must stand out from, measured where `where` (a 0/nonzero mask) is set: the
-    upper quartile of the redness (robust, not the mean: a reddish region under a quarter of
-    those pixels or more sets it; above most of a marker's own shading and JPEG blotches), and
-    the mean tint of the pixels at or above it (only worked out when asked for)."""
+    """What a blob must stand out from, measured where `where` (a 0/nonzero mask) is set.
 
-    def __init__(self, colours: _Colours, where: NDArray[np.uint8]) -> None:
+    `level` is the upper quartile of the redness: robust, not the mean (a reddish region under
+    a quarter of those pixels or more sets it) and above most of a marker's own shading and
+    JPEG blotches. `tint` is the mean tint of the pixels within `contrast` of that level (so
+    of that reddish region, not of the grey beside it), worked out only when asked for.
+    """
+
+    def __init__(self, colours: _Colours, where: NDArray[np.uint8], contrast: int) -> None:
         counts = cv2.calcHist([colours.redness], [0], where, [256], [0, 256]).ravel().cumsum()
         self.level = int(np.searchsorted(counts, 0.75 * counts[-1]))
-        self._colours, self._where = colours, where
+        self._colours, self._where, self._contrast = colours, where, contrast
         self._tint: float | None = None
 
     @property
     def tint(self) -> float:
         if self._tint is None:
-            reddest = cv2.bitwise_and(self._where, cv2.compare(self._colours.redness,
-                                                               self.level, cv2.CMP_GE))
-            self._tint = cv2.mean(self._colours.tint, reddest)[0]
+            near_level = cv2.compare(self._colours.redness, self.level - self._contrast,
+                                     cv2.CMP_GE)
+            self._tint = cv2.mean(self._colours.tint,
+                                  cv2.bitwise_and(self._where, near_level))[0]
         return self._tint
 
 
@@ -448,24 +460,24 @@ def _stands_out(red: NDArray[np.uint8], redness: NDArray[np.uint8], tint: NDArra
                 level: NDArray[np.uint8] | int, tint_level: NDArray[np.float32] | float,
                 contrast: int) -> NDArray[np.uint8]:
     """Red pixels `contrast` redder than their surroundings (`level`, `tint_level`: maps or
-    numbers), or leaning `contrast` less or the other way to orange or magenta than them, and
-    no further from the bands' centre (up to `contrast`): a marker on a salmon surface, or a
-    crimson one on an orange-red surface, but not a salmon speck on a red one."""
+    numbers), or at least as red and leaning `contrast` less or the other way to orange or
+    magenta than them: a marker on a salmon surface, or a crimson one on an orange-red
+    surface, but not a salmon speck on a red one."""
     if isinstance(level, np.ndarray):
         redder = cv2.compare(redness, cv2.add(level, contrast), cv2.CMP_GE)
-        nearer = cv2.compare(np.abs(tint), np.abs(tint_level) + contrast, cv2.CMP_LE)
     else:
         redder = cv2.compare(redness, min(255, level + contrast), cv2.CMP_GE)
-        nearer = cv2.compare(np.abs(tint), abs(tint_level) + contrast, cv2.CMP_LE)
     other_red = cv2.bitwise_and(
-        nearer, cv2.compare(cv2.absdiff(tint, tint_level), float(contrast), cv2.CMP_GE))
+        cv2.compare(redness, level, cv2.CMP_GE),
+        cv2.compare(cv2.absdiff(tint, tint_level), float(contrast), cv2.CMP_GE))
     return cv2.bitwise_and(red, cv2.bitwise_or(redder, other_red))
 
 
-def _other_red(tint: float, tint_level: float, contrast: float) -> bool:
-    """A blob of `tint` leans `contrast` less or the other way to orange or magenta than its
-    surroundings, and is no further from the bands' centre: a crimson sticker on orange-red."""
-    return abs(tint - tint_level) >= contrast and abs(tint) <= abs(tint_level)
+def _stands_out_as_blob(redness: float, tint: float, surroundings: _Surroundings,
+                        contrast: float) -> bool:
+    """The blob test of `_stands_out`, on a blob's core means."""
+    return (redness - surroundings.level >= contrast
+            or (redness >= surroundings.level and abs(tint - surroundings.tint) >= contrast))
 
 
 def _circularity(blob: NDArray[np.bool_], area: int) -> float:
