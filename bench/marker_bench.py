@@ -2,7 +2,7 @@
 large reddish regions (issue 14): this tree's detector beside the one before issue 14.
 
     .venv/bin/python bench/marker_bench.py [--per-kind 40] [--negatives-per-kind 30]
-                                           [--repeats 5]
+                                           [--repeats 10]
 
 The scenes are tests/marker_scenes.py's (seeded). "before" is the detector as it was before
 issue 14 (tests/detection_before_issue14.py, a frozen copy), "after" is this tree's; both run on
@@ -132,7 +132,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-kind", type=int, default=40)
     parser.add_argument("--negatives-per-kind", type=int, default=30)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=10)
     args = parser.parse_args()
     cv2.setNumThreads(1)
     positives = list(positive_cases(args.per_kind, seed=14))

@@ -222,7 +222,7 @@ class RedBlobDetector:
             # Surroundings: a box mean over a window several markers wide. The marker itself
             # adds only a few percent to it; a red surface is its own surroundings and drops
             # out. With red this sparse, every red blob is an island in non-red surroundings,
-            # so the map is skipped (it costs about 0.2 ms).
+            # so the maps are skipped (they cost about 0.4 ms).
             colours = self._colours(hsv)
             window = (max(3, config.background_px // scale) | 1,) * 2
             nominated = _stands_out(
@@ -231,8 +231,8 @@ class RedBlobDetector:
                 cv2.blur(colours.tint, window, borderType=cv2.BORDER_REFLECT),
                 config.contrast_min)
         # The coarse mask only nominates regions; keep it permissive (no opening, which would
-        # erase a small marker at half size) and let the full-resolution pass judge. Outer
-        # contours, not connected components: on a 320x240 mask they cost ~60 us, not ~800 us.
+        # erase a small marker at half size) and let the full-resolution pass judge.
+        # Contours, not connected components: on a 320x240 mask they cost ~60 us, not ~800 us.
         # Two levels (CCOMP), not external only: a marker inside a red patch stands out from
         # the patch, but lies in the hole of the patch's own edge band.
         contours, hierarchy = cv2.findContours(nominated, cv2.RETR_CCOMP,
@@ -330,8 +330,11 @@ class RedBlobDetector:
             if circularity < config.min_circularity:
                 reason = f"best red blob not round enough (circularity {circularity:.2f})"
                 continue
-            if not _stands_out_as_blob(redness, cv2.mean(colours.tint[window], core)[0],
-                                       surroundings, config.contrast_min):
+            # The blob test of `_stands_out`, on the core's means; the tint only if needed.
+            if not (redness - surroundings.level >= config.contrast_min
+                    or (redness >= surroundings.level
+                        and abs(cv2.mean(colours.tint[window], core)[0] - surroundings.tint)
+                        >= config.contrast_min)):
                 reason = "red pixels, but none standing out from their surroundings"
                 continue
             # Connected-component centroids are the blob's first image moments over its
@@ -367,7 +370,7 @@ def _score(detection: Detection) -> float:
 
 def _hue_weights(bands: tuple[tuple[int, int], ...]) -> NDArray[np.uint8]:
     """A 256-entry LUT over OpenCV hue: 255 at the centre of the bands' union, falling linearly
-    to 0 at HUE_FALLOFF hues outside it (about half at a band's edge)."""
+    to 0 at HUE_FALLOFF hues outside it (about a third at a band's edge)."""
     hues = np.arange(180)
     inside = np.zeros(180, bool)
     for low, high in bands:
@@ -465,19 +468,14 @@ def _stands_out(red: NDArray[np.uint8], redness: NDArray[np.uint8], tint: NDArra
     surface, but not a salmon speck on a red one."""
     if isinstance(level, np.ndarray):
         redder = cv2.compare(redness, cv2.add(level, contrast), cv2.CMP_GE)
+    elif level + contrast <= 255:
+        redder = cv2.compare(redness, level + contrast, cv2.CMP_GE)
     else:
-        redder = cv2.compare(redness, min(255, level + contrast), cv2.CMP_GE)
+        redder = np.zeros_like(red)
     other_red = cv2.bitwise_and(
         cv2.compare(redness, level, cv2.CMP_GE),
         cv2.compare(cv2.absdiff(tint, tint_level), float(contrast), cv2.CMP_GE))
     return cv2.bitwise_and(red, cv2.bitwise_or(redder, other_red))
-
-
-def _stands_out_as_blob(redness: float, tint: float, surroundings: _Surroundings,
-                        contrast: float) -> bool:
-    """The blob test of `_stands_out`, on a blob's core means."""
-    return (redness - surroundings.level >= contrast
-            or (redness >= surroundings.level and abs(tint - surroundings.tint) >= contrast))
 
 
 def _circularity(blob: NDArray[np.bool_], area: int) -> float:
