@@ -185,6 +185,15 @@ class BringUp:
                   f"alpha_deg = {round(math.degrees(gripper.alpha_rad), 1)}", ""]
         with self.rig_file.open("a") as file:
             file.write("\n".join(lines))
+        # and the red block, into [cameras] (the stereo pair looks for a box of that size)
+        size = ", ".join(str(ruler(v)) for v in self.world.block_size_m)
+        text = self.rig_file.read_text()
+        table = "[cameras]\n" if "[cameras]\n" in text else "[cameras."
+        if table not in text:
+            raise BringUpError(f"{self.rig_file} names no camera")
+        added = f"[cameras]\nblock_size_mm = [{size}]\n" + ("" if table == "[cameras]\n"
+                                                             else "\n[cameras.")
+        self.rig_file.write_text(text.replace(table, added, 1))
 
     def _seen_joint_deg(self, name: str) -> float:
         """Where a person sees the joint point, against its zero mark (deg)."""
@@ -222,7 +231,7 @@ class BringUp:
             mark = ["--mark", name] + (["--reversed", name] if reversed_ else [])
             self.run("setup", "arm", "--rig", rig, *mark)
 
-    def calibrate_cameras(self, views: int = 18, period_s: float = 1.0) -> None:
+    def calibrate_cameras(self, views: int = 30, period_s: float = 1.0) -> None:
         """The checkerboard held up to the stereo pair; views captured in pairs; each
         camera's intrinsics and the pair's pose; the pair's file named in the rig config."""
         pairs = self.folder / "pairs"
@@ -259,7 +268,7 @@ class BringUp:
         """The block off the table, the red marker in the gripper; the arm carries it."""
         self.person.place_block(False)
         self.person.hand_marker(True)
-        self.run("calibrate", "extrinsics", "--rig", str(self.rig_file), "--out",
+        self.run("calibrate", "extrinsics", "--rig", str(self.rig_file), "--poses", "20", "--out",
                  str(self.folder / "extrinsics"))
         self.person.hand_marker(False)
 

@@ -52,6 +52,9 @@ from .rig_bringup import load_bringup_rig, opened_chain, rig_check
 
 CM = 0.01
 MAX_START_CM = DEFAULT_TRAVEL_MAX_M / CM  # the closed stop: no approach starts past it
+# A webcam's marker pixel jitters by ~2 px frame to frame: one frame per squeeze step let a
+# single jittered frame tilt the rigid-block check (seen: a clamped block refused as moving).
+FRAMES_PER_POINT = 6
 SIM_START_CM = 3.5  # the simulated block sits at 6 cm: 2.5 cm of approach for the camera
 
 
@@ -125,7 +128,8 @@ def _settings(args: argparse.Namespace) -> SqueezeSettings:
     try:
         return SqueezeSettings(start_m=None if start_cm is None else start_cm * CM,
                                contact_force_n=args.contact_force, force_limit_n=args.max_force,
-                               torque_limit=args.torque_limit_percent / 100.0)
+                               torque_limit=args.torque_limit_percent / 100.0,
+                               frames_per_point=FRAMES_PER_POINT)
     except ValueError as error:
         raise CliError(str(error)) from None
 
