@@ -47,6 +47,10 @@ from . import arguments
 from .errors import CliError
 
 SIDES = ("left", "right")
+# A stream silent this long has failed. Longer than a session's 1 s: the views are not taken
+# in real time, and a stream may pause while its camera (or, simulated, its renderer) is
+# busy: beside a second rig a simulated stream paused for over a second while a board moved.
+CAPTURE_READ_TIMEOUT_MS = 5000
 CHECKING_SQUARE_M = 0.025  # finding a board needs only its corner counts
 
 
@@ -84,7 +88,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _open(source: int | str) -> FrameSource:
     try:
-        return LiveCamera(source)
+        return LiveCamera(source, read_timeout_ms=CAPTURE_READ_TIMEOUT_MS)
     except CameraUnavailable as error:
         reason = str(error).partition(": ")[2] or str(error)  # its hint, not its name again
         raise CliError(f"camera {source} did not open: {reason}; check the index or URL, "

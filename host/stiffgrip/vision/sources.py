@@ -131,10 +131,11 @@ class LiveCamera(FrameSource):
 
     Requested settings are applied where the driver allows; `unsupported_settings` lists those
     it refused or silently ignored (read back differs), so a caller can warn instead of
-    assuming. Frames are stamped with the host's clock when `read()` returns, less
-    `latency_s`, the camera's delay from exposure to delivery (measured once per camera): the
-    drivers' own timestamps (CAP_PROP_POS_MSEC) mean different things on different backends,
-    and a stream's have no tie to the host's clock.
+    assuming. A stream that sends no frame for read_timeout_ms has failed. Frames are
+    stamped with the host's clock when `read()` returns, less `latency_s`, the camera's delay
+    from exposure to delivery (measured once per camera): the drivers' own timestamps
+    (CAP_PROP_POS_MSEC) mean different things on different backends, and a stream's have no
+    tie to the host's clock.
     """
 
     def __init__(
@@ -149,6 +150,7 @@ class LiveCamera(FrameSource):
         capture_factory: Callable[..., Any] = cv2.VideoCapture,
         clock: Clock | None = None,
         latency_s: float = 0.0,
+        read_timeout_ms: int = STREAM_READ_TIMEOUT_MS,
     ) -> None:
         super().__init__(f"camera {device}", fps, clock)
         if not (math.isfinite(latency_s) and latency_s >= 0):
@@ -162,7 +164,7 @@ class LiveCamera(FrameSource):
             # then never be released safely.
             self._capture = capture_factory(device, api_preference, [
                 cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, STREAM_OPEN_TIMEOUT_MS,
-                cv2.CAP_PROP_READ_TIMEOUT_MSEC, STREAM_READ_TIMEOUT_MS])
+                cv2.CAP_PROP_READ_TIMEOUT_MSEC, read_timeout_ms])
         else:
             self._capture = capture_factory(device, api_preference)
         if not self._capture.isOpened():

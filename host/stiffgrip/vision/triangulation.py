@@ -112,7 +112,7 @@ class StereoTriangulator:
         left_px: ArrayLike,
         right_px: ArrayLike,
         size_m: tuple[float, float, float],
-        iterations: int = 3,
+        iterations: int = 8,
         pixel_sigma_px: float | None = None,
     ) -> TriangulatedPoint:
         """The centre of a block of `size_m` resting square to the base frame (faces parallel
@@ -120,6 +120,8 @@ class StereoTriangulator:
 
         Fixed-point iteration: predict each camera's silhouette-centroid offset at the current
         estimate, take it off the measured pixels, triangulate again. Needs `base_from_left`.
+        Three iterations left a 40 mm block seen 0.5 m away 0.8 mm short of where eight put
+        it (the offset changes with the estimate's depth); eight and twenty agree.
         """
         if self.base_from_left is None:
             raise ValueError("triangulate_block needs base_from_left (the block sits square to "
