@@ -437,8 +437,13 @@ class GraspSession:
 
         def opened() -> bool:
             state = self.rig.gripper.read()
-            return (not state.servo.moving
+            done = (not state.servo.moving
                     and state.x_m <= g.travel_min_m + self.config.approach_step_m)
+            if done:
+                # Recorded: the ticks record the state before this read, and at full speed
+                # the jaw travels millimetres in a tick, so the record would end half open.
+                self.observers.gripper(self.rig.clock.now(), state)
+            return done
 
         if not self._tick_until(opened, self.config.open_timeout_s):
             raise SessionError(f"the gripper did not open in {self.config.open_timeout_s:g} s")
