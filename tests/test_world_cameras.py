@@ -102,7 +102,9 @@ def test_the_marker_is_drawn_in_a_window_over_the_still_frame(scene) -> None:
     rows, cols = np.nonzero(changed)
     assert 0 < (np.ptp(rows) + 1) * (np.ptp(cols) + 1) < 0.05 * changed.size  # a window
     whole = left.camera.render(left.scene_at(3.0), rng).image
-    assert np.linalg.norm(detect(held) - detect(whole)) < 0.05  # as if drawn whole
+    # As if drawn whole: within a tenth of the sensor noise the renders draw (their noise
+    # differs between the two, so the centroids do by some hundredths of a pixel).
+    assert np.linalg.norm(detect(held) - detect(whole)) < 0.2
 
 
 def test_the_front_marker_moves_on_the_worlds_eq2_along_its_jaw_axis(scene) -> None:
