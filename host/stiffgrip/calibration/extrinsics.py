@@ -116,7 +116,9 @@ class ExtrinsicsSettings:
     max_rms_m: float = 3e-3
     min_spread_m: float = 0.02
     min_thickness_m: float = 0.008
-    max_reprojection_px: float = 3.0
+    # A still marker seen by both cameras at once triangulates within ~0.3 px; a pose at 2.6 px
+    # (one frame taken while the arm still settled) left a 19 mm residual that sank a fit.
+    max_reprojection_px: float = 1.0
     pattern_m: float = 0.03
     margin_px: float = 40.0
     workspace: Workspace = field(default_factory=Workspace)
@@ -218,7 +220,8 @@ class _Visits:
         record = replace(record, left_m=_tuple(point.position_m), reprojection_px=errors)
         if max(errors) > self.settings.max_reprojection_px:
             return replace(record, skipped=f"the two blobs are {max(errors):.1f} px from any "
-                                           "common point: each camera sees another red thing")
+                                           "common point: the cameras saw the marker at two "
+                                           "moments, or each another red thing")
         return record
 
     def too_many(self) -> bool:
