@@ -319,6 +319,10 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
+    if args.out.exists() and any(args.out.iterdir()):
+        # a folder from an earlier bring-up holds its rig files, which the commands would
+        # take up (and refuse) as a user's own
+        parser.error(f"--out {args.out} is not empty: give a new folder, or empty it first")
     bring_up = BringUp(random_world(args.seed), args.out)
     summary = bring_up.bring_up()
     for step in bring_up.steps:

@@ -226,3 +226,51 @@ def test_detected_targets_in_the_base_frame_under_2_mm_rms(rig):
         errors.append(result.position_m - centre)
     errors = np.asarray(errors)
     assert np.sqrt(np.mean(np.sum(errors**2, axis=1))) < 2e-3
+
+
+def test_refining_both_intrinsics_with_the_pairs_triangulates_better():
+    """A world's stereo pair, 26 hand-held board pairs through JPEG as the rig streams them:
+    the pose fitted with both cameras' intrinsics refined by the pairs (the default) puts
+    points half a metre away nearer the truth than the pose fitted to the intrinsics held as
+    each camera's own views gave them."""
+    from stiffgrip.sim.world_cameras import (
+        STEREO_BOARD_DISTANCE_M,
+        Tabletop,
+        box_corners_m,
+        held_board_poses,
+        world_block,
+    )
+    from stiffgrip.sim.world_file import random_world
+
+    world = random_world(1)
+    cameras = [world.stereo[role].camera() for role in ("stereo_left", "stereo_right")]
+    rng = np.random.default_rng([1, 14, 2])
+    boards = held_board_poses(cameras, 26, rng, distance_range_m=STEREO_BOARD_DISTANCE_M,
+                              table=Tabletop(box_corners_m(world_block(world))))
+
+    def streamed(camera: synthetic.SyntheticCamera, board: synthetic.Checkerboard) -> np.ndarray:
+        image = camera.render(synthetic.Scene((board,)), rng).image
+        return cv2.imdecode(cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 90])[1],
+                            cv2.IMREAD_COLOR)
+
+    views = [[(f"{k:03d}.png", streamed(camera, board)) for k, board in enumerate(boards)]
+             for camera in cameras]
+    left, right = (calibrate_intrinsics(side, BOARD).intrinsics for side in views)
+    pairs = [(name, a, b) for (name, a), (_, b) in zip(*views, strict=True)]
+    block = np.asarray(world_block(world).centre_m)
+    steps = (-0.08, 0.0, 0.08)
+    truth = [block + np.array([dx, dy, 0.02]) for dx in steps for dy in steps]
+
+    def mean_error_mm(stereo: StereoCalibration) -> float:
+        triangulator = StereoTriangulator(stereo)
+        errors = [triangulator.triangulate(cameras[0].project(p[None])[0],
+                                           cameras[1].project(p[None])[0]).position_m
+                  - cameras[0].camera_from_world.apply(p[None])[0] for p in truth]
+        return 1000 * float(np.mean(np.linalg.norm(errors, axis=1)))
+
+    held = calibrate_stereo(pairs, BOARD, left, right, refine_intrinsics=False)
+    refined = calibrate_stereo(pairs, BOARD, left, right)
+    assert held.left is left and refined.left is not left
+    assert refined.left.extra["refined_with_the_stereo_pairs"] == len(refined.pairs)
+    assert mean_error_mm(refined) < 0.8 * mean_error_mm(held)
+    assert mean_error_mm(refined) < 0.7

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -163,3 +164,32 @@ def test_config_is_frozen():
 
     with pytest.raises(dataclasses.FrozenInstanceError):
         DetectorConfig().saturation_min = 3  # type: ignore[misc]
+
+
+def test_edge_refinement_undoes_the_half_resolution_colour_of_a_webcam_frame():
+    """JPEG's 4:2:0 chroma (as a webcam's MJPEG) moves a red mask's edges by where they fall on
+    the two-pixel colour grid; the luma-read outline puts a block's centroid back on the
+    renderer's exact silhouette centroid."""
+    from stiffgrip.sim.world_cameras import world_block
+    from stiffgrip.sim.world_file import random_world
+
+    world = random_world(1)
+    camera = world.stereo["stereo_left"].camera()
+    camera.supersample = 2
+    block = world_block(world)
+    rng = np.random.default_rng(5)
+    plain = RedBlobDetector(DetectorConfig(refine_edges=False))
+    refined = RedBlobDetector()
+    errors: dict[str, list[np.ndarray]] = {"plain": [], "refined": []}
+    for shift_m in np.linspace(0.0, 0.004, 9):  # sub-pixel steps across the colour grid
+        moved = Box(block.name, (block.centre_m[0] + shift_m, block.centre_m[1] + shift_m / 2,
+                                 block.centre_m[2]), block.size_m)
+        frame = camera.render(Scene((moved,)), rng)
+        encoded = cv2.imencode(".jpg", frame.image, [cv2.IMWRITE_JPEG_QUALITY, 90])[1]
+        image = cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+        truth = frame.truth.objects[block.name].centroid_px
+        for name, detector in (("plain", plain), ("refined", refined)):
+            errors[name].append(np.subtract(detector.detect(image).uv_px, truth))
+    plain_rms, refined_rms = rms(np.asarray(errors["plain"])), rms(np.asarray(errors["refined"]))
+    assert refined_rms < 0.12, (plain_rms, refined_rms)
+    assert refined_rms < plain_rms / 2, (plain_rms, refined_rms)

@@ -61,6 +61,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     stereo.add_argument("--intrinsics-right", required=True, metavar="FILE")
     _common(stereo)
     _quality(stereo, "pair", 5, "with a worse epipolar error")
+    stereo.add_argument("--keep-intrinsics", action="store_true",
+                        help="hold each camera's intrinsics as given instead of refining "
+                             "both with the pairs (the default)")
     stereo.set_defaults(handler=run_stereo)
 
 
@@ -127,7 +130,8 @@ def run_stereo(args: argparse.Namespace) -> int:
                            "pairs are matched by file name")
         unmatched = sorted(set(left_views) ^ set(right_views))
         pairs = [(name, left_views[name], right_views[name]) for name in names]
-        result = calibrate_stereo(pairs, board, left, right, args.min_pairs, args.max_pair_error)
+        result = calibrate_stereo(pairs, board, left, right, args.min_pairs, args.max_pair_error,
+                                  refine_intrinsics=not args.keep_intrinsics)
     except CalibrationError as error:
         raise CliError(str(error)) from None
     _write(args.out, result.save)
@@ -136,6 +140,10 @@ def run_stereo(args: argparse.Namespace) -> int:
           f"error {result.rms_px:.3f} px, epipolar error {result.epipolar_rms_px:.3f} px RMS")
     print(f"baseline {result.baseline_m * 1e3:.1f} mm, T = ({t[0]:+.4f}, {t[1]:+.4f}, "
           f"{t[2]:+.4f}) m")
+    for side, given, used in (("left", left, result.left), ("right", right, result.right)):
+        if used is not given:
+            print(f"  {side} intrinsics refined with the pairs: fx {given.fx_px:.2f} -> "
+                  f"{used.fx_px:.2f} px, fy {given.fy_px:.2f} -> {used.fy_px:.2f} px")
     for pair in result.pairs:
         print(f"  {pair.name}: epipolar {pair.rms_px:.3f} px")
     for name in unmatched:

@@ -195,6 +195,9 @@ def _too_few_message(good: int, total: int, needed: int, rejected: list[Rejected
             "visible, sharp, and tilted in different directions")
 
 
+MAX_REFINED_FOCAL_CHANGE = 0.01  # see calibrate_stereo
+
+
 @dataclass(frozen=True)
 class StereoCalibration:
     """A calibrated pair: `right_from_left` maps left-camera points into the right camera (m).
@@ -278,9 +281,17 @@ def calibrate_stereo(
     right: CameraIntrinsics,
     min_pairs: int = 5,
     max_pair_epipolar_px: float = 1.0,
+    refine_intrinsics: bool = True,
 ) -> StereoCalibration:
-    """The right camera's pose relative to the left from simultaneous board views, keeping each
-    camera's intrinsics fixed (they are better determined from their own, richer view sets)."""
+    """The right camera's pose relative to the left from simultaneous board views.
+
+    Bad pairs are weeded out with each camera's intrinsics held fixed. Then, with
+    `refine_intrinsics`, both cameras' intrinsics are refined with the pose in one fit
+    (starting from theirs, k3 held where they held it): a pair's views tie each camera's
+    focal length to the other's through the board they both see. On the simulated pair
+    with 26 views, that took a point's triangulation error at 0.5 m from 0.67-0.81 mm to
+    0.38-0.67 mm. The refined fit is kept only if no focal length moves more than
+    `MAX_REFINED_FOCAL_CHANGE` (a larger move means too few or too alike pairs to refine)."""
     rejected: list[RejectedView] = []
     names, left_corners, right_corners = [], [], []
     for name, left_image, right_image in pairs:
@@ -321,6 +332,14 @@ def calibrate_stereo(
         rejected.append(RejectedView(names[worst], f"epipolar error {per_pair[worst]:.2f} px > "
                                      f"{max_pair_epipolar_px} px (corner order flipped?)"))
         del names[worst], left_corners[worst], right_corners[worst]
+    if refine_intrinsics:
+        refined = _refine_jointly(object_points, left_corners, right_corners, left, right,
+                                  criteria)
+        if refined is not None:
+            rms, left, right, rotation, translation, essential, fundamental = refined
+            per_pair = [float(np.sqrt(np.mean(epipolar_distances_px(
+                lc, rc, left, right, fundamental) ** 2)))
+                for lc, rc in zip(left_corners, right_corners, strict=True)]
     all_distances = np.concatenate([
         epipolar_distances_px(lc, rc, left, right, fundamental)
         for lc, rc in zip(left_corners, right_corners, strict=True)])
@@ -328,3 +347,27 @@ def calibrate_stereo(
         left, right, RigidTransform(rotation, translation.ravel()), essential, fundamental,
         float(rms), float(np.sqrt(np.mean(all_distances**2))),
         tuple(ViewError(n, e) for n, e in zip(names, per_pair, strict=True)), tuple(rejected))
+
+
+def _refine_jointly(object_points: NDArray[np.float32], left_corners: list, right_corners: list,
+                    left: CameraIntrinsics, right: CameraIntrinsics, criteria: tuple
+                    ) -> tuple | None:
+    """(rms, left, right, rotation, translation, essential, fundamental) of the pair fitted
+    with both cameras' intrinsics free (see `calibrate_stereo`), or None to keep theirs."""
+    fix_k3 = left.dist_coeffs[4] == 0.0 and right.dist_coeffs[4] == 0.0
+    flags = cv2.CALIB_USE_INTRINSIC_GUESS | (cv2.CALIB_FIX_K3 if fix_k3 else 0)
+    rms, left_matrix, left_dist, right_matrix, right_dist, rotation, translation, essential, \
+        fundamental = cv2.stereoCalibrate(
+            [object_points] * len(left_corners), left_corners, right_corners,
+            left.camera_matrix.copy(), left.dist_coeffs.copy(), right.camera_matrix.copy(),
+            right.dist_coeffs.copy(), left.image_size_px, criteria=criteria, flags=flags)
+    changes = [abs(new[axis, axis] / old.camera_matrix[axis, axis] - 1)
+               for new, old in ((left_matrix, left), (right_matrix, right)) for axis in (0, 1)]
+    if not np.all(np.isfinite(left_matrix)) or max(changes) > MAX_REFINED_FOCAL_CHANGE:
+        return None
+    note = {"refined_with_the_stereo_pairs": len(left_corners)}
+    return (rms, CameraIntrinsics(left_matrix, left_dist.ravel(), left.image_size_px,
+                                  left.rms_px, {**left.extra, **note}),
+            CameraIntrinsics(right_matrix, right_dist.ravel(), right.image_size_px, right.rms_px,
+                             {**right.extra, **note}),
+            rotation, translation, essential, fundamental)

@@ -12,8 +12,9 @@ Pipeline:
    core redness. A large blob is searched again against its own colour; one with a marker in
    it is that marker's surroundings, not a rival.
 4. Among the blobs nearly as red as the reddest, the biggest and roundest (area times
-   circularity squared) wins; a sub-pixel centroid from its image moments, and a confidence
-   in [0, 1].
+   circularity squared) wins; a sub-pixel centroid, its outline's pixels counted by their
+   share of the blob as the full-resolution luma tells it (`vision.subpixel`), and a
+   confidence in [0, 1].
 
 Speed: a full-frame search first looks at a 2x area-averaged copy (a quarter of the pixels for
 the colour conversion, the dominant cost), then measures the best few candidates, ranked by
@@ -28,6 +29,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from .subpixel import edge_refined_centroid
 
 Roi = tuple[int, int, int, int]  # x, y, width, height in pixels
 HUE_FALLOFF = 5  # OpenCV hues beyond the bands' edges over which redness fades to zero
@@ -67,6 +70,9 @@ class DetectorConfig:
     # A blob less red than this fraction of the reddest blob's redness cannot win, however
     # big: a salmon or tomato-red object beside the marker is bigger but paler.
     rival_redness_ratio: float = 0.85
+    # The centroid with the outline's pixels read through the luma (`vision.subpixel`);
+    # False: the red mask's own centroid.
+    refine_edges: bool = True
 
     def __post_init__(self) -> None:
         problems = []
@@ -278,13 +284,14 @@ class RedBlobDetector:
             return [], "no red pixels"
         colours = self._colours(hsv)
         surroundings = _Surroundings(colours, _frame(h, w, ring_px), self.config.contrast_min)
-        return self._components(red, colours, surroundings, (x0, y0), roi, nest)
+        return self._components(image_bgr, red, colours, surroundings, (x0, y0), roi, nest)
 
-    def _components(self, red: NDArray[np.uint8], colours: _Colours,
-                    surroundings: _Surroundings, origin: tuple[int, int], roi: Roi,
-                    nest: bool) -> tuple[list[Detection], str]:
-        """The blobs of `red` that stand out from `surroundings`. With `nest`, a large blob is
-        searched again against itself, for a marker inside a red patch."""
+    def _components(self, image_bgr: NDArray[np.uint8], red: NDArray[np.uint8],
+                    colours: _Colours, surroundings: _Surroundings, origin: tuple[int, int],
+                    roi: Roi, nest: bool) -> tuple[list[Detection], str]:
+        """The blobs of `red` (whose top left pixel is `origin` in image_bgr) that stand out
+        from `surroundings`. With `nest`, a large blob is searched again against itself, for a
+        marker inside a red patch."""
         config = self.config
         x0, y0 = origin
         # Hysteresis: a pixel needs half the contrast, the blob's core all of it; a marker
@@ -316,7 +323,7 @@ class RedBlobDetector:
             redness = cv2.mean(colours.redness[window], core)[0]
             if nest and area >= NEST_AREA * config.min_area_px:
                 inside = colours.part(window)
-                nested, _ = self._components(red[window] & blob * 255, inside,
+                nested, _ = self._components(image_bgr, red[window] & blob * 255, inside,
                                              _Surroundings(inside, blob,
                                                            config.contrast_min),
                                              (x0 + bx, y0 + by), roi, nest=False)
@@ -337,10 +344,14 @@ class RedBlobDetector:
                         >= config.contrast_min)):
                 reason = "red pixels, but none standing out from their surroundings"
                 continue
-            # Connected-component centroids are the blob's first image moments over its
-            # pixels (m10/m00, m01/m00): sub-pixel, and unbiased for a symmetric blob.
-            cu, cv = centroids[label]
-            blobs.append(Detection(True, float(cu) + x0, float(cv) + y0, 0.0, area, circularity,
+            # The mask's own centroid (its first moments) is off by a fixed fraction of a
+            # pixel where colour comes at half resolution; `vision.subpixel` says why and reads
+            # the outline's pixels through the luma instead.
+            refined = (edge_refined_centroid(image_bgr, blob.view(np.bool_), (x0 + bx, y0 + by))
+                       if config.refine_edges else None)
+            cu, cv = (refined if refined is not None
+                      else (float(centroids[label][0]) + x0, float(centroids[label][1]) + y0))
+            blobs.append(Detection(True, cu, cv, 0.0, area, circularity,
                                    (bx + x0, by + y0, bw, bh), roi, redness=redness))
         return blobs, reason
 
