@@ -17,15 +17,12 @@ from bringup import BringUp
 from stiffgrip.session.rigs.rig_config import load_rig_config
 from stiffgrip.sim.world_file import WorldTruth, random_world
 
-# Issue 14 asks for 3 mm (target) and 2 mm / 0.5 degree (the hand-eye fit). Worlds 2, 3 and 4
-# meet them (target 1.97 / 1.23 / 0.57 mm; pose 2.38 mm 0.21 deg / 1.52 mm 0.21 deg / 0.76 mm
-# 0.11 deg); world 1, whose pair hangs 0.56 m up, does not: 4.94 mm and 3.56 mm 0.32 deg, from
-# a stereo calibration ~0.2 % short in depth and the block's silhouette model (~1.4 mm). These
-# bounds hold what is reached on all four, so that it cannot get worse unseen; the issue stays
-# open until world 1 meets the issue's.
-TARGET_TOLERANCE_M = 6e-3
+# Issue 14's figures: the target within 3 mm, the hand-eye fit within 2 mm and 0.5 degree.
+# Measured (target; pose): world 1 1.80 mm; 1.74 mm 0.18 deg. World 2 1.39; 1.55 0.13.
+# World 3 1.06; 1.13 0.21. World 4 0.73; 0.67 0.11 (host/docs/setup.md).
+TARGET_TOLERANCE_M = 3e-3
 MIN_R2 = 0.98
-EXTRINSICS_TOLERANCE = (4.5, 0.5)  # mm, degrees
+EXTRINSICS_TOLERANCE = (2.0, 0.5)  # mm, degrees
 WORLD_SEEDS = (1, 2, 3, 4)
 
 
@@ -75,6 +72,13 @@ def test_a_factory_world_is_brought_up_to_a_session_with_the_documented_commands
         world.front.camera.f_over_d_px_per_m, rel=0.06)
     assert rig.estimation.gripper.k_g_n_per_m == pytest.approx(world.gripper.k_g_n_per_m,
                                                                rel=0.1)
+    # calibrate extrinsics fitted the marked zeros with the pose and wrote them where the
+    # session's arm reads them
+    extrinsics = next(step for step in bring_up.steps if step.argv[:2] == ["calibrate",
+                                                                            "extrinsics"])
+    assert "joint zeros refined with the pose" in extrinsics.stdout
+    assert rig.bus_file is not None
+    assert "stiffgrip calibrate extrinsics" in rig.bus_file.read_text()
     commands = [" ".join(step.argv[:2]) for step in bring_up.steps]
     for documented in ("calibrate force", "setup servos", "setup arm", "capture --camera",
                        "calibrate camera", "calibrate stereo", "calibrate extrinsics",

@@ -263,3 +263,45 @@ def test_the_cli_writes_the_pose_where_the_rig_config_will_find_it(tmp_path, cap
     assert not (tmp_path / "base_from_left.json").exists()
     refused = json.loads((tmp_path / "refused" / "extrinsics_calibration.json").read_text())
     assert "RMS residual" in refused["refusal"] and "fit" not in refused
+
+
+class MisMarkedArm(CommandedArm):
+    """An arm whose joints were marked off their zeros: it reports each angle `marked_off`
+    (rad) away from where the joint really stands."""
+
+    def __init__(self, marked_off: np.ndarray) -> None:
+        super().__init__()
+        self.marked_off = marked_off
+
+    def read_joint_angles(self) -> np.ndarray:
+        return self.theta - self.marked_off
+
+
+def test_mis_marked_zeros_are_fitted_with_the_pose_and_the_pose_comes_out_better() -> None:
+    """The shoulder, elbow and wrist marked 0.1-0.3 deg off: fitting their zeros with the pose
+    moves each towards its true zero and puts the pose nearer the truth than the rigid fit
+    to the marked angles."""
+    world = random_world(3)
+    marked_off = np.radians([0.0, 0.1, 0.3, -0.3])
+    outcomes = {}
+    for refine in (False, True):
+        arm = MisMarkedArm(marked_off)
+        cameras = SyntheticPair(world, arm, 3)
+        stereo = stereo_calibration_of(cameras.left, cameras.right)
+        outcomes[refine] = run_extrinsics(
+            arm, cameras, stereo, world.arm, ExtrinsicsSettings(poses=14, refine_zeros=refine),
+            say=lambda _line: None)
+        truth = base_from_camera(cameras.left)
+    errors = {refine: float(np.linalg.norm(result.base_from_left.translation_m
+                                           - truth.translation_m))
+              for refine, result in outcomes.items()}
+    assert errors[True] < 0.6 * errors[False], errors
+    found = np.asarray(outcomes[True].zero_corrections_rad)
+    assert found[0] == 0.0  # the base yaw's zero is the camera's turn too: not fitted
+    # each refined zero moves towards the truth (a prior as wide as a mark holds it back)
+    assert np.all(np.abs(found[1:] - marked_off[1:]) < np.abs(marked_off[1:])), found
+    assert np.all(np.sign(found[1:]) == np.sign(marked_off[1:])), found
+    assert outcomes[True].fit.rms_m < outcomes[False].fit.rms_m
+    report = report_dict(outcomes[True].poses, outcomes[True])
+    assert report["fit"]["joint_zero_corrections_deg"]["elbow"] == pytest.approx(
+        math.degrees(found[2]))

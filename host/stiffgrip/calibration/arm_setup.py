@@ -262,9 +262,11 @@ def _servo_lines(mark: Mark) -> dict[str, Any]:
             "min_deg": degrees(mark.min_rad), "max_deg": degrees(mark.max_rad)}
 
 
-def write_marks(bus_file: Path, bus: BusConfig, marks: Mapping[str, Mark]) -> BusConfig:
-    """Write the marks into bus_file (its [[servo]] lines edited in place), or create it from
-    `bus` with the marks (without [bus] port); returns the bus config the file now gives."""
+def write_marks(bus_file: Path, bus: BusConfig, marks: Mapping[str, Mark],
+                by: str = "stiffgrip setup arm") -> BusConfig:
+    """Write the marks into bus_file (its [[servo]] lines edited in place, their offsets'
+    comment naming the command `by`), or create it from `bus` with the marks (without [bus]
+    port); returns the bus config the file now gives."""
     if not bus_file.exists():
         save_bus_config(bus_file, marked_bus(bus, marks), include_port=False,
                         header="The Dynamixel bus of the rig (host/docs/dynamixel.md); the "
@@ -277,7 +279,7 @@ def write_marks(bus_file: Path, bus: BusConfig, marks: Mapping[str, Mark]) -> Bu
         raise ArmSetupError(f"{bus_file} has no [[servo]] named {missing[0]!r}; add it, or "
                             "fix the name")
     edits = {("servo", names.index(joint)): _servo_lines(mark) for joint, mark in marks.items()}
-    note = {address: {"offset_deg": "stiffgrip setup arm"} for address in edits}
+    note = {address: {"offset_deg": by} for address in edits}
 
     def check(document: dict[str, Any]) -> None:
         try:

@@ -49,6 +49,7 @@ from .extrinsics_plan import (
     spread_out,
     workspace_candidates,
 )
+from .joint_zeros import refine_joint_zeros
 
 MIN_PROVISIONAL_POSES = 4  # enough seen poses to predict where the rest are seen
 
@@ -122,6 +123,14 @@ class ExtrinsicsSettings:
     pattern_m: float = 0.03
     margin_px: float = 40.0
     workspace: Workspace = field(default_factory=Workspace)
+    # The shoulder's, elbow's and wrist's zeros fitted with the pose (`joint_zeros`): a
+    # mark's precision (an AX-18A count is 0.29 deg), the points' noise (a still marker
+    # triangulates within ~0.5 mm at half a metre), and the largest correction taken
+    # before the marks are called wrong.
+    refine_zeros: bool = True
+    zero_sigma_rad: float = math.radians(0.2)
+    point_sigma_m: float = 0.5e-3
+    max_zero_correction_rad: float = math.radians(1.0)
 
     def __post_init__(self) -> None:
         if self.poses < self.min_poses or self.min_poses < 4:
@@ -153,10 +162,13 @@ class PoseRecord:
 
 @dataclass(frozen=True)
 class ExtrinsicsResult:
-    """The fit (`transform` is base_from_left) and every pose visited, in order."""
+    """The fit (`transform` is base_from_left) and every pose visited, in order, and each
+    joint's zero correction (rad, JOINT_NAMES order; all 0 unless the zeros were refined):
+    the true joint angle is the measured one plus it."""
 
     fit: RigidFit
     poses: tuple[PoseRecord, ...]
+    zero_corrections_rad: tuple[float, ...] = (0.0,) * len(JOINT_NAMES)
 
     @property
     def base_from_left(self) -> RigidTransform:
@@ -257,8 +269,16 @@ def check_spread(base_m: NDArray[np.float64], settings: ExtrinsicsSettings) -> N
             "(both cameras must see the marker higher and lower), and run again")
 
 
-def fit_poses(records: list[PoseRecord], settings: ExtrinsicsSettings) -> ExtrinsicsResult:
-    """The checks and the fit over the usable records; each record gets its residual."""
+def _with_residuals(records: list[PoseRecord], fit: RigidFit) -> list[PoseRecord]:
+    residuals = iter(fit.residuals_m)
+    return [replace(r, residual_m=float(next(residuals))) if r.used else r for r in records]
+
+
+def fit_poses(records: list[PoseRecord], settings: ExtrinsicsSettings,
+              geometry: ArmGeometry | None = None) -> ExtrinsicsResult:
+    """The checks and the fit over the usable records; each record gets its residual. With
+    `geometry` (the arm the grasp points came from) and `settings.refine_zeros`, the
+    shoulder's, elbow's and wrist's zeros are fitted too (`joint_zeros`)."""
     used = [r for r in records if r.used]
     if len(used) < settings.min_poses:
         raise ExtrinsicsError(
@@ -276,8 +296,7 @@ def fit_poses(records: list[PoseRecord], settings: ExtrinsicsSettings) -> Extrin
     except DegenerateGeometry as error:
         raise ExtrinsicsError(f"the poses cannot fix the pose: {error}", tuple(records)) \
             from None
-    residuals = iter(fit.residuals_m)
-    records = [replace(r, residual_m=float(next(residuals))) if r.used else r for r in records]
+    records = _with_residuals(records, fit)
     if fit.rms_m > settings.max_rms_m:
         worst = max((r for r in records if r.used), key=lambda r: r.residual_m or 0.0)
         raise ExtrinsicsError(
@@ -285,7 +304,22 @@ def fit_poses(records: list[PoseRecord], settings: ExtrinsicsSettings) -> Extrin
             f"{(worst.residual_m or 0.0) * 1000:.1f} mm), above {settings.max_rms_m * 1000:g} "
             "mm: measure the [arm] link lengths again, check the joint zeros (`stiffgrip setup "
             "arm`) and the stereo calibration (`stiffgrip calibrate stereo`)", tuple(records))
-    return ExtrinsicsResult(fit, tuple(records))
+    corrections = (0.0,) * len(JOINT_NAMES)
+    if settings.refine_zeros and geometry is not None:
+        zeros = refine_joint_zeros(np.array([r.measured_rad for r in used]), left_m, geometry,
+                                   fit.transform, point_sigma_m=settings.point_sigma_m,
+                                   zero_sigma_rad=settings.zero_sigma_rad)
+        fit, corrections = zeros.fit, zeros.corrections_rad
+        worst_joint = int(np.argmax(np.abs(corrections)))
+        if abs(corrections[worst_joint]) > settings.max_zero_correction_rad:
+            raise ExtrinsicsError(
+                f"the points put the {JOINT_NAMES[worst_joint]}'s zero "
+                f"{math.degrees(corrections[worst_joint]):+.1f} deg from its mark, more than "
+                f"{math.degrees(settings.max_zero_correction_rad):g} deg: mark it again "
+                "(`stiffgrip setup arm --mark`), check the [arm] link lengths, and run again",
+                tuple(records))
+        records = _with_residuals(records, fit)
+    return ExtrinsicsResult(fit, tuple(records), corrections)
 
 
 def run_extrinsics(arm: ArmDevice, cameras: StereoDevice, stereo: StereoCalibration,
@@ -316,7 +350,7 @@ def run_extrinsics(arm: ArmDevice, cameras: StereoDevice, stereo: StereoCalibrat
             break
         visits.visit(pose)
     _visit_the_rest(visits, candidates, stereo, settings)
-    return fit_poses(visits.records, settings)
+    return fit_poses(visits.records, settings, geometry)
 
 
 def _visit_the_rest(visits: _Visits, candidates: list[PlannedPose], stereo: StereoCalibration,
@@ -376,5 +410,8 @@ def report_dict(poses: tuple[PoseRecord, ...], result: ExtrinsicsResult | None, 
         report["fit"] = {"base_from_left": fit.transform.to_dict(),
                          "rms_residual_mm": fit.rms_m * 1000,
                          "max_residual_mm": fit.max_m * 1000,
-                         "poses_used": len(fit.residuals_m)}
+                         "poses_used": len(fit.residuals_m),
+                         "joint_zero_corrections_deg": {
+                             name: math.degrees(c) for name, c in zip(
+                                 JOINT_NAMES, result.zero_corrections_rad, strict=True)}}
     return report

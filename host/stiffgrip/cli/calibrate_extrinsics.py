@@ -30,7 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibration.arm_setup import JOG_SPEED_RPM, MAX_JOG_SPEED_RPM, ArmSetupError, SlowMotion
+from ..calibration.arm_setup import (
+    JOG_SPEED_RPM,
+    MAX_JOG_SPEED_RPM,
+    ArmSetupError,
+    SlowMotion,
+    write_marks,
+)
 from ..calibration.extrinsics import (
     ChainArm,
     ExtrinsicsError,
@@ -40,6 +46,7 @@ from ..calibration.extrinsics import (
     report_dict,
     run_extrinsics,
 )
+from ..calibration.joint_zeros import corrected_marks, correction_line
 from ..calibration.toml_edit import TomlEditError, edit_toml_file
 from ..clock import MonotonicClock
 from ..devices.dynamixel.arm import geometry_limits_from_chain
@@ -156,7 +163,8 @@ def _measure(rig: RigConfig, stereo: StereoCalibration, args: argparse.Namespace
              ) -> tuple[ExtrinsicsResult | None, ExtrinsicsError | None]:
     """The poses and the fit (or the refusal), the arm back where it started after."""
     clock = MonotonicClock()
-    settings = ExtrinsicsSettings(poses=args.poses)
+    # The refined zeros go where `setup arm` put the marks; without its bus file, none.
+    settings = ExtrinsicsSettings(poses=args.poses, refine_zeros=rig.bus_file is not None)
     with opened_chain(rig.bus, JOINT_NAMES) as chain:
         motion = SlowMotion(chain, time.sleep, clock, args.speed_rpm * RPM)
         geometry = geometry_limits_from_chain(chain, rig.arm)
@@ -194,6 +202,22 @@ def _name_the_file(rig: RigConfig, target: Path) -> None:
                        "hand") from None
 
 
+def _write_zeros(rig: RigConfig, result: ExtrinsicsResult) -> None:
+    """The refined joint zeros into the bus file (the pose just written holds with them)."""
+    corrections = {name: c for name, c in zip(JOINT_NAMES, result.zero_corrections_rad,
+                                              strict=True) if c != 0.0}
+    if not corrections or rig.bus_file is None:
+        return
+    line = correction_line(corrections)
+    try:
+        write_marks(rig.bus_file, rig.bus, corrected_marks(rig.bus, corrections),
+                    by="stiffgrip calibrate extrinsics")
+    except ArmSetupError as error:
+        raise CliError(f"{error}; the joint zeros fitted with the pose ({line}) were not "
+                       "written: add them to offset_deg there by hand") from None
+    print(f"joint zeros refined with the pose: {line} (written to {rig.bus_file})")
+
+
 def run(args: argparse.Namespace) -> int:
     rig = load_bringup_rig(args.rig)
     stereo, target, add_key = _stereo_files(rig)
@@ -220,6 +244,7 @@ def run(args: argparse.Namespace) -> int:
     save_extrinsics(target, result.fit)
     if add_key:
         _name_the_file(rig, target)
+    _write_zeros(rig, result)
     pose = result.base_from_left
     angle = math.degrees(float(np.linalg.norm(pose.rvec)))
     where = ", ".join(f"{v * 1000:.1f}" for v in pose.translation_m)

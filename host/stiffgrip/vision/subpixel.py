@@ -25,14 +25,24 @@ MIN_CONTRAST = 15  # grey levels between inside and outside for a share to be re
 _PAD_PX = BAND_PX + 3  # room round the blob for pixels surely outside it
 
 
-def _nearest_values(values: NDArray[np.float32], source: NDArray[np.bool_]) -> NDArray[np.float32]:
-    """Each pixel's value at its nearest `source` pixel."""
-    _, labels = cv2.distanceTransformWithLabels((~source).view(np.uint8), cv2.DIST_L2, 5,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
-    rows, cols = np.nonzero(source)
-    lookup = np.zeros(int(labels.max()) + 1, np.float32)
-    lookup[labels[rows, cols]] = values[rows, cols]
-    return lookup[labels]
+class _Nearest:
+    """Where, for each of some pixels of a window, the nearest pixel of `source` is."""
+
+    def __init__(self, source: NDArray[np.bool_]) -> None:
+        # 3x3 distances: the nearest of the few pixels a band pixel has on either side
+        _, self._labels = cv2.distanceTransformWithLabels(
+            (~source).view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
+        rows, cols = np.nonzero(source)
+        self._rows = np.zeros(int(self._labels.max()) + 1, np.intp)
+        self._cols = np.zeros_like(self._rows)
+        at = self._labels[rows, cols]
+        self._rows[at], self._cols[at] = rows, cols
+
+    def of(self, rows: NDArray[np.intp], cols: NDArray[np.intp]
+           ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """The nearest source pixel (rows, cols) of each pixel (rows, cols)."""
+        at = self._labels[rows, cols]
+        return self._rows[at], self._cols[at]
 
 
 def edge_refined_centroid(image_bgr: NDArray[np.uint8], blob: NDArray[np.bool_],
@@ -49,27 +59,32 @@ def edge_refined_centroid(image_bgr: NDArray[np.uint8], blob: NDArray[np.bool_],
     mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
     mask[by - y0:by - y0 + bh, bx - x0:bx - x0 + bw] = blob.view(np.uint8)
     kernel = np.ones((2 * BAND_PX + 1,) * 2, np.uint8)
-    inside = cv2.erode(mask, kernel).view(np.bool_)
+    inside = cv2.erode(mask, kernel)
     outside = cv2.dilate(mask, kernel) == 0
     if not inside.any() or not outside.any():
         return None
-    luma_and_chroma = cv2.cvtColor(image_bgr[y0:y1, x0:x1], cv2.COLOR_BGR2YCrCb
-                                   ).astype(np.float32)
-    share = mask.astype(np.float32)
-    unread = np.ones(mask.shape, np.bool_)
-    for channel in (0, 1):  # luma first: chroma is the blurred one
-        values = luma_and_chroma[:, :, channel]
-        inner = _nearest_values(values, inside)
-        outer = _nearest_values(values, outside)
-        difference = inner - outer
-        readable = unread & (np.abs(difference) >= MIN_CONTRAST)
-        share[readable] = np.clip((values[readable] - outer[readable])
-                                  / difference[readable], 0.0, 1.0)
-        unread &= ~readable
-    share[inside] = 1.0
-    share[outside] = 0.0
-    total = float(share.sum())
+    rows, cols = np.nonzero(~(inside.view(np.bool_) | outside))  # the band round the outline
+    share = mask[rows, cols].astype(np.float32)  # where no share can be read: the mask's
+    if len(rows):
+        window = cv2.cvtColor(image_bgr[y0:y1, x0:x1], cv2.COLOR_BGR2YCrCb)
+        inner = _Nearest(inside.view(np.bool_)).of(rows, cols)
+        outer = _Nearest(outside).of(rows, cols)
+        unread = np.ones(len(rows), np.bool_)
+        for channel in (0, 1):  # luma first: chroma is the blurred one
+            values = window[:, :, channel].astype(np.float32)
+            here, inner_value, outer_value = (values[rows, cols], values[inner],
+                                              values[outer])
+            difference = inner_value - outer_value
+            readable = unread & (np.abs(difference) >= MIN_CONTRAST)
+            share[readable] = np.clip((here[readable] - outer_value[readable])
+                                      / difference[readable], 0.0, 1.0)
+            unread &= ~readable
+            if not unread.any():
+                break
+    moments = cv2.moments(inside, binaryImage=True)
+    total = moments["m00"] + float(share.sum())
     if total <= 0.0:
         return None
-    rows, cols = np.mgrid[y0:y1, x0:x1]
-    return float((share * cols).sum() / total), float((share * rows).sum() / total)
+    u = (moments["m10"] + float(share @ cols)) / total
+    v = (moments["m01"] + float(share @ rows)) / total
+    return x0 + u, y0 + v
