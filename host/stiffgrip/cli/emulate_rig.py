@@ -3,6 +3,7 @@
     stiffgrip emulate rig [--seed S] [--firmware twin|simavr] [--out DIR]
     stiffgrip session --rig <the path it printed>          (in another shell)
     stiffgrip emulate rig --world WORLD.toml               a rig straight out of its boxes
+    stiffgrip emulate rig --object foam                    another object between the jaws
 
 With --world (host/docs/world.md) the devices feel that file's hidden truth, and the rig
 config names only the ports and the camera streams: what bring-up starts from. Its seed is
@@ -30,7 +31,7 @@ from pathlib import Path
 
 from ..emulators.simavr import SimavrError
 from ..estimation.config import ConfigError
-from ..sim.rig_world import SimRigParams, truth_config
+from ..sim.rig_world import SimRigParams, truth_config, with_object
 from ..sim.world_file import WorldFileError, WorldTruth, load_world
 from ..simrig.camera_streams import DEFAULT_DELAY_S
 from ..simrig.child_process import RigChildError
@@ -38,6 +39,7 @@ from ..simrig.devices import FIRMWARES
 from ..simrig.rig import RigOptions, SimulatedRig
 from . import arguments
 from .errors import EXIT_STOPPED_BY_ITSELF, CliError
+from .object_choice import add_object_argument, object_choice
 from .serving import serve_until_stopped
 
 # The GIL is handed on after this long (Python's default 5 ms): the bus emulator's thread,
@@ -81,6 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="how much softer it gets (default 0.3: 30%%)")
     parser.add_argument("--exit-on-eof", action="store_true",
                         help="stop when stdin reaches end of file (for a parent process)")
+    add_object_argument(parser)
     parser.set_defaults(handler=run)
 
 
@@ -89,11 +92,16 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--camera-delay-ms {args.camera_delay_ms:g}: give 0 to 1000 ms")
     if args.soften_at is not None and not (0 < args.soften_by < 1 and args.soften_at >= 0):
         raise CliError("--soften-at S (0 or more) --soften-by F (between 0 and 1)")
+    if args.object is not None and args.world is not None:
+        raise CliError("--object and --world: the world file's [object] table is the object "
+                       "(host/docs/world.md); give one of them")
+    chosen = object_choice(args.object)
     world = _world(args.world, args.seed)
     seed = world.seed if world is not None else (args.seed or 0)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     folder = args.out or Path(tempfile.mkdtemp(prefix="stiffgrip-rig-"))
-    options = RigOptions(SimRigParams(seed=seed, vision=not args.no_cameras),
+    params = SimRigParams(seed=seed, vision=not args.no_cameras)
+    options = RigOptions(params if chosen is None else with_object(params, chosen),
                          firmware=args.firmware, camera_delay_s=args.camera_delay_ms / 1000,
                          world=world)
     # A signal while the rig starts (seconds: three processes) stops it once it has started,

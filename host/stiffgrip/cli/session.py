@@ -8,6 +8,7 @@
     stiffgrip session --rig rig.toml       a rig config: the hardware (see host/docs/rigs.md),
                                            or the file `stiffgrip emulate rig` printed
     stiffgrip session --fault force_unplug@7   rehearse a failure (simulated rigs)
+    stiffgrip session --fast --object foam     another object (host/docs/objects.md)
 
 Exit status: 0 when the grasp ended as planned (target_compression, force_limit, travel_end);
 3 when it ended on a fault (watchdog, dynamixel_failure, camera_failure, device_error,
@@ -59,9 +60,11 @@ from ..session.rigs.rig_process import RigProcess
 from ..session.rigs.sim_rig import SimRig
 from ..session.rigs.simulation_channel import SimulationChannel
 from ..session.runner import run_session
-from ..sim.rig_world import SimRigParams
+from ..sim.object_truth import ObjectTruth
+from ..sim.rig_world import SimRigParams, object_document, with_object
 from . import arguments
 from .errors import CliError
+from .object_choice import add_object_argument, object_argument_for_child, object_choice
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 EXIT_FAILED = 1  # the session could not start or go on
@@ -148,6 +151,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "clock (repeatable): force_unplug, bus_silence (with :DURATION), "
                              "camera_freeze, servo_power_loss (the squeeze begins about 5 s "
                              "in; 6 s with --fast)")
+    add_object_argument(parser)
     parser.set_defaults(handler=run)
 
 
@@ -157,6 +161,11 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--firmware chooses the real-time simulated rig's force board; with "
                        + ("--fast the board is always the in-process twin" if args.fast else
                           "--rig the rig config names the force port (sim:simavr for simavr)"))
+    if args.object is not None and args.rig:
+        raise CliError("--object chooses a simulated rig's object; with --rig the object is "
+                       "whatever is between the jaws (a simulated rig's: give --object to "
+                       "`stiffgrip emulate rig`)")
+    chosen = object_choice(args.object)
     if args.soften_at is not None and not (math.isfinite(args.soften_at)
                                            and args.soften_at >= 0):
         raise CliError(f"--soften-at {args.soften_at}: give a time in seconds, 0 or more")
@@ -171,8 +180,8 @@ def run(args: argparse.Namespace) -> int:
     observers: list[SessionObserver] = [] if view is None else [view]
     try:
         with staged, stop.installed():
-            summary = (_run_fast(args, staged, stop, observers) if args.fast
-                       else _run_on_rig(args, staged, stop, observers))
+            summary = (_run_fast(args, staged, stop, observers, chosen) if args.fast
+                       else _run_on_rig(args, staged, stop, observers, chosen))
     except _InterruptedBeforeStart as interrupted:
         raise CliError(f"{interrupted.signal_name} before the grasp began: nothing was run"
                        f"{_kept(staged)}", interrupted.exit_code) from None
@@ -200,14 +209,14 @@ def _kept(staged: StagedFolder) -> str:
     return f"; what it logged is kept, marked aborted, in {staged.location}"
 
 
-def _sim_params(args: argparse.Namespace) -> SimRigParams:
-    """The simulated world: the seed, and the object's damage if asked for."""
+def _sim_params(args: argparse.Namespace, chosen: ObjectTruth | None) -> SimRigParams:
+    """The simulated world: the seed, the object and its damage if asked for."""
     params = SimRigParams(seed=args.seed)
-    if args.soften_at is None:
-        return params
-    sponge = dataclasses.replace(params.sponge, change_time_s=args.soften_at,
-                                 change_factor=1.0 - args.soften_by)
-    return dataclasses.replace(params, sponge=sponge)
+    if args.soften_at is not None:
+        sponge = dataclasses.replace(params.sponge, change_time_s=args.soften_at,
+                                     change_factor=1.0 - args.soften_by)
+        params = dataclasses.replace(params, sponge=sponge)
+    return params if chosen is None else with_object(params, chosen)
 
 
 def _open_view(port: int | None) -> SessionView | None:
@@ -223,7 +232,7 @@ def _open_view(port: int | None) -> SessionView | None:
 
 
 def _run_fast(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
-              observers: list[SessionObserver]) -> dict[str, Any]:
+              observers: list[SessionObserver], chosen: ObjectTruth | None) -> dict[str, Any]:
     printer = ProgressPrinter()
 
     def on_phase(_name: str, rig: SimRig) -> None:
@@ -231,14 +240,14 @@ def _run_fast(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
         printer.link_stats, printer.servo_stats = rig.force.stats, rig.servo_stats
 
     session = run_fast_session(args.seed, out_dir=staged, on_phase=on_phase,
-                               params=_sim_params(args),
+                               params=_sim_params(args, chosen),
                                observers=[printer, *observers], on_start=stop.attach,
                                images=args.images, faults=args.fault)
     return session.summary
 
 
 def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
-                observers: list[SessionObserver]) -> dict[str, Any]:
+                observers: list[SessionObserver], chosen: ObjectTruth | None) -> dict[str, Any]:
     """A rig config's rig: the hardware, or the simulated rig's process (started here for
     the default session); both through `HardwareRig`, the hardware code path."""
     with contextlib.ExitStack() as closing:
@@ -249,7 +258,9 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
             firmware = args.firmware or "twin"
             print(f"stiffgrip session: the simulated rig in real time, its own process; force "
                   f"board: {firmware} (--fast for the deterministic mode)", flush=True)
-            process = closing.enter_context(RigProcess(args.seed, firmware))
+            child = () if args.object is None else (
+                "--object", object_argument_for_child(args.object))
+            process = closing.enter_context(RigProcess(args.seed, firmware, *child))
             rig_path = process.config_path
             extra = {"seed": args.seed, "firmware": firmware}
         rig_config = load_rig_config(rig_path)
@@ -259,6 +270,11 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
         rig = closing.enter_context(HardwareRig(rig_config))
         channel = (None if rig_config.simulation_url is None
                    else SimulationChannel(rig_config.simulation_url, rig.clock))
+        thing = None
+        if channel is not None and not args.rig:  # the object this command chose
+            thing = object_document(with_object(SimRigParams(), chosen) if chosen
+                                    else SimRigParams())
+            extra["object"] = thing["name"]
         if channel is not None:
             soften = None if args.soften_at is None else (args.soften_at,
                                                            1.0 - args.soften_by)
@@ -271,7 +287,9 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
             run = run_session(rig, session_config, observers=[printer, *observers],
                               out_dir=staged, on_start=stop.attach, extra=extra,
                               images=args.images,
-                              scoring=None if channel is None else channel.scoring)
+                              scoring=None if channel is None else channel.scoring,
+                              amend_summary=None if thing is None else
+                              lambda summary: summary.update(object=thing))
         except KeyboardInterrupt:
             rig.safe_stop()  # aborted by a second signal: the arm holds, the gripper opens
             raise

@@ -14,6 +14,7 @@ from typing import Any
 
 from ..run_folders import StagedFolder
 from ..sim.rig_faults import Fault
+from ..sim.rig_world import object_document
 from .config import SessionConfig
 from .machine import GraspSession
 from .observer import SessionObserver
@@ -54,12 +55,16 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
             if on_phase is not None:
                 on_phase(name, rig)
 
+        thing = object_document(params)
+
         def amend(summary: dict[str, Any]) -> None:
             summary["wall_time_s"] = time.perf_counter() - started
             summary["simulated_time_s"] = rig.clock.now()
+            summary["object"] = thing  # the log's header has its name
 
         run = run_session(rig, config, observers, out_dir, on_phase=phase, on_start=on_start,
-                          scoring=lambda: Scoring(rig.truth, params.sponge.law),
-                          extra={"seed": seed},
+                          scoring=lambda: Scoring(rig.truth,
+                                                  rig.truth.scoring_curve(params.sponge)),
+                          extra={"seed": seed, "object": thing["name"]},
                           images=images, amend_summary=amend)
     return run

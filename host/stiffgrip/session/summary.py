@@ -18,6 +18,7 @@ import numpy as np
 from ..estimation.change import SOFTER
 from ..estimation.rls import EstimateNotReadyError
 from ..estimation.stiffness import StiffnessCurve
+from ..sim.object_laws import LoadingCurve
 from ..sim.rig_world import TruthLog
 from .config import SessionConfig
 from .machine import SessionResult
@@ -28,13 +29,14 @@ CURVE_POINTS = 201
 @dataclass(frozen=True)
 class Scoring:
     """What a simulation scores a session against: its truth (times on the session's rig
-    clock) and the object's true law (None: unknown). A hardware rig has neither."""
+    clock) and the object's true law (None: unknown; a catalogue object's loading curve,
+    `TruthLog.scoring_curve`). A hardware rig has neither."""
 
     truth: TruthLog
-    true_law: StiffnessCurve | None = None
+    true_law: LoadingCurve | None = None
 
 
-def curve_r2(curve: StiffnessCurve, reference: StiffnessCurve, x_max_m: float) -> float:
+def curve_r2(curve: StiffnessCurve, reference: LoadingCurve, x_max_m: float) -> float:
     """R^2 of curve as a model of reference over compressions [0, x_max_m] (m)."""
     x = np.linspace(0.0, x_max_m, CURVE_POINTS)
     truth = reference.force_n(x)
@@ -55,7 +57,7 @@ def _target(result: SessionResult) -> dict[str, Any] | None:
 def build_summary(result: SessionResult, config: SessionConfig, *,
                   link_stats: dict[str, Any], servo_stats: dict[str, Any],
                   truth: TruthLog | None = None,
-                  true_law: StiffnessCurve | None = None) -> dict[str, Any]:
+                  true_law: LoadingCurve | None = None) -> dict[str, Any]:
     """The JSON-ready summary of one session run with config; truth and true_law score it
     (simulation)."""
     pipeline = result.pipeline

@@ -4,11 +4,16 @@ The motor side of the jaw sits at x_motor (eq. 3 from the shaft angle). Past the
 contact the gripper bends by F/k_g, so the jaw sits at x_jaw = x_motor - F/k_g and the sponge
 pushes back with F = law(x_jaw - contact). The two are solved together by bisection on x_jaw
 (the residual k_g (x_motor - x_jaw) - law(x_jaw - contact) falls monotonically in x_jaw).
+
+A catalogue object's law (`Sponge.model`, `object_laws`) may have a memory: `object_contact`
+solves the same way with the law's state frozen at the moment asked (the force still rises
+with the compression then), and returns the state after it, which the caller keeps.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from ..sim.sponge import Sponge
 
@@ -49,3 +54,29 @@ def sponge_contact(x_motor_m: float, t_s: float, sponge: Sponge,
             high = mid
     compression = 0.5 * (low + high)
     return GripContact(sponge.contact_m + compression, compression, law(compression))
+
+
+def object_contact(x_motor_m: float, t_s: float, sponge: Sponge, state: Any,
+                   k_g_n_per_m: float) -> tuple[GripContact, Any]:
+    """The contact with the motor side at x_motor_m (m) at time t_s (s) for a sponge whose
+    law is a model (`Sponge.model`) in state; and the model's state after it."""
+    model = sponge.model
+    if model is None:
+        raise ValueError("object_contact needs a sponge with a model; use sponge_contact")
+    if x_motor_m <= sponge.contact_m:
+        return GripContact(x_motor_m, 0.0, 0.0), model.advance(state, t_s, 0.0)
+    scale = sponge.scale_at(t_s)
+
+    def law(compression_m: float) -> float:
+        return scale * model.force_at(state, t_s, compression_m)
+
+    low, high = 0.0, x_motor_m - sponge.contact_m
+    for _ in range(BISECTION_STEPS):
+        mid = 0.5 * (low + high)
+        if k_g_n_per_m * (x_motor_m - sponge.contact_m - mid) > law(mid):
+            low = mid
+        else:
+            high = mid
+    compression = 0.5 * (low + high)
+    contact = GripContact(sponge.contact_m + compression, compression, law(compression))
+    return contact, model.advance(state, t_s, compression)

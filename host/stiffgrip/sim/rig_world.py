@@ -27,7 +27,9 @@ import numpy as np
 from ..estimation.config import EstimationConfig
 from ..gripper_model import angle_to_jaw
 from ..kinematics import ArmGeometry, forward
-from .grasp_contact import GripContact, sponge_contact
+from .grasp_contact import GripContact, object_contact, sponge_contact
+from .object_laws import LoadingCurve
+from .object_truth import ObjectTruth, scoring_curve
 from .sponge import Sponge
 from .world_file import WorldTruth
 
@@ -51,6 +53,8 @@ class SimRigParams:
         filter's model of the camera is right).
     vision: the rig has its cameras (the front camera for the EKF, the stereo pair to locate
         the block); False: encoder-only estimation and the target's place from the truth.
+    object: the catalogue object the sponge was made from (`with_object`; None: the
+        sponge is whatever `sponge` says, eq. 7 by default).
     """
 
     sponge: Sponge = field(default_factory=Sponge)
@@ -61,6 +65,26 @@ class SimRigParams:
     stereo_look_at_m: tuple[float, float, float] = (0.22, 0.12, 0.0)
     front_jitter_px: float | None = None
     vision: bool = True
+    object: ObjectTruth | None = None
+
+
+def with_object(params: SimRigParams, truth: ObjectTruth) -> SimRigParams:
+    """params with truth between the jaws: its law and its size's contact (from the
+    nominal sponge's), its damage schedule kept."""
+    base = dataclasses.replace(Sponge(), change_time_s=params.sponge.change_time_s,
+                               change_factor=params.sponge.change_factor)
+    return dataclasses.replace(params, sponge=truth.sponge(base), object=truth)
+
+
+def object_document(params: SimRigParams) -> dict[str, object]:
+    """What summary.json records of the object ("object"): the catalogue object's truth,
+    or for a sponge made otherwise its polynomial law."""
+    if params.object is not None:
+        return params.object.to_json()
+    return {"name": "sponge", "source": "rig", "scale": 1.0, "size_offset_m": 0.0,
+            "defect": None, "defect_fraction": None, "stiffness_factor": 1.0,
+            "law": {"kind": "polynomial",
+                    "coefficients_si": list(params.sponge.law.coefficients_si)}}
 
 
 @dataclass
@@ -82,6 +106,10 @@ class TruthLog:
     def compression_at(self, t_s: np.ndarray) -> np.ndarray:
         """The true compression (m) at times t_s (s), interpolated between samples."""
         return np.interp(t_s, np.asarray(self.t_s), np.asarray(self.compression_m))
+
+    def scoring_curve(self, sponge: Sponge) -> LoadingCurve:
+        """What a session's fit on sponge is scored against (`object_truth.scoring_curve`)."""
+        return scoring_curve(sponge, self.t_s, self.compression_m)
 
     def x_jaw_at(self, t_s: float) -> float | None:
         """The jaw's travel (m) at the last sample at or before t_s (s); None before any
@@ -146,6 +174,14 @@ class SimWorld:
         self.load_on_sensor_n = 0.0  # a weight resting on the FlexiForce (N)
         self._lock = threading.Lock()
         self._last_contact: tuple[object, GripContact] = (None, GripContact(0.0, 0.0, 0.0))
+        # A model with a memory (viscoelastic, hysteresis): its state, advanced by every
+        # contact asked for, under its own lock (the rig's threads all ask).
+        self._model_lock = threading.Lock()
+        self._model_state = self._fresh_model_state()
+
+    def _fresh_model_state(self) -> object:
+        model = self.params.sponge.model
+        return None if model is None else model.initial_state()
 
     @classmethod
     def of_truth(cls, world: WorldTruth, *, vision: bool = True,
@@ -167,6 +203,8 @@ class SimWorld:
             raise ValueError(f"object {kind!r}: use one of {', '.join(OBJECT_KINDS)}")
         self.object_placed = False
         self.object_kind = kind
+        with self._model_lock:
+            self._model_state = self._fresh_model_state()  # a fresh object, at rest
 
     def joint_angle_rad(self, servo_angle_rad: float) -> float:
         """The gripper joint's theta (rad, eq. 3) at a servo shaft angle (rad)."""
@@ -186,13 +224,24 @@ class SimWorld:
             self.object_placed = True
         if kind == RIGID:  # a metal block as wide as the sponge
             return rigid_contact(x_motor, sponge.contact_m, self.config.gripper.k_g_n_per_m)
+        k_g = self.config.gripper.k_g_n_per_m
+        if sponge.model is not None and sponge.model.stateful:
+            # Never cached: the same jaw gives another force as the object relaxes or turns
+            # from loading to unloading.
+            with self._model_lock:
+                contact, self._model_state = object_contact(x_motor, t_s, sponge,
+                                                            self._model_state, k_g)
+            return contact
         # The servo holds still between steps, so the force board asks the same question at
         # most of its 1 kHz samples: the answer is kept (the bisection costs ~20 us).
-        key = (x_motor, sponge, sponge.law_at(t_s))
+        key = (x_motor, sponge, sponge.law_at(t_s), sponge.scale_at(t_s))
         last_key, last_contact = self._last_contact
         if key == last_key:
             return last_contact
-        contact = sponge_contact(x_motor, t_s, sponge, self.config.gripper.k_g_n_per_m)
+        if sponge.model is not None:
+            contact, _ = object_contact(x_motor, t_s, sponge, None, k_g)
+        else:
+            contact = sponge_contact(x_motor, t_s, sponge, k_g)
         self._last_contact = (key, contact)  # one assignment: the rig's threads share it
         return contact
 

@@ -4,7 +4,8 @@
       -> FlexiForce, divider, RC, 10-bit ADC (`force_sensor.SensorChain`)
       -> the firmware's calibration table (`protocol.eeprom_records.force_table_mn`) -> reported N
 
-The sponge's true law is the paper's eq. 7 by default; it can soften (damage) at a given time,
+The sponge's true law is the paper's eq. 7 by default, or any law of `object_laws` (`model`:
+the catalogue's objects, some with a memory); it can soften (damage) at a given time,
 every force scaled by `change_factor` from `change_time_s` on. The measurement chain reuses the
 project's sensor model and the firmware twin's calibration math unchanged; nothing here models
 the sensor again.
@@ -20,6 +21,7 @@ from stiffgrip.protocol import load_spec
 from stiffgrip.protocol.eeprom_records import force_table_mn
 
 from .force_sensor import SensorChain, SensorChainParams, conductance_calibration
+from .object_laws import ObjectLaw
 
 
 @dataclass(frozen=True)
@@ -30,12 +32,15 @@ class Sponge:
     contact_m:      jaw travel at which the jaws touch the sponge, metres.
     change_time_s:  from this time on the law is scaled by change_factor (None: never).
     change_factor:  the scale after the change (0.7: 30 % softer).
+    model:          a law beyond a polynomial (`object_laws`; its state is the world's), in
+                    place of law; None: law is the truth.
     """
 
     law: StiffnessCurve = PAPER_EQ7
     contact_m: float = 0.06
     change_time_s: float | None = None
     change_factor: float = 0.7
+    model: ObjectLaw | None = None
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.contact_m):
@@ -52,13 +57,25 @@ class Sponge:
             return self.law.scaled(self.change_factor)
         return self.law
 
+    def scale_at(self, t_s: float) -> float:
+        """The damage's force scale at time t_s (s): 1 before the change."""
+        if self.change_time_s is not None and t_s >= self.change_time_s:
+            return self.change_factor
+        return 1.0
+
     def compression_m(self, x_m: float) -> float:
         """Compression at jaw travel x_m (m); negative before contact."""
         return x_m - self.contact_m
 
     def force_n(self, t_s: float, x_m: float) -> float:
-        """True force at time t_s (s) with the jaw at x_m (m): 0 before contact."""
+        """True force at time t_s (s) with the jaw at x_m (m): 0 before contact. A model with
+        a memory has no force without its history: ValueError (`rig_world.SimWorld` keeps it)."""
         compression_m = self.compression_m(x_m)
+        if self.model is not None:
+            if self.model.stateful:
+                raise ValueError(f"a {self.model.kind} object's force depends on its history; "
+                                 "squeeze it in a SimWorld")
+            return self.scale_at(t_s) * self.model.force_at(None, t_s, compression_m)
         if compression_m < 0.0:
             return 0.0
         return max(0.0, float(self.law_at(t_s).force_n(compression_m)))

@@ -28,6 +28,7 @@ from ...estimation.pipeline import PipelineUpdate, StiffnessPipeline
 from ...estimation.recording import Recording, ReplayResult
 from ...estimation.rls import EstimateNotReadyError
 from ...estimation.stiffness import CM_PER_M, StiffnessCurve
+from ...sim.object_laws import LoadingCurve, SampledCurve
 from ...sim.rig_world import TruthLog
 
 if TYPE_CHECKING:
@@ -57,8 +58,10 @@ class ReportData:
     undefined) at confidence (a fraction). phase_durations_s: phase -> s, in order;
     summary: the summary's figures (JSON-ready); force_limit_n: the limit, N.
     Optional: readings_t_s, readings_n: the force as read (s, N); true_law_si: the object's
-    true law (simulation), like coefficients_si; true_compression_m: the true compression at
-    t_s, m; true_force_t_s, true_force_n: the true force over the session (s, N).
+    true law (simulation), like coefficients_si; true_law_x_m, true_law_n: a true law that
+    is no polynomial (a catalogue object's), sampled over the fitted range (m, N);
+    true_compression_m: the true compression at t_s, m; true_force_t_s, true_force_n: the
+    true force over the session (s, N).
     """
 
     t_s: np.ndarray
@@ -76,6 +79,8 @@ class ReportData:
     readings_t_s: np.ndarray | None = None
     readings_n: np.ndarray | None = None
     true_law_si: tuple[float, ...] | None = None
+    true_law_x_m: np.ndarray | None = None
+    true_law_n: np.ndarray | None = None
     true_compression_m: np.ndarray | None = None
     true_force_t_s: np.ndarray | None = None
     true_force_n: np.ndarray | None = None
@@ -84,7 +89,7 @@ class ReportData:
     def __post_init__(self) -> None:
         for name in ("t_s", "compression_m", "force_n", "band_x_m", "band_mean_n",
                      "band_half_width_n", "readings_t_s", "readings_n", "true_compression_m",
-                     "true_force_t_s", "true_force_n"):
+                     "true_force_t_s", "true_force_n", "true_law_x_m", "true_law_n"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _array(value))
@@ -97,7 +102,8 @@ class ReportData:
         if not len(self.band_x_m) == len(self.band_mean_n) == len(self.band_half_width_n):
             raise ValueError("ReportData's band arrays (x, mean, half-width) differ in length")
         for times, values in (("readings_t_s", "readings_n"),
-                              ("true_force_t_s", "true_force_n")):
+                              ("true_force_t_s", "true_force_n"),
+                              ("true_law_x_m", "true_law_n")):
             a, b = getattr(self, times), getattr(self, values)
             if (a is None) != (b is None) or (a is not None and len(a) != len(b)):
                 raise ValueError(f"ReportData.{times} and {values} must be given together, "
@@ -108,8 +114,12 @@ class ReportData:
         return None if self.coefficients_si is None else StiffnessCurve(self.coefficients_si)
 
     @property
-    def true_law(self) -> StiffnessCurve | None:
-        return None if self.true_law_si is None else StiffnessCurve(self.true_law_si)
+    def true_law(self) -> LoadingCurve | None:
+        if self.true_law_si is not None:
+            return StiffnessCurve(self.true_law_si)
+        if self.true_law_x_m is not None and self.true_law_n is not None:
+            return SampledCurve(tuple(self.true_law_x_m), tuple(self.true_law_n))
+        return None
 
 
 # ---------------------------------------------------------------------------- converters
@@ -154,8 +164,18 @@ def _truth_fields(truth: TruthLog | None, t_s: np.ndarray) -> dict[str, Any]:
             "true_force_t_s": np.asarray(truth.t_s), "true_force_n": np.asarray(truth.force_n)}
 
 
+def _true_law_fields(true_law: LoadingCurve | None, x_max_m: float) -> dict[str, Any]:
+    """A polynomial true law by its coefficients; any other sampled over [0, x_max_m] (m)."""
+    if true_law is None:
+        return {}
+    if isinstance(true_law, StiffnessCurve):
+        return {"true_law_si": true_law.coefficients_si}
+    x_m = np.linspace(0.0, max(x_max_m, 1e-4), BAND_POINTS)
+    return {"true_law_x_m": x_m, "true_law_n": true_law.force_n(x_m)}
+
+
 def _report_data(columns: dict[str, np.ndarray], pipeline: StiffnessPipeline,
-                 truth: TruthLog | None, true_law: StiffnessCurve | None,
+                 truth: TruthLog | None, true_law: LoadingCurve | None,
                  **fields: Any) -> ReportData:
     """The update columns with the final pipeline's fit and band and, in simulation, the truth;
     fields: the rest of ReportData."""
@@ -163,14 +183,14 @@ def _report_data(columns: dict[str, np.ndarray], pipeline: StiffnessPipeline,
         **columns,
         **_fit_and_band(pipeline, _max_fitted_compression_m(columns)),
         **_truth_fields(truth, columns["t_s"]),
-        true_law_si=None if true_law is None else true_law.coefficients_si,
+        **_true_law_fields(true_law, _max_fitted_compression_m(columns)),
         **fields,
     )
 
 
 def report_data_from_result(result: SessionResult, summary: dict[str, Any], *,
                             truth: TruthLog | None = None,
-                            true_law: StiffnessCurve | None = None) -> ReportData:
+                            true_law: LoadingCurve | None = None) -> ReportData:
     """A finished session's report data, on any rig: its result and summary; truth and
     true_law: a simulation's truth (None on hardware)."""
     recording = result.feed.recording()
@@ -200,7 +220,7 @@ def phase_durations_from_starts(phases: list[dict[str, Any]],
 def report_data_from_replay(result: ReplayResult, *, recording: Recording | None = None,
                             summary: dict[str, Any] | None = None,
                             truth: TruthLog | None = None,
-                            true_law: StiffnessCurve | None = None,
+                            true_law: LoadingCurve | None = None,
                             force_limit_n: float | None = None) -> ReportData:
     """An off-line replay's report data. recording: the replayed streams (the force as read);
     summary: a session's or a replay's summary (the phase durations come from its

@@ -17,8 +17,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ...estimation.stiffness import StiffnessCurve
 from ...run_folders import StagedFolder
+from ...sim.object_laws import LoadingCurve
 from ...sim.rig_world import TruthLog
 from ..config import SessionConfig
 from ..machine import SessionResult
@@ -46,7 +46,7 @@ class RunFolder:
 
     def finish(self, summary: dict[str, Any], result: SessionResult, *,
                truth: TruthLog | None = None,
-               true_law: StiffnessCurve | None = None) -> dict[str, Path]:
+               true_law: LoadingCurve | None = None) -> dict[str, Path]:
         """Close the log, write the summary, the estimation input and the report, and put
         the run in place; returns the files' final paths."""
         self.log.close()

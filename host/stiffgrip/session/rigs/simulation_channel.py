@@ -21,6 +21,7 @@ import numpy as np
 
 from ...clock import RigClock
 from ...estimation.stiffness import StiffnessCurve
+from ...sim.object_truth import sponge_from_document
 from ...sim.rig_faults import Fault
 from ...sim.rig_world import TruthLog
 from ..interfaces import SessionError
@@ -64,7 +65,15 @@ class SimulationChannel:
             [t + offset_s for t in document["t_s"]], list(document["compression_m"]),
             list(document["force_n"]), list(document["x_jaw_m"]),
             None if target is None else np.asarray(target, dtype=float))
-        return Scoring(truth, StiffnessCurve(tuple(document["law_coefficients_si"])))
+        thing = document.get("object")
+        if thing is None:  # a rig from before the object catalogue
+            return Scoring(truth, StiffnessCurve(tuple(document["law_coefficients_si"])))
+        try:
+            sponge = sponge_from_document(thing)
+        except ValueError as error:
+            raise SessionError(f"the simulation at {self.url} sent an object without a law: "
+                               f"{error}") from None
+        return Scoring(truth, truth.scoring_curve(sponge))
 
     def _request(self, path: str, body: bytes | None = None) -> dict[str, Any]:
         request = urllib.request.Request(
