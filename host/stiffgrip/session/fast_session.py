@@ -32,13 +32,14 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                      params: SimRigParams | None = None,
                      observers: list[SessionObserver] | None = None,
                      on_start: Callable[[GraspSession], object] | None = None,
-                     images: bool = False, faults: Sequence[Fault] = ()) -> FastSession:
+                     images: bool = False, faults: Sequence[Fault] = (),
+                     extra_summary: dict[str, Any] | None = None) -> FastSession:
     """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given (the
     run-folder policy: `runner.run_session`).
 
     on_phase(name, rig) is called as each phase begins (a test can inject a fault there);
     on_start(session) once before it runs (a signal handler's hook); faults: scheduled on
-    the rig's clock (`SimRig.inject`).
+    the rig's clock (`SimRig.inject`); extra_summary: more summary entries (JSON-ready).
     `wall_time_s` counts the rig's set-up too; `simulated_time_s` is the rig's clock at the end.
     """
     params = dataclasses.replace(params or SimRigParams(), seed=seed)
@@ -61,6 +62,7 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
             summary["wall_time_s"] = time.perf_counter() - started
             summary["simulated_time_s"] = rig.clock.now()
             summary["object"] = thing  # the log's header has its name
+            summary.update(extra_summary or {})
 
         run = run_session(rig, config, observers, out_dir, on_phase=phase, on_start=on_start,
                           scoring=lambda: Scoring(rig.truth,
