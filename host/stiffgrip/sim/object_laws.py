@@ -203,6 +203,15 @@ class ViscoelasticLaw:
             return 0.0
         return max(0.0, _horner(self.instant.coefficients_si, compression_m))
 
+    def series_relaxation_time_s(self, compression_m: float, k_g_n_per_m: float) -> float:
+        """The time constant (s) with which the force relaxes when the object is held by a
+        motor behind a spring k_g_n_per_m (N/m; the gripper's compliance) at compression_m
+        (m): tau (k_g + k_1) / (k_g + g k_1), k_1 = dF_e/dc there (the law linearised; the
+        jaw creeps in as the force falls, which slows the relaxation). host/docs/objects.md."""
+        k_1 = max(0.0, float(self.instant.stiffness_n_per_m(compression_m)))
+        g = self.equilibrium_ratio
+        return self.relaxation_time_s * (k_g_n_per_m + k_1) / (k_g_n_per_m + g * k_1)
+
     def equilibrium_curve(self) -> StiffnessCurve:
         """g F_e: the force once fully relaxed at a compression."""
         return self.instant.scaled(self.equilibrium_ratio)
