@@ -18,6 +18,7 @@ from typing import Any
 from ..sim.sponge import Sponge
 
 BISECTION_STEPS = 48  # 0.1 m / 2^48: far below a nanometre
+MODEL_BISECTION_STEPS = 34  # 0.1 m / 2^34 = 6 pm; a model's law costs more to ask
 
 
 @dataclass(frozen=True)
@@ -66,12 +67,13 @@ def object_contact(x_motor_m: float, t_s: float, sponge: Sponge, state: Any,
     if x_motor_m <= sponge.contact_m:
         return GripContact(x_motor_m, 0.0, 0.0), model.advance(state, t_s, 0.0)
     scale = sponge.scale_at(t_s)
+    force = model.force_function(state, t_s)
 
     def law(compression_m: float) -> float:
-        return scale * model.force_at(state, t_s, compression_m)
+        return scale * force(compression_m)
 
     low, high = 0.0, x_motor_m - sponge.contact_m
-    for _ in range(BISECTION_STEPS):
+    for _ in range(MODEL_BISECTION_STEPS):
         mid = 0.5 * (low + high)
         if k_g_n_per_m * (x_motor_m - sponge.contact_m - mid) > law(mid):
             low = mid

@@ -5,7 +5,10 @@ object pushes back with if its compression is compression_m (m) at time t_s (s),
 state; `advance(state, t_s, compression_m)` is the state once that has happened. Time passes
 only through t_s (never a wall clock), so a law runs the same on a simulated and a real-time
 rig. For a given state and time the force rises with the compression, which the contact solve
-in series with the gripper's compliance (`grasp_contact.object_contact`) relies on.
+in series with the gripper's compliance (`grasp_contact.object_contact`) relies on;
+`force_function(state, t_s)` is force_at for that state and time with what does not depend
+on the compression worked out once (the solve asks it ~35 times a sample, 2000 samples a
+second on a real-time rig).
 
 - `PolynomialLaw`: F = sum_k c_k c^k (the paper's eq. 7 and the foam block); no state.
 - `ExponentialLaw`: F = F0 + k c0 (exp(c/c0) - 1), Hunt-Crossley-like stiffening, with a
@@ -27,6 +30,7 @@ viscoelastic law it depends on the speed (a `SampledCurve` of the law's ramp res
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
@@ -54,6 +58,8 @@ class ObjectLaw(Protocol):
     def initial_state(self) -> Any: ...
 
     def force_at(self, state: Any, t_s: float, compression_m: float) -> float: ...
+
+    def force_function(self, state: Any, t_s: float) -> Callable[[float], float]: ...
 
     def advance(self, state: Any, t_s: float, compression_m: float) -> Any: ...
 
@@ -102,6 +108,9 @@ class _Stateless:
 
     def force_at(self, state: None, t_s: float, compression_m: float) -> float:
         return max(0.0, self.elastic_force_n(compression_m)) if compression_m > 0 else 0.0
+
+    def force_function(self, state: None, t_s: float) -> Callable[[float], float]:
+        return lambda compression_m: self.force_at(state, t_s, compression_m)
 
     def advance(self, state: None, t_s: float, compression_m: float) -> None:
         return None
@@ -219,26 +228,41 @@ class ViscoelasticLaw:
     def initial_state(self) -> ViscoelasticState:
         return ViscoelasticState()
 
-    def _step(self, state: ViscoelasticState, t_s: float,
-              compression_m: float) -> tuple[float, float]:
-        """F_e and h at (t_s, compression_m). F_e is taken to change linearly over the step,
-        for which the convolution with exp(-t/tau) is exact; a time at or before the state's
-        counts as no time passed (a thread asking a moment late)."""
-        instant = self.instant_force_n(compression_m)
+    def _weights(self, state: ViscoelasticState, t_s: float) -> tuple[float, float]:
+        """The step from the state to t_s: h' = decay h + weight (F_e' - F_e). F_e is taken
+        to change linearly over the step, for which the convolution with exp(-t/tau) is
+        exact; a time at or before the state's counts as no time passed (a thread asking a
+        moment late)."""
         dt = 0.0 if state.t_s is None else max(0.0, t_s - state.t_s)
         if dt == 0.0:
-            decay, weight = 1.0, 1.0
-        else:
-            ratio = dt / self.relaxation_time_s
-            decay = math.exp(-ratio)
-            weight = -math.expm1(-ratio) / ratio
-        history = decay * state.history_n + weight * (instant - state.instant_force_n)
-        return instant, history
+            return 1.0, 1.0
+        ratio = dt / self.relaxation_time_s
+        return math.exp(-ratio), -math.expm1(-ratio) / ratio
+
+    def _step(self, state: ViscoelasticState, t_s: float,
+              compression_m: float) -> tuple[float, float]:
+        """F_e and h at (t_s, compression_m)."""
+        decay, weight = self._weights(state, t_s)
+        instant = self.instant_force_n(compression_m)
+        return instant, decay * state.history_n + weight * (instant - state.instant_force_n)
 
     def force_at(self, state: ViscoelasticState, t_s: float, compression_m: float) -> float:
-        instant, history = self._step(state, t_s, compression_m)
+        return self.force_function(state, t_s)(compression_m)
+
+    def force_function(self, state: ViscoelasticState, t_s: float) -> Callable[[float], float]:
+        # F = g F_e + (1 - g) (decay h - weight F_e,prev + weight F_e): linear in F_e(c).
+        decay, weight = self._weights(state, t_s)
         g = self.equilibrium_ratio
-        return max(0.0, g * instant + (1.0 - g) * history)
+        gain = g + (1.0 - g) * weight
+        offset = (1.0 - g) * (decay * state.history_n - weight * state.instant_force_n)
+        coefficients = self.instant.coefficients_si
+
+        def force(compression_m: float) -> float:
+            if compression_m <= 0:
+                return max(0.0, offset)
+            instant = max(0.0, _horner(coefficients, compression_m))
+            return max(0.0, gain * instant + offset)
+        return force
 
     def advance(self, state: ViscoelasticState, t_s: float,
                 compression_m: float) -> ViscoelasticState:
@@ -301,6 +325,9 @@ class HysteresisLaw:
         if compression_m < peak:
             force *= (compression_m / peak) ** self.unloading_exponent
         return force
+
+    def force_function(self, state: HysteresisState, t_s: float) -> Callable[[float], float]:
+        return lambda compression_m: self.force_at(state, t_s, compression_m)
 
     def unloading_force_n(self, compression_m: ArrayLike, peak_m: float) -> np.ndarray:
         """The unloading branch (N) from a peak compression peak_m (m), vectorised."""
