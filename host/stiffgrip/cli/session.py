@@ -61,7 +61,7 @@ from ..session.rigs.sim_rig import SimRig
 from ..session.rigs.simulation_channel import SimulationChannel
 from ..session.runner import run_session
 from ..sim.object_truth import ObjectTruth
-from ..sim.rig_world import SimRigParams, object_document, with_object
+from ..sim.rig_world import SimRigParams, with_object
 from . import arguments
 from .errors import CliError
 from .object_choice import add_object_argument, object_argument_for_child, object_choice
@@ -270,11 +270,8 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
         rig = closing.enter_context(HardwareRig(rig_config))
         channel = (None if rig_config.simulation_url is None
                    else SimulationChannel(rig_config.simulation_url, rig.clock))
-        thing = None
-        if channel is not None and not args.rig:  # the object this command chose
-            thing = object_document(with_object(SimRigParams(), chosen) if chosen
-                                    else SimRigParams())
-            extra["object"] = thing["name"]
+        if chosen is not None and not args.rig:
+            extra["object"] = chosen.name
         if channel is not None:
             soften = None if args.soften_at is None else (args.soften_at,
                                                            1.0 - args.soften_by)
@@ -288,12 +285,18 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
                               out_dir=staged, on_start=stop.attach, extra=extra,
                               images=args.images,
                               scoring=None if channel is None else channel.scoring,
-                              amend_summary=None if thing is None else
-                              lambda summary: summary.update(object=thing))
+                              amend_summary=None if channel is None else
+                              lambda summary: _record_object(summary, channel))
         except KeyboardInterrupt:
             rig.safe_stop()  # aborted by a second signal: the arm holds, the gripper opens
             raise
     return run.summary
+
+
+def _record_object(summary: dict[str, Any], channel: SimulationChannel) -> None:
+    """A simulated rig's object, as its truth says (`summary.json`'s "object")."""
+    if channel.object is not None:
+        summary["object"] = channel.object
 
 
 def _print_result(s: dict[str, Any], out: Path, simulated_clock: bool) -> None:

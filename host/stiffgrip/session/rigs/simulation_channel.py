@@ -37,6 +37,7 @@ class SimulationChannel:
     def __init__(self, url: str, clock: RigClock) -> None:
         self.url = url.rstrip("/")
         self.clock = clock
+        self.object: dict[str, Any] | None = None  # the truth's object, once scored
 
     def schedule(self, faults: Sequence[Fault] = (),
                  soften: tuple[float, float] | None = None) -> list[str]:
@@ -55,7 +56,8 @@ class SimulationChannel:
         return list(reply.get("scheduled", []))
 
     def scoring(self) -> Scoring:
-        """The truth so far, its times on this session's clock, and the object's true law."""
+        """The truth so far, its times on this session's clock, and the object's true law
+        (its loading curve, `TruthLog.scoring_curve`); `object` keeps the truth's object."""
         document = self._request("/truth")
         if document.get("format") != TRUTH_FORMAT:
             raise SessionError(f"the simulation at {self.url} sent no truth document")
@@ -66,6 +68,7 @@ class SimulationChannel:
             list(document["force_n"]), list(document["x_jaw_m"]),
             None if target is None else np.asarray(target, dtype=float))
         thing = document.get("object")
+        self.object = thing
         if thing is None:  # a rig from before the object catalogue
             return Scoring(truth, StiffnessCurve(tuple(document["law_coefficients_si"])))
         try:
