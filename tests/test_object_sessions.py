@@ -5,6 +5,8 @@ of the population grasped (`session.part_session`); --object's one-line errors."
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -49,6 +51,8 @@ def test_the_cli_session_on_the_viscoelastic_object_writes_its_run(tmp_path, cap
     summary = json.loads((out / "summary.json").read_text())
     assert summary["object"]["name"] == "viscoelastic"
     assert summary["object"]["law"]["relaxation_time_s"] == 0.25
+    # Through the gripper's compliance the hold relaxes slower (host/docs/objects.md).
+    assert 0.30 < summary["object"]["relaxation_time_in_grip_s"] < 0.34
     assert summary["r2"] >= R2_AT_LEAST
     assert (out / "report.html").is_file()  # its true law sampled: no polynomial to print
     assert "R2 vs truth" in capsys.readouterr().out
@@ -93,3 +97,17 @@ def test_bad_objects_are_one_line_errors(tmp_path, capsys) -> None:
                            capsys)
     assert "--object and --world" in line
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_the_real_time_rig_squeezes_the_object_the_session_chose(tmp_path) -> None:
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "stiffgrip.cli.main", "session", "--object",
+                           "viscoelastic", "--out", str(out)], capture_output=True, text=True,
+                          timeout=180, stdin=subprocess.DEVNULL)  # a hang guard: ~15 s
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    # The object as the rig process's truth names it, the fit scored against its own law.
+    assert summary["object"]["name"] == "viscoelastic"
+    assert summary["object"]["relaxation_time_in_grip_s"] > 0.25
+    assert summary["stop_reason"] == "target_compression"
+    assert summary["r2"] >= R2_AT_LEAST

@@ -56,17 +56,15 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
             if on_phase is not None:
                 on_phase(name, rig)
 
-        thing = object_document(params)
-
         def amend(summary: dict[str, Any]) -> None:
             summary["wall_time_s"] = time.perf_counter() - started
             summary["simulated_time_s"] = rig.clock.now()
-            summary["object"] = thing  # the log's header has its name
+            summary["object"] = rig.world.object_document()  # the log's header: its name
             summary.update(extra_summary or {})
 
         run = run_session(rig, config, observers, out_dir, on_phase=phase, on_start=on_start,
                           scoring=lambda: Scoring(rig.truth,
                                                   rig.truth.scoring_curve(params.sponge)),
-                          extra={"seed": seed, "object": thing["name"]},
+                          extra={"seed": seed, "object": object_document(params)["name"]},
                           images=images, amend_summary=amend)
     return run

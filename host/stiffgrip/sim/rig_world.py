@@ -252,6 +252,20 @@ class SimWorld:
                                      change_factor=factor)
         self.params = dataclasses.replace(self.params, sponge=sponge)
 
+    def object_document(self) -> dict[str, object]:
+        """`object_document` of the params; for a viscoelastic object also
+        `relaxation_time_in_grip_s`: the time constant its force relaxes with when held by
+        this gripper (k_g) at the deepest compression logged (s; None before any;
+        `ViscoelasticLaw.series_relaxation_time_s`)."""
+        document = object_document(self.params)
+        in_grip = getattr(self.params.sponge.model, "series_relaxation_time_s", None)
+        if in_grip is not None:
+            with self._lock:
+                deepest = max(self.truth.compression_m, default=0.0)
+            document["relaxation_time_in_grip_s"] = (
+                in_grip(deepest, self.config.gripper.k_g_n_per_m) if deepest > 0 else None)
+        return document
+
     def shaft_torque_nm(self, servo_angle_rad: float, t_s: float) -> float:
         """The object's push on the gripper's shaft (N m, servo frame): F through eq. 3's lever."""
         g = self.config.gripper

@@ -35,7 +35,7 @@ from ..sim.rig_faults import (
     Fault,
     FaultSpecError,
 )
-from ..sim.rig_world import NO_OBJECT, OBJECT_KINDS, SimWorld, object_document
+from ..sim.rig_world import NO_OBJECT, OBJECT_KINDS, SimWorld
 from ..sim.world_file import WorldTruth
 from .bus_process import BusState
 from .devices import RigDevices
@@ -310,7 +310,7 @@ class RigControl:
             "law_coefficients_si": [float(c) for c in sponge.law.coefficients_si],
             "change_time_s": sponge.change_time_s,
             "change_factor": sponge.change_factor,
-            "object": object_document(self.world.params),
+            "object": self.world.object_document(),
             "events": [vars(event) for event in self.scheduler.ran],
             "arm": self.arm_document(),
             "person": self.person_document(),
