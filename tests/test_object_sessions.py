@@ -8,11 +8,13 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from stiffgrip.cli.main import main
 from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.session.part_session import run_part_session
+from stiffgrip.session.present.report import report_data_from_result
 from stiffgrip.sim.object_catalogue import load_catalogue
 from stiffgrip.sim.object_truth import ObjectTruth
 from stiffgrip.sim.population import sample_parts
@@ -37,11 +39,21 @@ def _one_line_error(argv: list[str], capsys) -> str:
 @pytest.mark.parametrize("name", ["foam", "exponential", "viscoelastic", "hysteresis"])
 def test_a_session_on_each_object_fits_its_own_true_law(name: str) -> None:
     params = with_object(SimRigParams(), ObjectTruth(load_catalogue()[name]))
-    summary = run_fast_session(0, params=params).summary
+    run = run_fast_session(0, params=params)
+    summary = run.summary
     assert summary["stop_reason"] == "target_compression"
     assert summary["object"]["name"] == name and summary["object"]["defect"] is None
     assert summary["object"]["law"]["kind"] == load_catalogue()[name].law.kind
     assert summary["r2"] >= R2_AT_LEAST, summary["r2"]
+    # The report draws the same true law: a polynomial by its coefficients, any other
+    # sampled.
+    true_law = run.rig.truth.scoring_curve(params.sponge)
+    data = report_data_from_result(run.result, summary, truth=run.rig.truth,
+                                   true_law=true_law)
+    assert (data.true_law_si is None) == (name in ("exponential", "viscoelastic"))
+    x_m = np.linspace(0.0, summary["max_compression_m"], 7)
+    np.testing.assert_allclose(data.true_law.force_n(x_m), true_law.force_n(x_m), rtol=1e-3,
+                               atol=1e-3)
 
 
 def test_the_cli_session_on_the_viscoelastic_object_writes_its_run(tmp_path, capsys) -> None:
