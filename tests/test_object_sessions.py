@@ -116,7 +116,7 @@ def test_the_real_time_rig_squeezes_the_object_the_session_chose(tmp_path) -> No
     done = subprocess.run([sys.executable, "-m", "stiffgrip.cli.main", "session", "--object",
                            "viscoelastic", "--out", str(out)], capture_output=True, text=True,
                           timeout=180, stdin=subprocess.DEVNULL)  # a hang guard: ~15 s
-    assert done.returncode == 0, done.stderr
+    assert done.returncode == 0, done.stdout[-1500:] + done.stderr
     summary = json.loads((out / "summary.json").read_text())
     # The object as the rig process's truth names it, the fit scored against its own law.
     assert summary["object"]["name"] == "viscoelastic"

@@ -69,8 +69,9 @@ def object_contact(x_motor_m: float, t_s: float, sponge: Sponge, state: Any,
     scale = sponge.scale_at(t_s)
     force = model.force_function(state, t_s)
 
-    def law(compression_m: float) -> float:
+    def scaled(compression_m: float) -> float:
         return scale * force(compression_m)
+    law = force if scale == 1.0 else scaled  # one call less per step when undamaged
 
     low, high = 0.0, x_motor_m - sponge.contact_m
     for _ in range(MODEL_BISECTION_STEPS):
