@@ -310,6 +310,7 @@ class RigControl:
             "law_coefficients_si": [float(c) for c in sponge.law.coefficients_si],
             "change_time_s": sponge.change_time_s,
             "change_factor": sponge.change_factor,
+            "object": self.world.object_document(),
             "events": [vars(event) for event in self.scheduler.ran],
             "arm": self.arm_document(),
             "person": self.person_document(),
