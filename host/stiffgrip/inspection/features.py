@@ -1,0 +1,125 @@
+"""The features of one grasp (`extract_features`), each with its uncertainty.
+
+    force_at_compression   the loading fit's force at the feature compression, N
+    slope_at_compression   its slope dF/dc there, N/m
+    relaxation_fraction    the force's fractional drop over the hold (relaxation.py)
+    relaxation_time_s      the hold's relaxation time constant, s, when measurable
+    hysteresis             the loading work not returned on unloading (hysteresis.py)
+
+plus the loading curve's mean force and sigma on a grid of compressions (the curve window).
+The sigmas of the first two and of the curve come from the fit's covariance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InspectionError
+from .hysteresis import hysteresis_feature
+from .loading_fit import DEFAULT_DEGREE, LoadingFit
+from .measurement import Measurement
+from .relaxation import relaxation_features
+from .run_data import HOLD, SQUEEZE, RunData
+
+FORCE = "force_at_compression"
+SLOPE = "slope_at_compression"
+RELAXATION = "relaxation_fraction"
+RELAXATION_TIME = "relaxation_time_s"
+HYSTERESIS = "hysteresis"
+FEATURES = (FORCE, SLOPE, RELAXATION, RELAXATION_TIME, HYSTERESIS)
+UNITS = {FORCE: "N", SLOPE: "N/m", RELAXATION: "1", RELAXATION_TIME: "s", HYSTERESIS: "1"}
+
+# The default feature compression: inside the default session's squeeze (to 5 mm) and early
+# in it, about 1.7 s after contact at the simulated rig's squeeze speed, so that an on-line
+# verdict can come within 2 s of contact.
+DEFAULT_COMPRESSION_M = 0.0025
+DEFAULT_CURVE_WINDOW_M = (0.0005, 0.0045)
+DEFAULT_CURVE_POINTS = 9
+
+
+@dataclass(frozen=True)
+class FeatureSettings:
+    """compression_m: where force and slope are taken, m; curve_window_m: the compressions
+    (from, to; m) of the curve grid, curve_points points; degree: the loading fit's."""
+
+    compression_m: float = DEFAULT_COMPRESSION_M
+    curve_window_m: tuple[float, float] = DEFAULT_CURVE_WINDOW_M
+    curve_points: int = DEFAULT_CURVE_POINTS
+    degree: int = DEFAULT_DEGREE
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.compression_m) and self.compression_m > 0):
+            raise InspectionError(f"the feature compression must be a positive length, got "
+                                  f"{self.compression_m * 1e3:g} mm")
+        low, high = self.curve_window_m
+        if not (math.isfinite(low) and math.isfinite(high) and 0 <= low < high):
+            raise InspectionError(f"the curve window must be two compressions, the first "
+                                  f"smaller, got {low * 1e3:g}..{high * 1e3:g} mm")
+        if isinstance(self.curve_points, bool) or not 2 <= self.curve_points <= 200:
+            raise InspectionError(f"the curve needs 2..200 points, got {self.curve_points}")
+        if isinstance(self.degree, bool) or not 1 <= self.degree <= 6:
+            raise InspectionError(f"the fit degree must be 1..6, got {self.degree}")
+
+    @property
+    def curve_compression_m(self) -> np.ndarray:
+        return np.linspace(*self.curve_window_m, self.curve_points)
+
+
+@dataclass(frozen=True)
+class RunFeatures:
+    """One grasp's features. scalars: name -> Measurement (FEATURES order); curve_force_n and
+    curve_sigma_n: the loading fit on settings.curve_compression_m (NaN beyond the squeeze);
+    reached_m: the loading's largest compression, m; samples: the loading fit's."""
+
+    source: str
+    object_name: str
+    settings: FeatureSettings
+    scalars: dict[str, Measurement]
+    curve_force_n: np.ndarray
+    curve_sigma_n: np.ndarray
+    reached_m: float
+    samples: int = 0
+
+
+def loading_fit(run: RunData, degree: int = DEFAULT_DEGREE) -> LoadingFit:
+    """The fit of the squeeze's samples; InspectionError when the run has none to fit."""
+    if run.phase_span(SQUEEZE) is None:
+        raise InspectionError(f"{run.source}: the run has no squeeze phase (the grasp never "
+                              "reached the object); nothing to inspect")
+    loading = run.phase_samples(SQUEEZE)
+    fit = LoadingFit.of(loading.compression_m, loading.force_n, degree)
+    if not fit.ready:
+        raise InspectionError(f"{run.source}: the squeeze has {len(loading)} position updates "
+                              "in contact, too few for a fit; nothing to inspect")
+    return fit
+
+
+def extract_features(run: RunData, settings: FeatureSettings | None = None) -> RunFeatures:
+    """The features of one run (module docstring); InspectionError without a loading fit."""
+    settings = settings or FeatureSettings()
+    fit = loading_fit(run, settings.degree)
+    reached_m = float(fit.max_compression_m)
+    target_m = settings.compression_m
+    if fit.min_compression_m <= target_m <= reached_m:
+        force = fit.force(target_m)
+        slope = fit.slope(target_m)
+        scalars = {FORCE: Measurement(force.value, force.sigma),
+                   SLOPE: Measurement(slope.value, slope.sigma)}
+    else:
+        why = (f"the squeeze covered {fit.min_compression_m * 1e3:.2f}..{reached_m * 1e3:.2f} "
+               f"mm, not the feature compression {target_m * 1e3:g} mm")
+        scalars = {FORCE: Measurement.missing(why), SLOPE: Measurement.missing(why)}
+    hold = run.phase_samples(HOLD)
+    scalars[RELAXATION], scalars[RELAXATION_TIME] = relaxation_features(hold)
+    hold_span = run.phase_span(HOLD)
+    after_hold = run.samples.between(hold_span[1] if hold_span else np.inf, np.inf)
+    scalars[HYSTERESIS] = hysteresis_feature(fit, after_hold, settings.degree)
+    grid = settings.curve_compression_m
+    mean_n, sigma_n = fit.forces(grid)
+    outside = (grid > reached_m) | (grid < fit.min_compression_m)
+    mean_n, sigma_n = np.where(outside, np.nan, mean_n), np.where(outside, np.nan, sigma_n)
+    return RunFeatures(run.source, run.object_name, settings, scalars, mean_n, sigma_n,
+                       reached_m, fit.samples)
