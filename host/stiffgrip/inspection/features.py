@@ -63,6 +63,13 @@ class FeatureSettings:
         if isinstance(self.degree, bool) or not 1 <= self.degree <= 6:
             raise InspectionError(f"the fit degree must be 1..6, got {self.degree}")
 
+    def matches(self, other: FeatureSettings) -> bool:
+        """The same settings, but for the last bits a round trip through mm may change."""
+        return (self.curve_points == other.curve_points and self.degree == other.degree
+                and all(math.isclose(a, b, rel_tol=1e-9) for a, b in zip(
+                    (self.compression_m, *self.curve_window_m),
+                    (other.compression_m, *other.curve_window_m), strict=True)))
+
     @property
     def curve_compression_m(self) -> np.ndarray:
         return np.linspace(*self.curve_window_m, self.curve_points)
