@@ -15,7 +15,8 @@ from ..run_folders import RunFolderError
 from .errors import CliError
 
 SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "capture",
-                    "calibrate", "session", "replay", "export", "doctor", "setup")
+                    "calibrate", "session", "replay", "export", "doctor", "setup",
+                    "reference", "inspect")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -99,7 +99,12 @@ class _Table:
 def read_reference(path: str | Path) -> Reference:
     """The reference in the TOML file at path; InspectionError (one line) if it is not one."""
     path = Path(path)
-    top = _Table(path, read_toml(path, InspectionError, "the reference"), "")
+    try:
+        data = read_toml(path, InspectionError, "the reference")
+    except InspectionError as error:
+        raise InspectionError(f"{error}; give a reference `stiffgrip reference learn` wrote"
+                              ) from None
+    top = _Table(path, data, "")
     if top.data.get("format") != FORMAT:
         raise InspectionError(f"{path} is not a stiffgrip reference (format is not "
                               f"\"{FORMAT}\"); give a file `stiffgrip reference learn` wrote")

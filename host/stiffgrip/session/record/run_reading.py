@@ -25,9 +25,9 @@ def read_run(folder: str | Path) -> RunData:
     """The run in folder (a session's or a replay's run folder)."""
     folder = Path(folder)
     if not folder.is_dir():
-        what = "a file" if folder.exists() else "missing"
-        raise InspectionError(f"{folder} is {what}, not a run folder; give the folder a "
-                              "session wrote (--out)")
+        what = "is a file" if folder.exists() else "does not exist"
+        raise InspectionError(f"{folder} {what}: not a run folder; give the folder a session "
+                              "wrote (--out)")
     summary_path, log_path = folder / SUMMARY_NAME, folder / LOG_NAME
     if not summary_path.is_file() or not log_path.is_file():
         missing = SUMMARY_NAME if not summary_path.is_file() else LOG_NAME
