@@ -18,7 +18,8 @@ SOFT_SEEDS = (11, 12)
 SOFTER_BY = 0.3
 
 
-def _softened(fraction: float) -> SimRigParams:
+def softened(fraction: float) -> SimRigParams:
+    """The sponge, fraction softer from the start."""
     params = SimRigParams()
     sponge = dataclasses.replace(params.sponge, change_time_s=0.0, change_factor=1 - fraction)
     return dataclasses.replace(params, sponge=sponge)
@@ -28,7 +29,7 @@ def build_runs(factory: pytest.TempPathFactory) -> dict[str, Path]:
     """name -> run folder: good-<seed> and soft-<seed>; made once, then reused."""
     root = factory.getbasetemp() / "inspection-runs"
     runs = {f"good-{seed}": (seed, None) for seed in GOOD_SEEDS}
-    runs |= {f"soft-{seed}": (seed, _softened(SOFTER_BY)) for seed in SOFT_SEEDS}
+    runs |= {f"soft-{seed}": (seed, softened(SOFTER_BY)) for seed in SOFT_SEEDS}
     folders = {}
     for name, (seed, params) in runs.items():
         folder = root / name

@@ -8,8 +8,11 @@
     stiffgrip session --rig rig.toml       a rig config: the hardware (see host/docs/rigs.md),
                                            or the file `stiffgrip emulate rig` printed
     stiffgrip session --fault force_unplug@7   rehearse a failure (simulated rigs)
+    stiffgrip session --reference ref.toml     decide ok / nok on-line and stop squeezing
+                                           once certain (host/docs/inspection.md)
 
-Exit status: 0 when the grasp ended as planned (target_compression, force_limit, travel_end);
+Exit status: 0 when the grasp ended as planned (target_compression, force_limit, travel_end,
+verdict: --reference's verdict was certain, ok or nok: the summary's `inspection` says which);
 3 when it ended on a fault (watchdog, dynamixel_failure, camera_failure, device_error,
 no_contact, no_backoff, sensor_not_zero, force_mismatch), with every file written; 1 when
 the session could not start or go on (a device missing, the health check, locate or approach
@@ -45,9 +48,14 @@ from pathlib import Path
 from typing import Any
 
 from ..emulators.simavr import SimavrError
+from ..inspection.errors import InspectionError
+from ..inspection.reference_file import read_reference
+from ..inspection.run_data import DEFAULT_OBJECT
+from ..inspection.verdict import check_object
 from ..run_folders import StagedFolder, fresh_folder
 from ..session.config import session_pipeline_config
 from ..session.fast_session import run_fast_session
+from ..session.inspecting import SessionInspection
 from ..session.interfaces import SessionError
 from ..session.machine import GraspSession
 from ..session.observer import SessionObserver
@@ -140,6 +148,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="serve a live page on 127.0.0.1 (on PORT; default a free one)")
     parser.add_argument("--images", action="store_true",
                         help="record the cameras' frames (JPEG) in session.mcap too")
+    parser.add_argument("--reference", metavar="FILE",
+                        help="decide ok / nok on-line against this reference (stiffgrip "
+                             "reference learn) and stop squeezing once certain")
     parser.add_argument("--seed", type=arguments.seed, default=0,
                         help="the simulation's seed (default 0; simulated rigs only)")
     parser.add_argument("--fault", type=arguments.fault, action="append", default=[],
@@ -163,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.soften_by) and 0 < args.soften_by < 1):
         raise CliError(f"--soften-by {args.soften_by}: give a fraction between 0 and 1 "
                        "(0.3: 30% softer)")
+    inspection = _inspection(args.reference)
     if args.out is None:
         args.out = str(fresh_folder("runs", time.strftime("%Y%m%d-%H%M%S")))
     staged = StagedFolder(args.out, overwrite=args.overwrite)
@@ -171,8 +183,8 @@ def run(args: argparse.Namespace) -> int:
     observers: list[SessionObserver] = [] if view is None else [view]
     try:
         with staged, stop.installed():
-            summary = (_run_fast(args, staged, stop, observers) if args.fast
-                       else _run_on_rig(args, staged, stop, observers))
+            summary = (_run_fast(args, staged, stop, observers, inspection) if args.fast
+                       else _run_on_rig(args, staged, stop, observers, inspection))
     except _InterruptedBeforeStart as interrupted:
         raise CliError(f"{interrupted.signal_name} before the grasp began: nothing was run"
                        f"{_kept(staged)}", interrupted.exit_code) from None
@@ -191,6 +203,19 @@ def run(args: argparse.Namespace) -> int:
     if stop.exit_code:
         return stop.exit_code
     return EXIT_FAULT if summary["stop_reason"] in FAULT_STOPS else 0
+
+
+def _inspection(path: str | None) -> SessionInspection | None:
+    """The on-line inspection against the reference at path (None without --reference)."""
+    if path is None:
+        return None
+    try:
+        reference = read_reference(path)
+        # The rigs grasp the default object (a run's summary names no other).
+        check_object(DEFAULT_OBJECT, "this session", reference)
+    except InspectionError as error:
+        raise CliError(f"--reference: {error}") from None
+    return SessionInspection(reference, path)
 
 
 def _kept(staged: StagedFolder) -> str:
@@ -223,7 +248,8 @@ def _open_view(port: int | None) -> SessionView | None:
 
 
 def _run_fast(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
-              observers: list[SessionObserver]) -> dict[str, Any]:
+              observers: list[SessionObserver],
+              inspection: SessionInspection | None) -> dict[str, Any]:
     printer = ProgressPrinter()
 
     def on_phase(_name: str, rig: SimRig) -> None:
@@ -233,12 +259,13 @@ def _run_fast(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
     session = run_fast_session(args.seed, out_dir=staged, on_phase=on_phase,
                                params=_sim_params(args),
                                observers=[printer, *observers], on_start=stop.attach,
-                               images=args.images, faults=args.fault)
+                               images=args.images, faults=args.fault, inspection=inspection)
     return session.summary
 
 
 def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
-                observers: list[SessionObserver]) -> dict[str, Any]:
+                observers: list[SessionObserver],
+                inspection: SessionInspection | None) -> dict[str, Any]:
     """A rig config's rig: the hardware, or the simulated rig's process (started here for
     the default session); both through `HardwareRig`, the hardware code path."""
     with contextlib.ExitStack() as closing:
@@ -271,7 +298,8 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
             run = run_session(rig, session_config, observers=[printer, *observers],
                               out_dir=staged, on_start=stop.attach, extra=extra,
                               images=args.images,
-                              scoring=None if channel is None else channel.scoring)
+                              scoring=None if channel is None else channel.scoring,
+                              inspection=inspection)
         except KeyboardInterrupt:
             rig.safe_stop()  # aborted by a second signal: the arm holds, the gripper opens
             raise
@@ -291,5 +319,14 @@ def _print_result(s: dict[str, Any], out: Path, simulated_clock: bool) -> None:
           f"R2 vs truth {r2 if r2 is None else f'{r2:.4f}'}; "
           f"max force {s['max_force_n']:.2f} N of {s['force_limit_n']:g} N; {timing}; "
           f"written to {out}")
+    verdict = s.get("inspection")
+    if verdict is not None and verdict.get("verdict") is not None:
+        when = verdict.get("contact_to_verdict_s")
+        print(f"verdict: {verdict['verdict']} ("
+              + ("certain" if verdict["certain"] else "not certain when the squeeze ended")
+              + ("" if when is None else f", {when:.2f} s after contact")
+              + f", at {verdict['compression_m'] * 1e3:.2f} mm): "
+              + ("; ".join(verdict["reasons"]) if verdict["verdict"] == "nok"
+                 else f"{len(verdict['reasons'])} checks within their limits"))
     for alarm in s.get("change_alarms", []):
         print(f"stiffness change: {alarm['direction']} at t = {alarm['t_s']:.2f} s")

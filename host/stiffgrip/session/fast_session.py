@@ -15,6 +15,7 @@ from typing import Any
 from ..run_folders import StagedFolder
 from ..sim.rig_faults import Fault
 from .config import SessionConfig
+from .inspecting import SessionInspection
 from .machine import GraspSession
 from .observer import SessionObserver
 from .rigs.sim_rig import SimRig, SimRigParams
@@ -31,13 +32,14 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                      params: SimRigParams | None = None,
                      observers: list[SessionObserver] | None = None,
                      on_start: Callable[[GraspSession], object] | None = None,
-                     images: bool = False, faults: Sequence[Fault] = ()) -> FastSession:
+                     images: bool = False, faults: Sequence[Fault] = (),
+                     inspection: SessionInspection | None = None) -> FastSession:
     """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given (the
     run-folder policy: `runner.run_session`).
 
     on_phase(name, rig) is called as each phase begins (a test can inject a fault there);
     on_start(session) once before it runs (a signal handler's hook); faults: scheduled on
-    the rig's clock (`SimRig.inject`).
+    the rig's clock (`SimRig.inject`); inspection: the on-line verdict (`run_session`).
     `wall_time_s` counts the rig's set-up too; `simulated_time_s` is the rig's clock at the end.
     """
     params = dataclasses.replace(params or SimRigParams(), seed=seed)
@@ -61,5 +63,5 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
         run = run_session(rig, config, observers, out_dir, on_phase=phase, on_start=on_start,
                           scoring=lambda: Scoring(rig.truth, params.sponge.law),
                           extra={"seed": seed},
-                          images=images, amend_summary=amend)
+                          images=images, amend_summary=amend, inspection=inspection)
     return run

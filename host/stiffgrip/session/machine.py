@@ -125,8 +125,12 @@ class GraspSession:
 
     def __init__(self, rig: Rig, config: SessionConfig | None = None,
                  on_phase: Callable[[str], object] | None = None,
-                 observers: list[SessionObserver] | None = None) -> None:
+                 observers: list[SessionObserver] | None = None, *,
+                 squeeze_done: Callable[[], tuple[str, str] | None] | None = None) -> None:
         self.rig = rig
+        # Asked after each squeeze step: a (stop reason, detail) ends the squeeze there, as
+        # the target compression does (the on-line inspection's certain verdict).
+        self._squeeze_done = squeeze_done
         self.config = config or SessionConfig()
         self.safety = ForceSafety.of(self.config)
         self.load_check = LoadCrossCheck.of(self.config)
@@ -491,6 +495,9 @@ class GraspSession:
         while True:
             for _ in range(ticks_per_step):
                 self._tick()
+            decided = None if self._squeeze_done is None else self._squeeze_done()
+            if decided is not None:
+                return decided
             compression = self.pipeline.compression_m
             if compression is not None and compression >= c.target_compression_m:
                 return "target_compression", f"compression {compression * 1000:.2f} mm"

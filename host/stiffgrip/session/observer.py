@@ -50,6 +50,9 @@ class SessionObserver:
     def target(self, t_s: float, position_m: np.ndarray, detail: dict[str, Any]) -> None:
         """The target located at t_s (m, base frame); detail: how (cameras, covariance)."""
 
+    def verdict(self, t_s: float, verdict: dict[str, Any]) -> None:
+        """The part's inspection verdict, once made (`session.inspecting`; JSON-ready)."""
+
     def stop(self, t_s: float, reason: str, detail: str) -> None:
         """The grasp ended (the summary's stop_reason and stop_detail)."""
 
@@ -96,6 +99,9 @@ class SessionObservers(SessionObserver):
 
     def target(self, t_s: float, position_m: np.ndarray, detail: dict[str, Any]) -> None:
         self._call("target", t_s, position_m, detail)
+
+    def verdict(self, t_s: float, verdict: dict[str, Any]) -> None:
+        self._call("verdict", t_s, verdict)
 
     def stop(self, t_s: float, reason: str, detail: str) -> None:
         self._call("stop", t_s, reason, detail)

@@ -16,6 +16,7 @@ from typing import Any, Generic, TypeVar
 
 from ..run_folders import StagedFolder
 from .config import SessionConfig
+from .inspecting import SessionInspection
 from .interfaces import Rig
 from .machine import GraspSession, SessionResult
 from .observer import SessionObserver
@@ -42,8 +43,8 @@ def run_session(rig: RigT, config: SessionConfig | None = None,
                 on_start: Callable[[GraspSession], object] | None = None,
                 scoring: Callable[[], Scoring | None] | None = None,
                 extra: dict[str, Any] | None = None, images: bool = False,
-                amend_summary: Callable[[dict[str, Any]], object] | None = None
-                ) -> SessionRun[RigT]:
+                amend_summary: Callable[[dict[str, Any]], object] | None = None,
+                inspection: SessionInspection | None = None) -> SessionRun[RigT]:
     """Run one `GraspSession` on rig and summarise it; with out_dir, write its run folder
     (`run_folder.RunFolder`: session.mcap from the start, then summary.json, report.html and
     session.npz; the run-folder policy of `run_folders`: an out_dir that holds files is
@@ -53,7 +54,9 @@ def run_session(rig: RigT, config: SessionConfig | None = None,
     a signal handler its `request_stop`). scoring() (a simulation's), asked once the grasp is
     over, gives the truth and the true law the fit is scored against.
     extra: more summary entries (also the log's header); images: record the cameras' JPEG
-    frames in the log; amend_summary(summary): a last change before it is written. Adds
+    frames in the log; amend_summary(summary): a last change before it is written;
+    inspection: decide on-line against a reference, end the squeeze once certain, and add
+    the summary's `inspection` entry (`inspecting.SessionInspection`). Adds
     `session_time_s` (s, on the rig's clock) and `wall_time_s` (s) of the session itself.
     SessionError (the health check, the approach) propagates, the run folder kept marked
     aborted (`RunFolder.abandon`).
@@ -63,7 +66,12 @@ def run_session(rig: RigT, config: SessionConfig | None = None,
     started_s = rig.clock.now()
     folder = None if out_dir is None else RunFolder(out_dir, config, extra, images)
     observers = list(observers or []) + ([folder.log] if folder is not None else [])
-    session = GraspSession(rig, config, on_phase, observers)
+    if inspection is not None:
+        observers.append(inspection)
+    session = GraspSession(rig, config, on_phase, observers,
+                           squeeze_done=None if inspection is None else inspection.squeeze_done)
+    if inspection is not None:
+        inspection.announce = session.observers.verdict
     try:
         if on_start is not None:
             on_start(session)
@@ -87,6 +95,8 @@ def run_session(rig: RigT, config: SessionConfig | None = None,
     summary["session_time_s"] = rig.clock.now() - started_s
     summary["wall_time_s"] = time.perf_counter() - wall_started
     summary.update(extra or {})
+    if inspection is not None:
+        summary["inspection"] = inspection.to_json()
     if session.observers.errors:
         summary["observer_errors"] = dict(session.observers.errors)
     if amend_summary is not None:

@@ -21,6 +21,8 @@ also carries the exact time `t_s` (s) as a float, which is what replay uses. Top
     /estimate                  the EKF (x_m, variance_m2) and, in contact, compression_m,
                                force_n, fitted, the RLS fit (coefficients_cm_n, r2), the
                                change detector's CUSUM sums and alarm
+    /verdict                   t_s, verdict (ok, nok), certain, compression_m, samples,
+                               checks, reasons: the on-line inspection (`session --reference`)
     /stop                      t_s, reason, detail
     /estimation/input          stream, t_s, value: every event fed to the estimation, exactly
 
@@ -77,6 +79,10 @@ PHASE_TOPIC = "/phase"
 TARGET_TOPIC = "/target"
 ESTIMATE_TOPIC = "/estimate"
 STOP_TOPIC = "/stop"
+VERDICT_TOPIC = "/verdict"
+# Declared at its first message only: a session without a reference has no verdict, and every
+# topic a log declares carries messages.
+ON_DEMAND_TOPICS = (VERDICT_TOPIC,)
 INPUT_TOPIC = "/estimation/input"
 ESTIMATION_STREAMS = STREAM_TIE_ORDER  # command, encoder, camera, force
 
@@ -129,6 +135,10 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         "coefficients_cm_n": {"type": ["array", "null"], "items": _NUMBER}, "r2": _NUMBER,
         "cusum_lower": _NUMBER, "cusum_upper": _NUMBER,
         "alarm": {"type": ["integer", "null"], "description": "the alarm's direction"}})),
+    VERDICT_TOPIC: ("stiffgrip.Verdict", _object("The part's on-line inspection verdict", {
+        "t_s": _T_S, "verdict": _STRING, "certain": _BOOLEAN, "compression_m": _NUMBER,
+        "samples": _INTEGER, "checks": {"type": "object"},
+        "reasons": {"type": "array", "items": _STRING}})),
     STOP_TOPIC: ("stiffgrip.Stop", _object("The grasp ended", {
         "t_s": _T_S, "reason": _STRING, "detail": _STRING})),
     INPUT_TOPIC: ("stiffgrip.EstimationInput", _object("An event fed to the estimation", {
@@ -222,7 +232,8 @@ class SessionLog(SessionObserver):
         self._last_flush_s = clock()
         self._closed = threading.Event()
         for topic in SCHEMAS:
-            self._channel(topic)
+            if topic not in ON_DEMAND_TOPICS:
+                self._channel(topic)
         self._flusher = threading.Thread(target=self._flush_while_open, daemon=True,
                                          name="session-log-flush")
         self._flusher.start()
@@ -404,6 +415,9 @@ class SessionLog(SessionObserver):
     def target(self, t_s: float, position_m: np.ndarray, detail: dict[str, Any]) -> None:
         self._write(TARGET_TOPIC, t_s, {"t_s": t_s, "position_m": json_ready(position_m),
                                         "detail": json_ready(detail)})
+
+    def verdict(self, t_s: float, verdict: dict[str, Any]) -> None:
+        self._write(VERDICT_TOPIC, t_s, {**json_ready(verdict), "t_s": t_s})
 
     def stop(self, t_s: float, reason: str, detail: str) -> None:
         self._write(STOP_TOPIC, t_s, {"t_s": t_s, "reason": reason, "detail": detail})
