@@ -33,6 +33,9 @@ class LoadingFit:
         self.rls = RecursiveLeastSquares(RlsConfig(degree=degree, forgetting_factor=1.0))
         self.max_compression_m = -np.inf
         self.min_compression_m = np.inf
+        # theta and its covariance for the samples so far: the on-line inspector asks for a
+        # score of points at every update, and each covariance costs two solves.
+        self._solved: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def of(cls, compression_m: ArrayLike, force_n: ArrayLike,
@@ -45,6 +48,7 @@ class LoadingFit:
 
     def add(self, compression_m: float, force_n: float) -> None:
         self.rls.update(compression_m, force_n)
+        self._solved = None
         self.max_compression_m = max(self.max_compression_m, compression_m)
         self.min_compression_m = min(self.min_compression_m, compression_m)
 
@@ -63,9 +67,14 @@ class LoadingFit:
     def samples(self) -> int:
         return self.rls.samples
 
+    def _theta_and_covariance(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._solved is None:
+            self._solved = (self.rls.theta, self.rls.theta_covariance())
+        return self._solved
+
     def _evaluate(self, row: np.ndarray) -> CurvePoint:
-        covariance = self.rls.theta_covariance()
-        value = float(row @ self.rls.theta)
+        theta, covariance = self._theta_and_covariance()
+        value = float(row @ theta)
         return CurvePoint(value, float(np.sqrt(max(row @ covariance @ row, 0.0))))
 
     def _powers(self) -> np.ndarray:
@@ -93,6 +102,7 @@ class LoadingFit:
 
     def forces(self, compression_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """The fitted force and its sigma at each compression, N."""
-        x_m = np.asarray(compression_m, float)
-        mean = self.rls.regressor(x_m) @ self.rls.theta
-        return mean, np.sqrt(np.maximum(self.rls.mean_variance_n2(x_m), 0.0))
+        theta, covariance = self._theta_and_covariance()
+        rows = self.rls.regressor(np.asarray(compression_m, float))
+        variance = np.einsum("...i,ij,...j->...", rows, covariance, rows)
+        return rows @ theta, np.sqrt(np.maximum(variance, 0.0))

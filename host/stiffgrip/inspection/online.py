@@ -56,6 +56,17 @@ class OnlineVerdict:
 
 
 @dataclass(frozen=True)
+class _State:
+    """One check at one update: ok, nok or undecided; reached: looked at (its compression
+    passed by the lookahead); inside: its point estimate within its limits."""
+
+    state: str
+    reason: str
+    reached: bool = True
+    inside: bool = False
+
+
+@dataclass(frozen=True)
 class _Limit:
     name: str
     compression_m: float
@@ -109,40 +120,43 @@ class OnlineInspector:
         self.fit.add(compression_m, force_n)
         if not self.fit.ready:
             return None
-        states = self._states()
-        failed = [reason for state, reason in states.values() if state == NOK]
+        states = self._states(self.lookahead_m)
+        failed = [s.reason for s in states.values() if s.state == NOK]
         if failed:
             self.verdict = self._verdict(NOK, True, t_s, compression_m, states, failed)
-        elif all(states[limit.name][0] == OK for limit in self._limits
+        elif all(states[limit.name].state == OK for limit in self._limits
                  if self._needed_for_ok(limit)):
-            held = [reason for state, reason in states.values() if state == OK]
+            held = [s.reason for s in states.values() if s.state == OK]
             self.verdict = self._verdict(OK, True, t_s, compression_m, states, held)
         return self.verdict
 
-    def _states(self) -> dict[str, tuple[str, str]]:
-        reached_m = self.fit.max_compression_m - self.lookahead_m
+    def _states(self, lookahead_m: float) -> dict[str, _State]:
+        reached_m = self.fit.max_compression_m - lookahead_m
         states = {}
         for limit in self._limits:
             if limit.compression_m > reached_m or limit.compression_m < self.fit.min_compression_m:
-                states[limit.name] = (UNDECIDED, f"{limit.name}: not reached yet")
+                states[limit.name] = _State(UNDECIDED, f"{limit.name}: not reached",
+                                            reached=False)
                 continue
             point = (self.fit.slope if limit.slope else self.fit.force)(limit.compression_m)
             low, high = point.value - limit.z * point.sigma, point.value + limit.z * point.sigma
             interval = (f"{limit.name} {point.value:.4g} +- {limit.z * point.sigma:.2g} against "
                         f"[{limit.lower:.4g}, {limit.upper:.4g}]")
+            inside = limit.lower <= point.value <= limit.upper
             if high < limit.lower or low > limit.upper:
-                states[limit.name] = (NOK, f"{interval}: outside")
+                states[limit.name] = _State(NOK, f"{interval}: outside", inside=inside)
             elif limit.lower <= low and high <= limit.upper:
-                states[limit.name] = (OK, f"{interval}: inside")
+                states[limit.name] = _State(OK, f"{interval}: inside", inside=inside)
             else:
-                states[limit.name] = (UNDECIDED, f"{interval}: not yet certain")
+                states[limit.name] = _State(UNDECIDED, f"{interval}: not certain",
+                                            inside=inside)
         return states
 
     def _verdict(self, verdict: str, certain: bool, t_s: float, compression_m: float,
-                 states: dict[str, tuple[str, str]], reasons: list[str]) -> OnlineVerdict:
+                 states: dict[str, _State], reasons: list[str]) -> OnlineVerdict:
         return OnlineVerdict(verdict, certain, float(t_s), float(compression_m),
-                             self.fit.samples, {name: state for name, (state, _) in
-                                                states.items()}, tuple(reasons))
+                             self.fit.samples, {name: s.state for name, s in states.items()},
+                             tuple(reasons))
 
     def finish(self, t_s: float) -> OnlineVerdict:
         """The squeeze ended: the certain verdict, or one by the point estimates (not certain:
@@ -153,25 +167,13 @@ class OnlineInspector:
         if not self.fit.ready:
             return OnlineVerdict(NOK, False, float(t_s), compression_m, self.fit.samples, {},
                                  ("the squeeze gave too few samples for a fit",))
-        saved, self.lookahead_m = self.lookahead_m, 0.0
-        try:
-            states = self._states()
-        finally:
-            self.lookahead_m = saved
-        reasons, verdict = [], OK
-        for limit in self._limits:
-            state, reason = states[limit.name]
-            if state == UNDECIDED and "not reached" in reason:
-                if self._needed_for_ok(limit):
-                    verdict = NOK
-                    reasons.append(reason)
-                continue
-            point = (self.fit.slope if limit.slope else self.fit.force)(limit.compression_m)
-            if not limit.lower <= point.value <= limit.upper:
-                verdict = NOK
-                reasons.append(reason)
-        return self._verdict(verdict, False, t_s, compression_m, states,
-                             reasons or ["every estimate within its limits, not all certain"])
+        # The squeeze is over: every point it covered is looked at, with no lookahead.
+        states = self._states(0.0)
+        failed = [states[limit.name].reason for limit in self._limits
+                  if (states[limit.name].reached and not states[limit.name].inside)
+                  or (not states[limit.name].reached and self._needed_for_ok(limit))]
+        return self._verdict(NOK if failed else OK, False, t_s, compression_m, states,
+                             failed or ["every estimate within its limits, not all certain"])
 
 
 def replay_online(run: RunData, reference: Reference, **options: float) -> OnlineVerdict:
