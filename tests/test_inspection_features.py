@@ -115,6 +115,8 @@ def test_an_unloading_curve_below_the_loading_one_gives_its_hysteresis() -> None
 
 def test_a_run_without_a_squeeze_is_refused_in_one_line() -> None:
     empty = Samples(np.array([]), np.array([]), np.array([]))
+    with pytest.raises(InspectionError, match="no phases"):
+        extract_features(RunData("r", "sponge", empty, ()))
     with pytest.raises(InspectionError, match="no squeeze phase"):
         extract_features(RunData("r", "sponge", empty, ((0.0, "approach"),)))
     with pytest.raises(InspectionError, match="too few for a fit"):

@@ -93,6 +93,9 @@ class RunFeatures:
 
 def loading_fit(run: RunData, degree: int = DEFAULT_DEGREE) -> LoadingFit:
     """The fit of the squeeze's samples; InspectionError when the run has none to fit."""
+    if not run.phases:
+        raise InspectionError(f"{run.source}: the run's log has no phases (a replay's folder?); "
+                              "give the run folder the session itself wrote")
     if run.phase_span(SQUEEZE) is None:
         raise InspectionError(f"{run.source}: the run has no squeeze phase (the grasp never "
                               "reached the object); nothing to inspect")
