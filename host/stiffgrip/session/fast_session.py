@@ -16,6 +16,7 @@ from ..run_folders import StagedFolder
 from ..sim.rig_faults import Fault
 from ..sim.rig_world import object_document
 from .config import SessionConfig
+from .inspecting import SessionInspection
 from .machine import GraspSession
 from .observer import SessionObserver
 from .rigs.sim_rig import SimRig, SimRigParams
@@ -33,13 +34,15 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                      observers: list[SessionObserver] | None = None,
                      on_start: Callable[[GraspSession], object] | None = None,
                      images: bool = False, faults: Sequence[Fault] = (),
-                     extra_summary: dict[str, Any] | None = None) -> FastSession:
+                     extra_summary: dict[str, Any] | None = None,
+                     inspection: SessionInspection | None = None) -> FastSession:
     """Run one grasp on a fresh `SimRig` seeded with seed; write out_dir if given (the
     run-folder policy: `runner.run_session`).
 
     on_phase(name, rig) is called as each phase begins (a test can inject a fault there);
     on_start(session) once before it runs (a signal handler's hook); faults: scheduled on
-    the rig's clock (`SimRig.inject`); extra_summary: more summary entries (JSON-ready).
+    the rig's clock (`SimRig.inject`); extra_summary: more summary entries (JSON-ready);
+    inspection: the on-line verdict (`run_session`).
     `wall_time_s` counts the rig's set-up too; `simulated_time_s` is the rig's clock at the end.
     """
     params = dataclasses.replace(params or SimRigParams(), seed=seed)
@@ -66,5 +69,5 @@ def run_fast_session(seed: int = 0, config: SessionConfig | None = None,
                           scoring=lambda: Scoring(rig.truth,
                                                   rig.truth.scoring_curve(params.sponge)),
                           extra={"seed": seed, "object": object_document(params)["name"]},
-                          images=images, amend_summary=amend)
+                          images=images, amend_summary=amend, inspection=inspection)
     return run
