@@ -233,7 +233,8 @@ class BringUp:
 
     def calibrate_cameras(self, views: int = 30, period_s: float = 1.0) -> None:
         """The checkerboard held up to the stereo pair; views captured in pairs; each
-        camera's intrinsics and the pair's pose; the pair's file named in the rig config."""
+        camera's intrinsics and the pair's pose; the pair's file named in the rig config
+        (`calibrate stereo --rig`)."""
         pairs = self.folder / "pairs"
         shown = []
 
@@ -256,13 +257,7 @@ class BringUp:
         self.run("calibrate", "stereo", "--left", str(pairs / "left"), "--right",
                  str(pairs / "right"), "--intrinsics-left", str(self.folder / "left.json"),
                  "--intrinsics-right", str(self.folder / "right.json"), *board, "--out",
-                 str(rig_folder / "stereo.json"))
-        text = self.rig_file.read_text()
-        header = "[cameras.stereo_left]\n"
-        if header not in text:
-            raise BringUpError(f"{self.rig_file} has no {header.strip()}")
-        self.rig_file.write_text(text.replace(header, header + 'calibration = "stereo.json"\n',
-                                              1))
+                 str(rig_folder / "stereo.json"), "--rig", str(self.rig_file))
 
     def calibrate_extrinsics(self) -> None:
         """The block off the table, the red marker in the gripper; the arm carries it."""

@@ -14,6 +14,7 @@ import pytest
 
 from stiffgrip.cli import calibrate, calibrate_camera, vision
 from stiffgrip.cli.errors import CliError
+from stiffgrip.session.rigs.rig_config import load_rig_config
 from stiffgrip.vision import CameraIntrinsics, StereoCalibration
 from stiffgrip.vision.synthetic import Clutter, Disc, ImagingEffects, Scene, random_board_poses
 from stiffgrip.vision.synthetic_rig import front_camera, render_boards, stereo_cameras
@@ -147,3 +148,51 @@ def test_calibrate_camera_rejects_bad_board_specs(board_folders, tmp_path, board
         "--out", str(tmp_path / "x.json")])
     with pytest.raises(CliError, match=message):
         args.handler(args)
+
+
+BRING_UP_RIG = """\
+[force]
+port = "/dev/ttyACM0"
+
+[dynamixel]
+port = "/dev/ttyUSB0"
+
+[cameras.stereo_left]
+url = "http://127.0.0.1:1/camera/left.mjpg"  # the left one
+
+[cameras.stereo_right]
+url = "http://127.0.0.1:1/camera/right.mjpg"
+"""
+
+
+def test_calibrate_stereo_names_its_file_in_the_rig_config(board_folders, tmp_path, capsys):
+    """`--rig`: the pair's file named in [cameras.stereo_left] calibration, relative to the
+    rig config, every other line kept; a rig config that cannot take it, one line first."""
+    root, _, _ = board_folders
+    for side in ("left", "right"):
+        args = parse(calibrate.register, [
+            "calibrate", "camera", "--images", str(root / f"{side}_intrinsics"),
+            "--board", "9x6", "--square", "0.025", "--out", str(tmp_path / f"{side}.json")])
+        assert args.handler(args) == 0
+    rig = tmp_path / "rig" / "rig.toml"
+    rig.parent.mkdir()
+    rig.write_text(BRING_UP_RIG)
+    common = ["calibrate", "stereo", "--left", str(root / "left"), "--right", str(root / "right"),
+              "--board", "9x6", "--square", "0.025", "--intrinsics-left",
+              str(tmp_path / "left.json"), "--intrinsics-right", str(tmp_path / "right.json")]
+    args = parse(calibrate.register, [*common, "--out", str(rig.parent / "stereo.json"),
+                                      "--rig", str(rig)])
+    assert args.handler(args) == 0
+    assert "rig.toml [cameras.stereo_left] calibration names it" in capsys.readouterr().out
+    text = rig.read_text()
+    assert 'calibration = "stereo.json"  # stiffgrip calibrate stereo' in text
+    assert "# the left one" in text
+    assert load_rig_config(rig, require_calibration=False).stereo is not None
+
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[cameras\n")
+    args = parse(calibrate.register, [*common, "--out", str(tmp_path / "other.json"),
+                                      "--rig", str(broken)])
+    with pytest.raises(CliError, match=r"broken\.toml"):
+        args.handler(args)
+    assert not (tmp_path / "other.json").exists()

@@ -2,7 +2,8 @@
 
     stiffgrip calibrate camera --images shots/left --board 9x6 --square 0.025 --out left.json
     stiffgrip calibrate stereo --left pairs/left --right pairs/right --board 9x6 --square 0.025 \\
-        --intrinsics-left left.json --intrinsics-right right.json --out stereo.json
+        --intrinsics-left left.json --intrinsics-right right.json --out stereo.json \\
+        [--rig rig.toml]        # and name it in the rig config's [cameras.stereo_left]
 
 --board counts INNER corners, COLSxROWS (a board of 10 x 7 squares is 9x6); --square is the
 side of one square in metres. Both write JSON (see host/docs/vision.md): intrinsics hold K, the
@@ -18,7 +19,9 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from ..calibration.toml_edit import TomlEditError, edit_toml_file
 from ..run_folders import check_out_file, write_file_whole
+from ..session.rigs.rig_config import RigConfigError
 from ..vision import (
     BoardSpec,
     CalibrationError,
@@ -29,6 +32,7 @@ from ..vision import (
 )
 from . import arguments
 from .errors import CliError
+from .rig_bringup import load_bringup_rig, rig_check
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +65,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     stereo.add_argument("--intrinsics-right", required=True, metavar="FILE")
     _common(stereo)
     _quality(stereo, "pair", 5, "with a worse epipolar error")
+    stereo.add_argument("--rig", type=Path, metavar="FILE",
+                        help="also name the written file in this rig config's "
+                             "[cameras.stereo_left] calibration (the bring-up's way)")
     stereo.add_argument("--keep-intrinsics", action="store_true",
                         help="hold each camera's intrinsics as given instead of refining "
                              "both with the pairs (the default)")
@@ -119,6 +126,8 @@ def run_camera(args: argparse.Namespace) -> int:
 def run_stereo(args: argparse.Namespace) -> int:
     board = _board(args)
     check_out_file(args.out, overwrite=args.overwrite)
+    if args.rig is not None:
+        load_bringup_rig(args.rig)  # a rig config that cannot take the name: say so first
     try:
         left = CameraIntrinsics.load(args.intrinsics_left)
         right = CameraIntrinsics.load(args.intrinsics_right)
@@ -150,5 +159,25 @@ def run_stereo(args: argparse.Namespace) -> int:
         print(f"  unmatched {name}: only in one folder", file=sys.stderr)
     for rejected in result.rejected:
         print(f"  rejected {rejected.name}: {rejected.reason}", file=sys.stderr)
-    print(f"wrote {args.out}")
+    named = ""
+    if args.rig is not None:
+        _name_the_calibration(args.rig, Path(args.out))
+        named = f" ({args.rig} [cameras.stereo_left] calibration names it)"
+    print(f"wrote {args.out}{named}")
     return 0
+
+
+def _name_the_calibration(rig: Path, written: Path) -> None:
+    """[cameras.stereo_left] calibration = the file written (relative to the rig config)."""
+    try:
+        relative = written.resolve().relative_to(rig.resolve().parent)
+    except ValueError:
+        relative = written.resolve()
+    try:
+        edit_toml_file(rig, {"cameras.stereo_left": {"calibration": str(relative)}},
+                       comments={"cameras.stereo_left": {"calibration":
+                                                         "stiffgrip calibrate stereo"}},
+                       validate=rig_check(rig))
+    except (TomlEditError, RigConfigError) as error:
+        raise CliError(f"{error}; write calibration = \"{relative}\" in "
+                       "[cameras.stereo_left] by hand") from None
