@@ -54,7 +54,7 @@ from ..inspection.reference_file import read_reference
 from ..inspection.run_data import DEFAULT_OBJECT
 from ..inspection.verdict import check_object
 from ..run_folders import StagedFolder, fresh_folder
-from ..session.config import session_pipeline_config
+from ..session.config import SessionConfig, session_pipeline_config
 from ..session.fast_session import run_fast_session
 from ..session.inspecting import SessionInspection
 from ..session.interfaces import SessionError
@@ -162,6 +162,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "clock (repeatable): force_unplug, bus_silence (with :DURATION), "
                              "camera_freeze, servo_power_loss (the squeeze begins about 5 s "
                              "in; 6 s with --fast)")
+    parser.add_argument("--hold-compression", type=float, metavar="MM", default=None,
+                        help="after the squeeze (and its hold), hold the object at the force "
+                             "the fitted curve gives for this compression, in mm (within the "
+                             "squeeze: above 0, at most its target compression, 5 mm by "
+                             "default)")
+    parser.add_argument("--hold", type=float, metavar="S", default=None,
+                        help="how long the motor holds still after the squeeze, s (default "
+                             "0.5; the relaxation is measured over it: give 2 for a "
+                             "viscoelastic object's time constant)")
     add_object_argument(parser)
     parser.set_defaults(handler=run)
 
@@ -183,6 +192,12 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.soften_by) and 0 < args.soften_by < 1):
         raise CliError(f"--soften-by {args.soften_by}: give a fraction between 0 and 1 "
                        "(0.3: 30% softer)")
+    if args.hold is not None and not (math.isfinite(args.hold) and 0 <= args.hold <= 60):
+        raise CliError(f"--hold {args.hold}: give the hold's length in seconds, 0 to 60")
+    if args.hold_compression is not None and not (math.isfinite(args.hold_compression)
+                                                  and args.hold_compression > 0):
+        raise CliError(f"--hold-compression {args.hold_compression}: give a compression in "
+                       "mm above 0 and within the squeeze (e.g. --hold-compression 4)")
     # a rig config's object is whatever is between the jaws: the user's to match
     inspection = _inspection(args.reference, None if args.rig else
                              (chosen.name if chosen is not None else DEFAULT_OBJECT))
@@ -269,7 +284,8 @@ def _run_fast(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop,
         # The rig exists only inside run_fast_session: its counters are bound as it starts.
         printer.link_stats, printer.servo_stats = rig.force.stats, rig.servo_stats
 
-    session = run_fast_session(args.seed, out_dir=staged, on_phase=on_phase,
+    session = run_fast_session(args.seed, _with_holding(SessionConfig(), args),
+                               out_dir=staged, on_phase=on_phase,
                                params=_sim_params(args, chosen),
                                observers=[printer, *observers], on_start=stop.attach,
                                images=args.images, faults=args.fault, inspection=inspection)
@@ -308,8 +324,8 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
                                                            1.0 - args.soften_by)
             channel.schedule(args.fault, soften)
         # The rig's limits ([session]) with the rig's estimation.
-        session_config = dataclasses.replace(
-            rig_config.session, pipeline=session_pipeline_config(rig_config.estimation))
+        session_config = _with_holding(dataclasses.replace(
+            rig_config.session, pipeline=session_pipeline_config(rig_config.estimation)), args)
         try:
             printer = ProgressPrinter(link_stats=rig.force.stats, servo_stats=rig.servo_stats)
             run = run_session(rig, session_config, observers=[printer, *observers],
@@ -323,6 +339,24 @@ def _run_on_rig(args: argparse.Namespace, staged: StagedFolder, stop: SignalStop
             rig.safe_stop()  # aborted by a second signal: the arm holds, the gripper opens
             raise
     return run.summary
+
+
+def _with_holding(config: SessionConfig, args: argparse.Namespace) -> SessionConfig:
+    """config with --hold and --hold-compression (mm) applied; CliError (one line) for a
+    compression outside the squeeze."""
+    changes: dict[str, Any] = {}
+    if args.hold is not None:
+        changes["hold_s"] = args.hold
+    if args.hold_compression is not None:
+        limit_mm = config.target_compression_m * 1000
+        if args.hold_compression > limit_mm:
+            raise CliError(f"--hold-compression {args.hold_compression:g}: beyond the squeeze, "
+                           f"which stops at {limit_mm:g} mm; give at most {limit_mm:g} mm")
+        changes["hold_compression_m"] = args.hold_compression / 1000
+    try:
+        return dataclasses.replace(config, **changes)
+    except ValueError as error:
+        raise CliError(f"--hold-compression: {error}") from None
 
 
 def _record_object(summary: dict[str, Any], channel: SimulationChannel) -> None:
@@ -355,3 +389,16 @@ def _print_result(s: dict[str, Any], out: Path, simulated_clock: bool) -> None:
                  else f"{len(verdict['reasons'])} checks within their limits"))
     for alarm in s.get("change_alarms", []):
         print(f"stiffness change: {alarm['direction']} at t = {alarm['t_s']:.2f} s")
+    holding = s.get("holding")
+    if holding is not None:
+        requested = f"{holding['requested_compression_m'] * 1e3:g} mm"
+        if not holding.get("held"):
+            print(f"holding: none at {requested}: {holding.get('reason', '')}")
+        else:
+            true_n = holding.get("true_force_n")
+            print(f"holding: {holding['held_force_n']:.3f} N held for {requested} (target "
+                  f"{holding['target_force_n']:.3f} N from the fit"
+                  + ("" if true_n is None else f", true {true_n:.3f} N") + "), compression "
+                  f"{holding['held_compression_m'] * 1e3:.2f} mm estimated"
+                  + ("" if "true_held_compression_m" not in holding else
+                     f", {holding['true_held_compression_m'] * 1e3:.2f} mm true"))

@@ -76,7 +76,18 @@ class SessionConfig:
     camera_timeout_s: no front camera frame for longer than this from the close to the end
         of the hold: the camera has failed, safe stop, s (a frame without the marker is a
         frame: losing the marker is not a failure, the EKF carries on with the encoder).
-    hold_s: how long to hold at the end of the squeeze, s.
+    hold_s: how long to hold at the end of the squeeze, s: the motor holds still (a position
+        hold), and the inspection measures the object's relaxation over it.
+    hold_compression_m: after that, hold the object at the force the fitted curve gives for
+        this compression (m), for force_hold_s (s): the force hold (`holding`). None: no
+        force hold. It must lie within the squeeze (up to target_compression_m).
+    force_hold_gain_m_per_n: the force hold's integral gain: each tick the jaw's target moves
+        by this much (m) per newton of force error (the tick's mean force against the
+        target), closing when the force is short; force_hold_step_m: at most this much (m)
+        per tick. The loop gain per tick is the gain times the grip's stiffness seen at the
+        motor (object and gripper in series, about 2500 N/m for the sponge at 4 mm): 0.25.
+    force_hold_settle_s: the held force and compression are the means over the force hold
+        after this (s) from its start (the step from the squeeze's force has settled).
     fuse_camera: feed the front camera's frames to the EKF (False: the camera is still read,
         reported and watched, and the EKF runs on the encoder alone).
     retreat_lift_m: after the release, lift the grasp point by this much (m, base z) before
@@ -110,6 +121,11 @@ class SessionConfig:
     watchdog_grace_s: float = 0.25
     camera_timeout_s: float = 0.5
     hold_s: float = 0.5
+    hold_compression_m: float | None = None
+    force_hold_s: float = 2.0
+    force_hold_gain_m_per_n: float = 1e-4
+    force_hold_step_m: float = 0.05e-3
+    force_hold_settle_s: float = 1.0
     fuse_camera: bool = True
     retreat_lift_m: float = 0.05
     pbvs: PbvsConfig = field(default_factory=PbvsConfig)
@@ -121,7 +137,8 @@ class SessionConfig:
                      "squeeze_step_period_s", "target_compression_m", "force_limit_n",
                      "torque_limit", "watchdog_s", "camera_timeout_s", "zero_tolerance_n",
                      "zero_window_s", "load_check_force_n", "load_check_ratio",
-                     "load_check_travel_m", "recover_timeout_s"):
+                     "load_check_travel_m", "recover_timeout_s", "force_hold_s",
+                     "force_hold_gain_m_per_n", "force_hold_step_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SessionConfig.{name} must be positive, got {value}")
@@ -129,10 +146,20 @@ class SessionConfig:
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SessionConfig.{name} must be positive or None, got {value}")
-        for name in ("hold_s", "retreat_lift_m", "watchdog_grace_s"):
+        for name in ("hold_s", "retreat_lift_m", "watchdog_grace_s", "force_hold_settle_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"SessionConfig.{name} must be zero or positive, got {value}")
+        if self.hold_compression_m is not None and not (
+                math.isfinite(self.hold_compression_m)
+                and 0 < self.hold_compression_m <= self.target_compression_m):
+            raise ValueError(f"SessionConfig.hold_compression_m must be within the squeeze "
+                             f"(above 0, at most target_compression_m = "
+                             f"{self.target_compression_m * 1e3:g} mm), got "
+                             f"{self.hold_compression_m * 1e3:g} mm")
+        if self.force_hold_settle_s >= self.force_hold_s:
+            raise ValueError(f"SessionConfig.force_hold_settle_s ({self.force_hold_settle_s:g} "
+                             f"s) must be shorter than force_hold_s ({self.force_hold_s:g} s)")
         if self.contact_force_n >= self.force_limit_n:
             raise ValueError("SessionConfig.contact_force_n must be below force_limit_n")
         if self.zero_tolerance_n >= self.contact_force_n:

@@ -1,12 +1,15 @@
 """The grasp session's state machine.
 
     health -> home -> locate (stereo) -> approach (PBVS) -> open -> close (until contact)
-      -> squeeze (steps u_t) -> hold -> release -> retreat (lift, home)
+      -> squeeze (steps u_t) -> hold -> [force_hold] -> release -> retreat (lift, home)
 
 The first home goes at `first_move_speed_rad_s` (the arm may start anywhere). Before the close,
 with the jaws open, the sensor must read ~0 (`safety.zero_check`). The close is fast (coarse
 contact); the squeeze opens by `backoff_m` and meets the object again at its own slow pace,
-and only from there are the streams fed to the estimation. After a fault the arm holds where
+and only from there are the streams fed to the estimation. The hold keeps the motor still
+(the object relaxes); with `hold_compression_m` the force hold follows (`holding`: the force
+the fitted curve gives for that compression, under the same safety checks), and the
+estimation ends before it. After a fault the arm holds where
 it is (torque on, again if a power loss left it limp) and only the gripper lets go.
 
 What each tick reads and feeds, and the safety checks that end a grasp, are in
@@ -29,11 +32,13 @@ from ..clock import Clock, Deadline
 from ..devices.dynamixel.errors import DynamixelError, PortLostError
 from ..estimation.pipeline import StiffnessPipeline
 from ..estimation.recording import CAMERA, COMMAND, ENCODER, FORCE
+from ..estimation.rls import EstimateNotReadyError
 from ..kinematics import UnreachableTargetError, forward
 from ..link.records import ForceSample
 from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
 from .feed import EventFeed
+from .holding import ForceHoldController, HoldingResult, hold_target
 from .interfaces import (
     ArmDevice,
     DeviceHealth,
@@ -46,13 +51,13 @@ from .observer import SessionObserver, SessionObservers
 from .safety import ForceSafety, LoadCrossCheck, servo_jaw_force_n, zero_check
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
-          "release", "retreat")
+          "force_hold", "release", "retreat")
 # Failures after which the arm stays where it is: a bus that cannot be trusted (and after
 # any requested stop: whoever asked wants the rig still). After them every servo is first
 # made to hold where it is (a power loss leaves them limp) before the gripper opens.
 NO_RETREAT = ("dynamixel_failure", "device_error")
 # The grasp: the watchdog, the force limit and the front camera's watch are armed.
-GRASP_PHASES = ("close", "squeeze", "hold")
+GRASP_PHASES = ("close", "squeeze", "hold", "force_hold")
 # A requested stop ends the session (from the release on it is ignored).
 STOPPABLE_PHASES = ("home", "locate", "approach", "open", *GRASP_PHASES)
 ENCODER_HISTORY = 64  # encoder readings kept for frames to join: far more than a latency
@@ -100,6 +105,7 @@ class SessionResult:
     camera_stats: dict[str, Any] | None = None
     last_force_t_s: float | None = None
     release_command_t_s: float | None = None
+    holding: HoldingResult | None = None  # the force hold's (None: none was asked for)
 
 
 class _ObservedArm:
@@ -149,6 +155,9 @@ class GraspSession:
         self._target_m = 0.0
         self._last_force_t_s = -math.inf
         self._latest_force_n = 0.0
+        self._tick_force_n: float | None = None  # the last tick's mean force (None: no sample)
+        self._deepest_target_m = -math.inf  # the squeeze's deepest jaw target (m)
+        self.holding: HoldingResult | None = None
         self._max_force_n = 0.0
         self._zero_forces_n: list[float] | None = None  # collected while the zero is checked
         self._estimating = False  # streams go to the pipeline (and the recording)
@@ -196,6 +205,8 @@ class GraspSession:
             reason, detail = self._squeeze()
             self._enter("hold")
             self._tick_until(lambda: False, self.config.hold_s)
+            if self.config.hold_compression_m is not None:
+                self._force_hold(self.config.hold_compression_m)
         except _SafeStop as stop:
             reason, detail = stop.reason, str(stop)
         except DynamixelError as error:
@@ -229,7 +240,7 @@ class GraspSession:
                              self.approach_error_m, self.target_m, self.located,
                              self.grasp_point_m, self._camera_stats(),
                              self._last_force_t_s if math.isfinite(self._last_force_t_s)
-                             else None, self._release_command_t_s)
+                             else None, self._release_command_t_s, self.holding)
 
     def _camera_stats(self) -> dict[str, Any]:
         cameras: dict[str, Any] = {}
@@ -511,6 +522,53 @@ class GraspSession:
                 continue  # no squeezing without fresh force readings: hold, and tick on
             force_before = force
             self._step(self._target_m + c.squeeze_step_m)
+            self._deepest_target_m = max(self._deepest_target_m, self._target_m)
+
+    def _force_hold(self, requested_m: float) -> None:
+        """Hold at the fitted curve's force for requested_m (m) for force_hold_s (`holding`);
+        the estimation ends first (a force held while the compression moves back is not the
+        loading curve). Skipped, with the reason in `holding`, when the target is refused."""
+        c = self.config
+        self.feed.finish()
+        self._estimating = False
+        fitted = [u.compression_m for u in self.feed.updates if u.fitted]
+        try:
+            curve = self.pipeline.curve()
+        except EstimateNotReadyError:
+            curve = None
+        target = hold_target(curve, requested_m, max(fitted, default=None), c.force_limit_n,
+                             c.contact_force_n)
+        self.holding = HoldingResult(target, self.rig.clock.now(), c.force_hold_settle_s)
+        if target.force_n is None:
+            return
+        self._enter("force_hold")
+        self.holding.start_s = self.rig.clock.now()
+        g = self.rig.gripper.geometry
+        controller = ForceHoldController(target.force_n, c.force_hold_gain_m_per_n,
+                                         c.force_hold_step_m, g.travel_min_m,
+                                         min(max(self._deepest_target_m, self._target_m),
+                                             g.travel_max_m))
+        # The compression estimate goes on from the estimation's last one: the jaw moves as
+        # the motor (encoder) does, less the gripper's bend F / k_g.
+        k_g = c.pipeline.estimation.gripper.k_g_n_per_m
+        state = self.rig.gripper.read()
+        jaw_zero_m = (state.x_m - self._latest_force_n / k_g
+                      - (self.pipeline.compression_m or 0.0))
+        deadline = Deadline(self.rig.clock, c.force_hold_s)
+        while not deadline.expired():
+            self._tick()
+            force_n = self._tick_force_n
+            if force_n is None or self._force_stale:
+                continue  # no move without fresh force readings
+            now = self.rig.clock.now()
+            compression_m = self.rig.gripper.read().x_m - force_n / k_g - jaw_zero_m
+            self.holding.ticks.append((now, force_n, compression_m, self._target_m))
+            self.observers.holding(now, {"target_force_n": target.force_n, "force_n": force_n,
+                                         "compression_m": compression_m,
+                                         "target_m": self._target_m})
+            next_m = controller.next_target_m(self._target_m, force_n)
+            if next_m != self._target_m:
+                self._step(next_m)
 
     def _release(self, bus_failed: bool) -> str:
         """Open the gripper; the arm is never let go. After a bus failure every servo is
@@ -639,6 +697,7 @@ class GraspSession:
         if self._zero_forces_n is not None:
             self._zero_forces_n.extend(reading.force_n for reading in readings)
         peak = max(reading.force_n for reading in readings)
+        self._tick_force_n = sum(reading.force_n for reading in readings) / len(readings)
         self._max_force_n = max(self._max_force_n, peak)
         self._last_force_t_s = readings[-1].t_host_s
         self._latest_force_n = readings[-1].force_n
@@ -660,6 +719,7 @@ class GraspSession:
         check safety."""
         self._check_stop()
         self._sleep_to_next_tick()
+        self._tick_force_n = None
         peak = self._take_force(self.rig.force.read())
         state = self.rig.gripper.read()
         now = self.rig.clock.now()

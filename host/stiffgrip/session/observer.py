@@ -50,6 +50,10 @@ class SessionObserver:
     def target(self, t_s: float, position_m: np.ndarray, detail: dict[str, Any]) -> None:
         """The target located at t_s (m, base frame); detail: how (cameras, covariance)."""
 
+    def holding(self, t_s: float, values: dict[str, float]) -> None:
+        """A tick of the force hold (`session.holding`): target_force_n and force_n (the
+        tick's mean, N), compression_m (the estimate, m), target_m (the jaw's target, m)."""
+
     def verdict(self, t_s: float, verdict: dict[str, Any]) -> None:
         """The part's inspection verdict, once made (`session.inspecting`; JSON-ready)."""
 
@@ -99,6 +103,9 @@ class SessionObservers(SessionObserver):
 
     def target(self, t_s: float, position_m: np.ndarray, detail: dict[str, Any]) -> None:
         self._call("target", t_s, position_m, detail)
+
+    def holding(self, t_s: float, values: dict[str, float]) -> None:
+        self._call("holding", t_s, values)
 
     def verdict(self, t_s: float, verdict: dict[str, Any]) -> None:
         self._call("verdict", t_s, verdict)

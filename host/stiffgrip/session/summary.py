@@ -21,6 +21,7 @@ from ..estimation.stiffness import StiffnessCurve
 from ..sim.object_laws import LoadingCurve
 from ..sim.rig_world import TruthLog
 from .config import SessionConfig
+from .holding import HoldingResult
 from .machine import SessionResult
 
 CURVE_POINTS = 201
@@ -52,6 +53,27 @@ def _target(result: SessionResult) -> dict[str, Any] | None:
     if result.target_m is not None:
         return {"source": "rig", "position_m": [float(v) for v in result.target_m]}
     return None
+
+
+def holding_entry(holding: HoldingResult, truth: TruthLog | None,
+                  true_law: LoadingCurve | None) -> dict[str, Any]:
+    """The summary's `holding`: `HoldingResult.to_json`, and against a simulation's truth
+    `true_force_n` (the true loading curve's force at the requested compression: the curve the
+    fit estimates and the target is taken from), `held_force_error_true` (held over true, - 1),
+    `true_held_compression_m` (the true compression over the same window) and
+    `held_compression_error_m` (that, less the requested)."""
+    entry = holding.to_json()
+    settled = holding.settled()
+    if truth is None or not entry.get("held") or not len(settled) or not truth.t_s:
+        return entry
+    if true_law is not None:
+        true_n = float(true_law.force_n(holding.target.requested_m))
+        entry["true_force_n"] = true_n
+        entry["held_force_error_true"] = entry["held_force_n"] / true_n - 1.0
+    true_m = float(np.mean(truth.compression_at(settled[:, 0])))
+    entry["true_held_compression_m"] = true_m
+    entry["held_compression_error_m"] = true_m - holding.target.requested_m
+    return entry
 
 
 def build_summary(result: SessionResult, config: SessionConfig, *,
@@ -104,6 +126,8 @@ def build_summary(result: SessionResult, config: SessionConfig, *,
         summary["true_max_force_n"] = truth.max_force_n
         if curve is not None and true_law is not None:
             summary["r2"] = curve_r2(curve, true_law, float(true_compression.max()))
+    if result.holding is not None:
+        summary["holding"] = holding_entry(result.holding, truth, true_law)
     if truth is not None and truth.target_m is not None:
         for key, position in (("target_error_m", result.target_m),
                               ("grasp_error_m", result.grasp_point_m)):

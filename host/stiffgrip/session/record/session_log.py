@@ -80,9 +80,10 @@ TARGET_TOPIC = "/target"
 ESTIMATE_TOPIC = "/estimate"
 STOP_TOPIC = "/stop"
 VERDICT_TOPIC = "/verdict"
-# Declared at its first message only: a session without a reference has no verdict, and every
-# topic a log declares carries messages.
-ON_DEMAND_TOPICS = (VERDICT_TOPIC,)
+HOLDING_TOPIC = "/holding"
+# Declared at their first message only: a session without a reference has no verdict, one
+# without --hold-compression no force hold, and every topic a log declares carries messages.
+ON_DEMAND_TOPICS = (VERDICT_TOPIC, HOLDING_TOPIC)
 INPUT_TOPIC = "/estimation/input"
 ESTIMATION_STREAMS = STREAM_TIE_ORDER  # command, encoder, camera, force
 
@@ -139,6 +140,9 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         "t_s": _T_S, "verdict": _STRING, "certain": _BOOLEAN, "compression_m": _NUMBER,
         "samples": _INTEGER, "checks": {"type": "object"},
         "reasons": {"type": "array", "items": _STRING}})),
+    HOLDING_TOPIC: ("stiffgrip.Holding", _object("A tick of the force hold", {
+        "t_s": _T_S, "target_force_n": _NUMBER, "force_n": _NUMBER, "compression_m": _NUMBER,
+        "target_m": _NUMBER})),
     STOP_TOPIC: ("stiffgrip.Stop", _object("The grasp ended", {
         "t_s": _T_S, "reason": _STRING, "detail": _STRING})),
     INPUT_TOPIC: ("stiffgrip.EstimationInput", _object("An event fed to the estimation", {
@@ -415,6 +419,9 @@ class SessionLog(SessionObserver):
     def target(self, t_s: float, position_m: np.ndarray, detail: dict[str, Any]) -> None:
         self._write(TARGET_TOPIC, t_s, {"t_s": t_s, "position_m": json_ready(position_m),
                                         "detail": json_ready(detail)})
+
+    def holding(self, t_s: float, values: dict[str, float]) -> None:
+        self._write(HOLDING_TOPIC, t_s, {"t_s": t_s, **values})
 
     def verdict(self, t_s: float, verdict: dict[str, Any]) -> None:
         self._write(VERDICT_TOPIC, t_s, {**json_ready(verdict), "t_s": t_s})
