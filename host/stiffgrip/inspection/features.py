@@ -3,7 +3,9 @@
     force_at_compression   the loading fit's force at the feature compression, N
     slope_at_compression   its slope dF/dc there, N/m
     relaxation_fraction    the force's fractional drop over the hold (relaxation.py)
-    relaxation_time_s      the hold's relaxation time constant, s, when measurable
+    relaxation_time_s      the object's relaxation time constant, s, when measurable: the
+                           hold's, corrected for the gripper's compliance in series
+                           (series_relaxation.py; uncorrected when the run gives no k_g)
     hysteresis             the loading work not returned on unloading (hysteresis.py)
 
 plus the loading curve's mean force and sigma on a grid of compressions (the curve window).
@@ -21,8 +23,9 @@ from .errors import InspectionError
 from .hysteresis import hysteresis_feature
 from .loading_fit import DEFAULT_DEGREE, LoadingFit
 from .measurement import Measurement
-from .relaxation import relaxation_features
-from .run_data import HOLD, SQUEEZE, RunData
+from .relaxation import hold_relaxation
+from .series_relaxation import hold_stiffness, object_relaxation_time, servo_stiffness_nm_per_rad
+from .run_data import HOLD, SQUEEZE, RunData, Samples
 
 FORCE = "force_at_compression"
 SLOPE = "slope_at_compression"
@@ -38,6 +41,11 @@ UNITS = {FORCE: "N", SLOPE: "N/m", RELAXATION: "1", RELAXATION_TIME: "s", HYSTER
 DEFAULT_COMPRESSION_M = 0.0025
 DEFAULT_CURVE_WINDOW_M = (0.0005, 0.0045)
 DEFAULT_CURVE_POINTS = 9
+# The squeeze's compression rate (the series correction's v) is taken over its last second:
+# several tau of the catalogue's viscoelastic object, so its memory has settled to the rate.
+SQUEEZE_RATE_WINDOW_S = 1.0
+# The loading fit's curvature at the hold: the slope's change over the last 0.5 mm below it.
+CURVATURE_SPAN_M = 0.0005
 
 
 @dataclass(frozen=True)
@@ -107,6 +115,31 @@ def loading_fit(run: RunData, degree: int = DEFAULT_DEGREE) -> LoadingFit:
     return fit
 
 
+def _hold_stiffness(run: RunData) -> float:
+    """What holds the jaw in the hold, N/m (series_relaxation.hold_stiffness)."""
+    assert run.gripper is not None
+    servo = run.servo
+    squeeze_span, hold_span = run.phase_span(SQUEEZE), run.phase_span(HOLD)
+    if servo is None or squeeze_span is None or hold_span is None:
+        return run.gripper.k_g_n_per_m
+    in_hold = servo.between(*hold_span)
+    if not len(in_hold.t_s):
+        return run.gripper.k_g_n_per_m
+    return hold_stiffness(run.gripper, servo_stiffness_nm_per_rad(servo.between(*squeeze_span)),
+                          float(np.mean(in_hold.theta_rad)))
+
+
+def squeeze_rate_m_s(loading: Samples) -> float:
+    """The compression rate (m/s) over the squeeze's last SQUEEZE_RATE_WINDOW_S (a line
+    fitted to compression against time; NaN with fewer than 3 samples)."""
+    if len(loading) == 0:
+        return math.nan
+    late = loading.between(float(loading.t_s[-1]) - SQUEEZE_RATE_WINDOW_S, np.inf)
+    if len(late) < 3:
+        return math.nan
+    return float(np.polyfit(late.t_s, late.compression_m, 1)[0])
+
+
 def extract_features(run: RunData, settings: FeatureSettings | None = None) -> RunFeatures:
     """The features of one run (module docstring); InspectionError without a loading fit."""
     settings = settings or FeatureSettings()
@@ -123,7 +156,18 @@ def extract_features(run: RunData, settings: FeatureSettings | None = None) -> R
                f"mm, not the feature compression {target_m * 1e3:g} mm")
         scalars = {FORCE: Measurement.missing(why), SLOPE: Measurement.missing(why)}
     hold = run.phase_samples(HOLD)
-    scalars[RELAXATION], scalars[RELAXATION_TIME] = relaxation_features(hold)
+    relaxation = hold_relaxation(hold)
+    scalars[RELAXATION] = relaxation.fraction
+    seen = relaxation.time_s
+    scalars[RELAXATION_TIME] = seen
+    if seen.measured and run.gripper is not None:
+        hold_m = min(float(np.mean(hold.compression_m)), reached_m)
+        below_m = max(hold_m - CURVATURE_SPAN_M, float(fit.min_compression_m))
+        curvature = ((fit.slope(hold_m).value - fit.slope(below_m).value) / (hold_m - below_m)
+                     if hold_m > below_m else 0.0)
+        scalars[RELAXATION_TIME] = object_relaxation_time(
+            seen, relaxation.drop_n, _hold_stiffness(run), float(fit.slope(hold_m).value),
+            squeeze_rate_m_s(run.phase_samples(SQUEEZE)), float(curvature))
     hold_span = run.phase_span(HOLD)
     after_hold = run.samples.between(hold_span[1] if hold_span else np.inf, np.inf)
     scalars[HYSTERESIS] = hysteresis_feature(fit, after_hold, settings.degree)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
@@ -26,33 +27,51 @@ MIN_DROP_FRACTION = 0.01
 MAX_TAU_RELATIVE_SIGMA = 0.5
 
 
+@dataclass(frozen=True)
+class HoldRelaxation:
+    """The hold's relaxation: fraction (the drop), time_s (the time constant seen in the
+    force, s) and drop_n: the fitted exponential's amplitude A (N; NaN when not fitted)."""
+
+    fraction: Measurement
+    time_s: Measurement
+    drop_n: float = math.nan
+
+
 def relaxation_features(hold: Samples) -> tuple[Measurement, Measurement]:
-    """(fractional drop over the hold, time constant in s)."""
+    """(fractional drop over the hold, time constant seen in the force, s)."""
+    relaxation = hold_relaxation(hold)
+    return relaxation.fraction, relaxation.time_s
+
+
+def hold_relaxation(hold: Samples) -> HoldRelaxation:
+    """The drop, the time constant and the exponential's amplitude of the hold."""
     count = len(hold)
     if count < MIN_HOLD_SAMPLES:
         why = (f"the hold has {count} position updates with force (at least "
                f"{MIN_HOLD_SAMPLES} are needed)")
-        return Measurement.missing(why), Measurement.missing(why)
+        return HoldRelaxation(Measurement.missing(why), Measurement.missing(why))
     force = hold.force_n
     part = max(2, count // 5)
     start_n, end_n = float(np.mean(force[:part])), float(np.mean(force[-part:]))
     if start_n < MIN_HOLD_FORCE_N:
         why = f"the hold's force is {start_n:.3g} N, too small to relax measurably"
-        return Measurement.missing(why), Measurement.missing(why)
+        return HoldRelaxation(Measurement.missing(why), Measurement.missing(why))
     noise_n = float(np.std(np.diff(force), ddof=1) / math.sqrt(2.0))
     mean_sigma_n = noise_n / math.sqrt(part)
     drop = (start_n - end_n) / start_n
     drop_sigma = mean_sigma_n * math.hypot(1.0, end_n / start_n) / start_n
     fraction = Measurement(drop, drop_sigma)
     if drop < MIN_DROP_FRACTION or drop < MIN_DROP_SIGMAS * drop_sigma:
-        return fraction, Measurement.missing(
+        return HoldRelaxation(fraction, Measurement.missing(
             f"the force drops by {drop:.2%} +- {drop_sigma:.2%} over the hold, too little for "
             f"a time constant (more than {MIN_DROP_FRACTION:.0%} and {MIN_DROP_SIGMAS:g} "
-            "sigma are needed)")
-    return fraction, _time_constant(hold, start_n, end_n)
+            "sigma are needed)"))
+    time_s, drop_n = _time_constant(hold, start_n, end_n)
+    return HoldRelaxation(fraction, time_s, drop_n)
 
 
-def _time_constant(hold: Samples, start_n: float, end_n: float) -> Measurement:
+def _time_constant(hold: Samples, start_n: float, end_n: float) -> tuple[Measurement, float]:
+    """The fitted time constant (s) and amplitude A (N; NaN when the fit failed)."""
     t0 = float(hold.t_s[0])
     duration_s = float(hold.t_s[-1] - t0)
 
@@ -66,11 +85,12 @@ def _time_constant(hold: Samples, start_n: float, end_n: float) -> Measurement:
                 law, hold.t_s, hold.force_n, p0=(end_n, start_n - end_n, duration_s / 3),
                 bounds=([-np.inf, 0.0, 1e-3], [np.inf, np.inf, 1e3]), maxfev=5000)
     except (RuntimeError, ValueError) as error:
-        return Measurement.missing(f"the exponential fit of the hold failed ({error})")
+        return (Measurement.missing(f"the exponential fit of the hold failed ({error})"),
+                math.nan)
     tau_s = float(values[2])
     tau_sigma = float(np.sqrt(covariance[2, 2])) if np.isfinite(covariance[2, 2]) else math.inf
     if not tau_sigma <= MAX_TAU_RELATIVE_SIGMA * tau_s:
         return Measurement.missing(
             f"the hold ({duration_s:.2f} s) is too short for the time constant: the fit gives "
-            f"{tau_s:.3g} s +- {tau_sigma:.2g} s")
-    return Measurement(tau_s, tau_sigma)
+            f"{tau_s:.3g} s +- {tau_sigma:.2g} s"), math.nan
+    return Measurement(tau_s, tau_sigma), float(values[1])

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from ..gripper_model import GripperConfig
+
 # A run whose summary names no object ran the paper's sponge (the only object before the
 # object catalogue).
 DEFAULT_OBJECT = "sponge"
@@ -44,16 +46,38 @@ class Samples:
 
 
 @dataclass(frozen=True)
+class ServoSamples:
+    """The gripper servo's readings: t_s (s), theta_rad (its angle), goal_rad (its goal) and
+    torque_nm (its motor torque, N m), all arrays of one length."""
+
+    t_s: np.ndarray
+    theta_rad: np.ndarray
+    goal_rad: np.ndarray
+    torque_nm: np.ndarray
+
+    def between(self, start_s: float, end_s: float) -> ServoSamples:
+        """The readings with start_s <= t_s < end_s."""
+        keep = (self.t_s >= start_s) & (self.t_s < end_s)
+        return ServoSamples(self.t_s[keep], self.theta_rad[keep], self.goal_rad[keep],
+                            self.torque_nm[keep])
+
+
+@dataclass(frozen=True)
 class RunData:
     """One grasp. source: where it came from (for messages); object_name: what was grasped;
     samples: every fitted position update, in time order; phases: (start t_s, name), in
-    order; contact_t_s: when contact was confirmed (None: never)."""
+    order; contact_t_s: when contact was confirmed (None: never); gripper: the rig's
+    configured gripper (eq. 3's lever and k_g, from the logged estimation settings; None:
+    unknown, the relaxation time is then the one seen through the gripper); servo: the
+    gripper servo's readings (None: not read)."""
 
     source: str
     object_name: str
     samples: Samples
     phases: tuple[tuple[float, str], ...]
     contact_t_s: float | None = None
+    gripper: GripperConfig | None = None
+    servo: ServoSamples | None = None
 
     def phase_span(self, name: str) -> tuple[float, float] | None:
         """(start, end) of the first phase called name, the end being the next phase's start

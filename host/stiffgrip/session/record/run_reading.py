@@ -4,7 +4,8 @@
 
 The log is read with `log_reader` (a log cut short reads as far as it goes); the samples are
 the /estimate messages that went to the fit (compression and force both logged), the phases
-the /phase messages, the object the summary's `object.name` (the sponge when absent).
+the /phase messages, the object the summary's `object.name` (the sponge when absent), the
+gripper (eq. 3, k_g) the logged estimation settings', the servo's readings /gripper.
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from ...inspection.errors import InspectionError
-from ...inspection.run_data import RunData, Samples, object_name_of
+from ...inspection.run_data import RunData, Samples, ServoSamples, object_name_of
 from ...toml_files import read_json_object
-from .log_reader import SessionLogError, read_session_log, require_usable
-from .session_log import ESTIMATE_TOPIC, LOG_NAME, PHASE_TOPIC
+from .log_reader import LoggedMessage, SessionLogError, read_session_log, require_usable
+from .session_log import ESTIMATE_TOPIC, GRIPPER_TOPIC, LOG_NAME, PHASE_TOPIC
 from .summary_files import SUMMARY_NAME
 
 
@@ -38,7 +39,8 @@ def read_run(folder: str | Path) -> RunData:
         raise InspectionError(f"{folder} holds an aborted run ({summary.get('abort_reason')}); "
                               "it has no result to inspect")
     try:
-        contents = read_session_log(log_path, topics=[ESTIMATE_TOPIC, PHASE_TOPIC])
+        contents = read_session_log(log_path,
+                                    topics=[ESTIMATE_TOPIC, PHASE_TOPIC, GRIPPER_TOPIC])
         require_usable(contents, ESTIMATE_TOPIC, stream="position updates",
                        purpose="nothing to inspect")
     except SessionLogError as error:
@@ -51,6 +53,23 @@ def read_run(folder: str | Path) -> RunData:
                    for m in contents.topic(PHASE_TOPIC)
                    if "t_s" in m.data and "phase" in m.data)
     contact = summary.get("contact_t_s")
+    try:
+        pipeline = contents.pipeline_config()
+    except SessionLogError as error:
+        raise InspectionError(str(error)) from None
     return RunData(str(folder), object_name_of(summary),
                    Samples(table[:, 0], table[:, 1], table[:, 2]), phases,
-                   float(contact) if isinstance(contact, int | float) else None)
+                   float(contact) if isinstance(contact, int | float) else None,
+                   None if pipeline is None else pipeline.estimation.gripper,
+                   _servo_samples(contents.topic(GRIPPER_TOPIC)))
+
+
+def _servo_samples(messages: list[LoggedMessage]) -> ServoSamples | None:
+    """The /gripper readings with an angle, a goal and a torque (None: none has all)."""
+    keys = ("t_s", "theta_rad", "goal_rad", "torque_nm")
+    rows = [tuple(m.data.get(key) for key in keys) for m in messages]
+    rows = [row for row in rows if all(isinstance(v, int | float) for v in row)]
+    if not rows:
+        return None
+    table = np.array(rows, dtype=float)
+    return ServoSamples(*(table[:, k] for k in range(4)))
