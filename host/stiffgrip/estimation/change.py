@@ -40,7 +40,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .rls import RecursiveLeastSquares, RlsConfig
+from .rls import EstimateNotReadyError, RecursiveLeastSquares, RlsConfig
 from .stiffness import StiffnessCurve
 
 SECONDS_PER_HOUR = 3600.0
@@ -343,10 +343,15 @@ class StiffnessChangeDetector:
         self._learning_force_n.append(force_n)
         long_enough = t_s - self._learning_since_s >= self.config.reference_s
         if long_enough and self._learning.samples >= self.config.reference_min_samples:
-            self.reference = ReferenceFit.freeze(
-                self._learning, np.array(self._learning_x_m), np.array(self._learning_force_n),
-                self._learning_since_s, t_s,
-            )
+            try:
+                self.reference = ReferenceFit.freeze(
+                    self._learning, np.array(self._learning_x_m),
+                    np.array(self._learning_force_n), self._learning_since_s, t_s,
+                )
+            except EstimateNotReadyError:
+                # Samples at one compression (a re-reference learned over a long hold) fit
+                # no curve: learn on until the compression moves.
+                return
             self.cusum.reset()
 
     def _re_reference(self) -> None:

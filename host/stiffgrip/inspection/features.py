@@ -24,8 +24,8 @@ from .hysteresis import hysteresis_feature
 from .loading_fit import DEFAULT_DEGREE, LoadingFit
 from .measurement import Measurement
 from .relaxation import hold_relaxation
-from .series_relaxation import hold_stiffness, object_relaxation_time, servo_stiffness_nm_per_rad
 from .run_data import HOLD, SQUEEZE, RunData, Samples
+from .series_relaxation import hold_stiffness, object_relaxation_time, servo_stiffness_nm_per_rad
 
 FORCE = "force_at_compression"
 SLOPE = "slope_at_compression"

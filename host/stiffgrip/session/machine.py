@@ -38,7 +38,7 @@ from ..link.records import ForceSample
 from ..servoing import PositionBasedServo, ServoingError
 from .config import SessionConfig
 from .feed import EventFeed
-from .holding import ForceHoldController, HoldingResult, hold_target
+from .holding import ForceHoldController, HoldingResult, HoldTarget, hold_target
 from .interfaces import (
     ArmDevice,
     DeviceHealth,
@@ -218,6 +218,10 @@ class GraspSession:
                 raise
             reason, detail = "device_error", f"{type(error).__name__}: {error}"
         self._estimating = False
+        if self.config.hold_compression_m is not None and self.holding is None:
+            self.holding = HoldingResult(HoldTarget(
+                self.config.hold_compression_m, None,
+                f"the grasp ended ({reason}) before the force hold"))
         bus_failed = reason in NO_RETREAT
         if bus_failed:
             self._hold_still()

@@ -58,18 +58,30 @@ def _target(result: SessionResult) -> dict[str, Any] | None:
 def holding_entry(holding: HoldingResult, truth: TruthLog | None,
                   true_law: LoadingCurve | None) -> dict[str, Any]:
     """The summary's `holding`: `HoldingResult.to_json`, and against a simulation's truth
-    `true_force_n` (the true loading curve's force at the requested compression: the curve the
-    fit estimates and the target is taken from), `held_force_error_true` (held over true, - 1),
+    `true_force_n`: the force the object really gave at the requested compression on its way
+    in (the loading curve, which the fit estimates and the target is taken from; for a
+    viscoelastic object at the squeeze's own speed), `held_force_error_true` (held over true,
+    - 1), `true_law_force_n` (the true law's scoring curve there, `Scoring.true_law`),
     `true_held_compression_m` (the true compression over the same window) and
     `held_compression_error_m` (that, less the requested)."""
     entry = holding.to_json()
     settled = holding.settled()
     if truth is None or not entry.get("held") or not len(settled) or not truth.t_s:
         return entry
-    if true_law is not None:
-        true_n = float(true_law.force_n(holding.target.requested_m))
+    requested_m = holding.target.requested_m
+    compression_m, force_n = np.asarray(truth.compression_m), np.asarray(truth.force_n)
+    deepest = int(np.argmax(compression_m))
+    # The way in: from the last time the jaw was off the object before its deepest point.
+    off = np.flatnonzero(compression_m[:deepest + 1] <= 0)
+    start = int(off[-1]) if len(off) else 0
+    way_in = np.maximum.accumulate(compression_m[start:deepest + 1])
+    crossed = np.flatnonzero(way_in >= requested_m)
+    if len(crossed):
+        true_n = float(force_n[start + int(crossed[0])])
         entry["true_force_n"] = true_n
         entry["held_force_error_true"] = entry["held_force_n"] / true_n - 1.0
+    if true_law is not None:
+        entry["true_law_force_n"] = float(true_law.force_n(requested_m))
     true_m = float(np.mean(truth.compression_at(settled[:, 0])))
     entry["true_held_compression_m"] = true_m
     entry["held_compression_error_m"] = true_m - holding.target.requested_m
