@@ -17,6 +17,7 @@ from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.session.holding import ForceHoldController, hold_target
 from stiffgrip.session.record.log_reader import read_session_log
 from stiffgrip.session.record.session_log import HOLDING_TOPIC, LOG_NAME, PHASE_TOPIC
+from stiffgrip.session.rigs.rig_config import RigConfigError, load_rig_config
 
 HOLD_M = 0.004
 # Every settled tick of the hold within this fraction of the target (the force noise is
@@ -118,3 +119,32 @@ def test_a_bad_hold_is_a_one_line_error(tmp_path, capsys) -> None:
                             "--out", str(tmp_path / "run")], capsys)
     assert "--hold -1" in line and "seconds" in line
     assert math.isfinite(SessionConfig().hold_s)
+
+
+def _rig_config(tmp_path, session: str):
+    path = tmp_path / "rig.toml"
+    path.write_text("[force]\nport = 'a'\n[dynamixel]\nport = 'b'\n[session]\n" + session)
+    return load_rig_config(path)
+
+
+def test_a_rig_configs_session_table_takes_the_force_holds_knobs_in_mm(tmp_path) -> None:
+    config = _rig_config(tmp_path, "hold_s = 2\nhold_compression_mm = 4\nforce_hold_s = 3\n"
+                                   "force_hold_gain_mm_per_n = 0.2\nforce_hold_step_mm = 0.02\n")
+    session = config.session
+    assert session.hold_s == 2 and session.hold_compression_m == pytest.approx(0.004)
+    assert session.force_hold_s == 3
+    assert session.force_hold_gain_m_per_n == pytest.approx(2e-4)
+    assert session.force_hold_step_m == pytest.approx(2e-5)
+    assert _rig_config(tmp_path, "").session.hold_compression_m is None
+
+
+@pytest.mark.parametrize(("text", "says"), [
+    ("hold_compression_mm = 6", "session.hold_compression_mm = 6: give the compression"),
+    ("force_hold_step_mm = 0", "session.force_hold_step_mm = 0: give"),
+    ("force_hold_s = 1\nforce_hold_settle_s = 1", "force_hold_settle_s"),
+])
+def test_bad_force_hold_keys_are_one_line_errors(tmp_path, text: str, says: str) -> None:
+    with pytest.raises(RigConfigError) as error:
+        _rig_config(tmp_path, text)
+    message = str(error.value)
+    assert says in message and "\n" not in message

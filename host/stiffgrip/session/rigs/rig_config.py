@@ -112,7 +112,9 @@ DEFAULT_BLOCK_SIZE_M = (0.025, 0.025, 0.025)
 _TARGET_KEYS = ("position_mm",)
 _SESSION_KEYS = ("force_limit_n", "torque_limit_percent", "target_compression_mm",
                  "home_pose_deg", "home_speed_rpm", "first_move_speed_rpm", "contact_force_n",
-                 "zero_tolerance_n", "load_check_force_n", "load_check_travel_mm")
+                 "zero_tolerance_n", "load_check_force_n", "load_check_travel_mm", "hold_s",
+                 "hold_compression_mm", "force_hold_s", "force_hold_gain_mm_per_n",
+                 "force_hold_step_mm", "force_hold_settle_s")
 RPM = 2 * math.pi / 60  # rad/s per rpm
 # A rig config's arm makes its first move (home) this slowly unless it says otherwise: at
 # start the arm may be anywhere, and a person beside it should see it coming.
@@ -121,6 +123,7 @@ MAX_SPEED_RPM = 120.0  # above the AX-18A's (97 rpm) and MX-28's (55 rpm) top sp
 MAX_FORCE_LIMIT_N = 100.0  # the A201 FlexiForce's range: 111 N
 MAX_COMPRESSION_MM = 50.0  # half the jaws' travel
 MAX_LOAD_CHECK_TRAVEL_MM = 10.0
+MAX_HOLD_S = 60.0
 _EXAMPLES = {
     "force.port": 'port = "/dev/ttyACM0" (the force board\'s serial device, or "sim:firmware")',
     "dynamixel.port": 'port = "/dev/ttyUSB0" (the Dynamixel adapter\'s serial device)',
@@ -577,9 +580,10 @@ def _session(path: Path, data: Any, bus: BusConfig) -> SessionConfig:
     load_travel_mm = _bounded(table, "load_check_travel_mm", base.load_check_travel_m * 1000,
                               0, MAX_LOAD_CHECK_TRAVEL_MM, "the jaw travel over which the "
                               "servo's load and the sensor may disagree, in mm", "1.0")
+    holding = _holding(table, base, compression_mm)
     try:
         return dataclasses.replace(
-            base, force_limit_n=force_limit_n, torque_limit=torque_percent / 100,
+            base, **holding, force_limit_n=force_limit_n, torque_limit=torque_percent / 100,
             target_compression_m=compression_mm / 1000, home_joint_rad=home_rad,
             home_speed_rad_s=None if home_speed is None else home_speed * RPM,
             first_move_speed_rad_s=first_speed * RPM, contact_force_n=contact_n,
@@ -587,6 +591,34 @@ def _session(path: Path, data: Any, bus: BusConfig) -> SessionConfig:
             load_check_travel_m=load_travel_mm / 1000)
     except ValueError as error:  # what the checks above missed; SessionConfig says it
         raise table.error(f"[session]: {error}") from None
+
+
+def _holding(table: _Reader, base: SessionConfig, compression_mm: float) -> dict[str, Any]:
+    """The hold's and the force hold's keys of [session], SI (host/docs/session.md, "The
+    force hold")."""
+    values: dict[str, Any] = {
+        "hold_s": _bounded(table, "hold_s", base.hold_s, 0, MAX_HOLD_S,
+                           "how long the motor holds still after the squeeze, in s", "0.5",
+                           low_allowed=True),
+        "force_hold_s": _bounded(table, "force_hold_s", base.force_hold_s, 0, MAX_HOLD_S,
+                                 "how long the force hold lasts, in s", "2.0"),
+        "force_hold_gain_m_per_n": _bounded(
+            table, "force_hold_gain_mm_per_n", base.force_hold_gain_m_per_n * 1000, 0, 1.0,
+            "the force hold's jaw move per newton of error per tick, in mm/N", "0.1") / 1000,
+        "force_hold_step_m": _bounded(
+            table, "force_hold_step_mm", base.force_hold_step_m * 1000, 0, 1.0,
+            "the force hold's largest jaw move per tick, in mm", "0.05") / 1000,
+        "force_hold_settle_s": _bounded(
+            table, "force_hold_settle_s", base.force_hold_settle_s, 0, MAX_HOLD_S,
+            "how long the force hold settles before its figures are taken, in s", "1.0",
+            low_allowed=True),
+    }
+    if "hold_compression_mm" in table.data:
+        values["hold_compression_m"] = _bounded(
+            table, "hold_compression_mm", 1.0, 0, compression_mm,
+            "the compression to hold at, in mm, within the squeeze (at most "
+            "target_compression_mm)", "4.0") / 1000
+    return values
 
 
 def _simulation(path: Path, data: Any) -> str:
