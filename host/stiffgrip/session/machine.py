@@ -51,13 +51,15 @@ from .observer import SessionObserver, SessionObservers
 from .safety import ForceSafety, LoadCrossCheck, servo_jaw_force_n, zero_check
 
 PHASES = ("health", "home", "locate", "approach", "open", "close", "squeeze", "hold",
-          "force_hold", "release", "retreat")
+          "release", "retreat")
+# Between the hold and the release, only with `SessionConfig.hold_compression_m` (`holding`).
+FORCE_HOLD = "force_hold"
 # Failures after which the arm stays where it is: a bus that cannot be trusted (and after
 # any requested stop: whoever asked wants the rig still). After them every servo is first
 # made to hold where it is (a power loss leaves them limp) before the gripper opens.
 NO_RETREAT = ("dynamixel_failure", "device_error")
 # The grasp: the watchdog, the force limit and the front camera's watch are armed.
-GRASP_PHASES = ("close", "squeeze", "hold", "force_hold")
+GRASP_PHASES = ("close", "squeeze", "hold", FORCE_HOLD)
 # A requested stop ends the session (from the release on it is ignored).
 STOPPABLE_PHASES = ("home", "locate", "approach", "open", *GRASP_PHASES)
 ENCODER_HISTORY = 64  # encoder readings kept for frames to join: far more than a latency
@@ -545,7 +547,7 @@ class GraspSession:
         self.holding = HoldingResult(target, self.rig.clock.now(), c.force_hold_settle_s)
         if target.force_n is None:
             return
-        self._enter("force_hold")
+        self._enter(FORCE_HOLD)
         self.holding.start_s = self.rig.clock.now()
         g = self.rig.gripper.geometry
         controller = ForceHoldController(target.force_n, c.force_hold_gain_m_per_n,

@@ -21,7 +21,7 @@ class SessionObserver:
     """Every hook a session calls; each does nothing here."""
 
     def phase(self, t_s: float, phase: str) -> None:
-        """A phase begins (one of `machine.PHASES`)."""
+        """A phase begins (one of `machine.PHASES`, or `machine.FORCE_HOLD`)."""
 
     def force(self, readings: list[ForceSample]) -> None:
         """Force samples drained this tick, oldest first (with their MCU timestamps)."""
