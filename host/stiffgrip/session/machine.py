@@ -159,6 +159,7 @@ class GraspSession:
         self._latest_force_n = 0.0
         self._tick_force_n: float | None = None  # the last tick's mean force (None: no sample)
         self._deepest_target_m = -math.inf  # the squeeze's deepest jaw target (m)
+        self._gripper_x_m = math.nan  # the jaw travel the last tick read (m, encoder)
         self.holding: HoldingResult | None = None
         self._max_force_n = 0.0
         self._zero_forces_n: list[float] | None = None  # collected while the zero is checked
@@ -567,7 +568,7 @@ class GraspSession:
             if force_n is None or self._force_stale:
                 continue  # no move without fresh force readings
             now = self.rig.clock.now()
-            compression_m = self.rig.gripper.read().x_m - force_n / k_g - jaw_zero_m
+            compression_m = self._gripper_x_m - force_n / k_g - jaw_zero_m
             self.holding.ticks.append((now, force_n, compression_m, self._target_m))
             self.observers.holding(now, {"target_force_n": target.force_n, "force_n": force_n,
                                          "compression_m": compression_m,
@@ -728,6 +729,7 @@ class GraspSession:
         self._tick_force_n = None
         peak = self._take_force(self.rig.force.read())
         state = self.rig.gripper.read()
+        self._gripper_x_m = state.x_m
         now = self.rig.clock.now()
         self.observers.gripper(now, state)
         if self._estimating:
