@@ -16,7 +16,7 @@ from .errors import CliError
 
 SUBCOMMAND_NAMES = ("monitor", "emulate", "flash", "experiment", "vision", "capture",
                     "calibrate", "session", "replay", "export", "doctor", "setup",
-                    "reference", "inspect")
+                    "reference", "inspect", "line")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -16,6 +16,7 @@ from ..sim.population import PartTruth
 from ..sim.rig_world import SimRigParams, with_object
 from .config import SessionConfig
 from .fast_session import FastSession, run_fast_session
+from .inspecting import SessionInspection
 from .observer import SessionObserver
 
 
@@ -29,10 +30,12 @@ def part_params(part: PartTruth, base: SimRigParams | None = None) -> SimRigPara
 def run_part_session(part: PartTruth, out_dir: str | Path | StagedFolder | None = None,
                      config: SessionConfig | None = None,
                      observers: Sequence[SessionObserver] = (),
-                     base: SimRigParams | None = None) -> FastSession:
+                     base: SimRigParams | None = None,
+                     inspection: SessionInspection | None = None) -> FastSession:
     """Grasp part in a fast session (`fast_session.run_fast_session`, seeded with
     part.rig_seed); write its run folder to out_dir if given (`FastSession.out_dir`). The
-    summary's "part" is `PartTruth.to_json()`."""
+    summary's "part" is `PartTruth.to_json()`; inspection: the on-line verdict, as
+    `session --reference` makes it (the summary's "inspection")."""
     return run_fast_session(part.rig_seed, config, out_dir, params=part_params(part, base),
                             observers=list(observers),
-                            extra_summary={"part": part.to_json()})
+                            extra_summary={"part": part.to_json()}, inspection=inspection)
