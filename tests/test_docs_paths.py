@@ -42,7 +42,7 @@ def test_every_named_path_exists() -> None:
 
 
 PACKAGES = ("calibration", "cli", "devices", "doctor", "emulators", "estimation", "experiments",
-            "inspection", "link", "protocol", "session", "sim", "simrig", "vision")
+            "inspection", "line", "link", "protocol", "session", "sim", "simrig", "vision")
 # A code span naming a module or an attribute of one: `session.rigs.sim_rig`,
 # `estimation.recording.replay`, `stiffgrip.gripper_model.MarkerLine` (file names such as
 # `session.mcap` are not modules).

@@ -61,11 +61,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="judge against this reference (stiffgrip reference learn) "
                              "instead of learning one")
     parser.add_argument("--learn-from", type=arguments.number(int, at_least=1),
-                        default=DEFAULT_LEARN_FROM, metavar="M",
+                        default=None, metavar="M",
                         help="without --reference: learn it from the first M good parts "
                              f"(default {DEFAULT_LEARN_FROM}, at least {SMALLEST_LEARN_FROM})")
     parser.add_argument("--risk", type=arguments.number(above=0, at_most=0.25), metavar="P",
-                        default=DEFAULT_FALSE_REJECT_RISK,
+                        default=None,
                         help="the learned reference's false-reject risk (default "
                              f"{DEFAULT_FALSE_REJECT_RISK:g})")
     add_object_argument(parser)
@@ -79,17 +79,21 @@ def run(args: argparse.Namespace) -> int:
     if not args.fast:
         raise CliError("the real-time line is not built yet; give --fast (each part a fast "
                        "session on the simulated clock)")
-    if args.reference is not None and args.learn_from != DEFAULT_LEARN_FROM:
-        raise CliError("--learn-from learns a reference; with --reference it is given")
+    for option, value in (("--learn-from", args.learn_from), ("--risk", args.risk)):
+        if args.reference is not None and value is not None:
+            raise CliError(f"{option} is for learning a reference; with --reference it is "
+                           "given: give one of them")
+    learn_from = DEFAULT_LEARN_FROM if args.learn_from is None else args.learn_from
+    risk = DEFAULT_FALSE_REJECT_RISK if args.risk is None else args.risk
     chosen = object_choice(args.object)
     try:
         settings = LineSettings(args.objects, args.seed,
                                 None if chosen is None else chosen.spec,
-                                learn_from=args.learn_from, false_reject_risk=args.risk,
+                                learn_from=learn_from, false_reject_risk=risk,
                                 workers=args.workers)
     except LineError as error:
-        raise CliError(f"--learn-from {args.learn_from}: {error}" if
-                       args.learn_from < SMALLEST_LEARN_FROM else str(error)) from None
+        raise CliError(f"--learn-from {learn_from}: {error}" if
+                       learn_from < SMALLEST_LEARN_FROM else str(error)) from None
     reference = None
     if args.reference is not None:
         try:

@@ -106,5 +106,13 @@ before the squeeze reached the feature compression has no value).</p>
 <div id="chart">{_chart_svg(chart, feature, unit)}</div>
 <h2>Verdicts</h2>
 {_verdict_table(rows, feature)}
+<script>
+// What a browser made of the page, for its test: the chart laid out, the table's rows.
+window.addEventListener("load", () => {{
+  const chart = document.querySelector("#chart svg");
+  document.body.dataset.chartWidth = chart ? Math.round(chart.getBoundingClientRect().width) : 0;
+  document.body.dataset.rows = document.querySelectorAll("#verdicts tr.part").length;
+}});
+</script>
 </body></html>
 """
