@@ -21,6 +21,7 @@ asked (one line says why).
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -114,6 +115,12 @@ def run(args: argparse.Namespace) -> int:
                               progress=_print_part)
         except LineError as error:
             raise CliError(str(error)) from None
+        except KeyboardInterrupt:
+            # The parts grasped so far are kept, marked, for a look; the line has no results.
+            kept = staged.abort("interrupted: the line has no results.sqlite")
+            print(f"stiffgrip line: the parts grasped so far are kept in {kept}",
+                  file=sys.stderr)
+            raise
         out = staged.commit()
     figures = result.figures
     elapsed = time.perf_counter() - started
