@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from stiffgrip.cli.main import main
+from cli_checks import one_line_error
 from stiffgrip.estimation.stiffness import StiffnessCurve
 from stiffgrip.session.config import SessionConfig
 from stiffgrip.session.fast_session import run_fast_session
@@ -23,18 +23,6 @@ HOLD_M = 0.004
 # Every settled tick of the hold within this fraction of the target (the force noise is
 # about 1 % of it).
 TICK_TOLERANCE = 0.05
-
-
-def _one_line_error(argv: list[str], capsys) -> str:
-    try:
-        code = main(argv)
-    except SystemExit as exited:
-        code = exited.code
-    err = capsys.readouterr().err
-    assert code == 2 and "Traceback" not in err, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("stiffgrip"), err
-    return lines[0]
 
 
 def test_the_controller_moves_toward_the_force_in_bounded_steps() -> None:
@@ -108,14 +96,14 @@ def test_a_grasp_stopped_at_the_force_limit_says_it_was_not_held() -> None:
 ])
 def test_bad_hold_compressions_are_one_line_errors(value: str, says: str, tmp_path,
                                                    capsys) -> None:
-    line = _one_line_error(["session", "--fast", "--hold-compression", value,
+    line = one_line_error(["session", "--fast", "--hold-compression", value,
                             "--out", str(tmp_path / "run")], capsys)
     assert says in line and f"--hold-compression {value}"[:20] in line
     assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
 
 
-def test_a_bad_hold_is_a_one_line_error(tmp_path, capsys) -> None:
-    line = _one_line_error(["session", "--fast", "--hold", "-1",
+def test_a_bad_hold_is_aone_line_error(tmp_path, capsys) -> None:
+    line = one_line_error(["session", "--fast", "--hold", "-1",
                             "--out", str(tmp_path / "run")], capsys)
     assert "--hold -1" in line and "seconds" in line
     assert math.isfinite(SessionConfig().hold_s)

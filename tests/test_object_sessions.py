@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 
+from cli_checks import one_line_error
 from stiffgrip.cli.main import main
 from stiffgrip.session.fast_session import run_fast_session
 from stiffgrip.session.part_session import run_part_session
@@ -22,18 +23,6 @@ from stiffgrip.sim.rig_world import SimRigParams, with_object
 
 # Every catalogue object is one a cubic fits (host/docs/objects.md gives the figures).
 R2_AT_LEAST = 0.98
-
-
-def _one_line_error(argv: list[str], capsys) -> str:
-    try:
-        code = main(argv)
-    except SystemExit as exited:
-        code = exited.code
-    err = capsys.readouterr().err
-    assert code == 2 and "Traceback" not in err, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("stiffgrip"), err
-    return lines[0]
 
 
 @pytest.mark.parametrize("name", ["foam", "exponential", "viscoelastic", "hysteresis"])
@@ -93,19 +82,19 @@ def test_a_part_of_the_population_is_grasped_with_its_truth(tmp_path) -> None:
 
 
 def test_bad_objects_are_one_line_errors(tmp_path, capsys) -> None:
-    line = _one_line_error(["session", "--fast", "--object", "granite",
+    line = one_line_error(["session", "--fast", "--object", "granite",
                             "--out", str(tmp_path / "a")], capsys)
     assert "sponge, foam, exponential, viscoelastic, hysteresis" in line
     bad = tmp_path / "bad.toml"
     bad.write_text("[mine]\nlaw = \"polynomial\"\nlaw_n_per_cm = \"stiff\"\n")
-    line = _one_line_error(["session", "--fast", "--object", str(bad),
+    line = one_line_error(["session", "--fast", "--object", str(bad),
                             "--out", str(tmp_path / "b")], capsys)
     assert "mine.law_n_per_cm = 'stiff'" in line and "sponge, foam" in line
-    line = _one_line_error(["session", "--rig", str(bad), "--object", "foam"], capsys)
+    line = one_line_error(["session", "--rig", str(bad), "--object", "foam"], capsys)
     assert "with --rig the object is whatever is between the jaws" in line
-    line = _one_line_error(["emulate", "rig", "--object", "granite"], capsys)
+    line = one_line_error(["emulate", "rig", "--object", "granite"], capsys)
     assert "give one of sponge" in line
-    line = _one_line_error(["emulate", "rig", "--object", "foam", "--world", str(bad)],
+    line = one_line_error(["emulate", "rig", "--object", "foam", "--world", str(bad)],
                            capsys)
     assert "--object and --world" in line
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -12,6 +12,7 @@ with the compression then), and returns the state after it, which the caller kee
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,15 +47,23 @@ def sponge_contact(x_motor_m: float, t_s: float, sponge: Sponge,
             force = force * compression_m + c
         return max(0.0, force)
 
-    low, high = 0.0, x_motor_m - sponge.contact_m
-    for _ in range(BISECTION_STEPS):
+    compression = _series_compression(law, x_motor_m - sponge.contact_m, k_g_n_per_m,
+                                      BISECTION_STEPS)
+    return GripContact(sponge.contact_m + compression, compression, law(compression))
+
+
+def _series_compression(law: Callable[[float], float], travel_m: float, k_g_n_per_m: float,
+                        steps: int) -> float:
+    """The compression (m) where the gripper's spring, pressed by the rest of travel_m (m),
+    pushes as hard as the object's law: bisection, for the law need only rise."""
+    low, high = 0.0, travel_m
+    for _ in range(steps):
         mid = 0.5 * (low + high)
-        if k_g_n_per_m * (x_motor_m - sponge.contact_m - mid) > law(mid):
+        if k_g_n_per_m * (travel_m - mid) > law(mid):
             low = mid
         else:
             high = mid
-    compression = 0.5 * (low + high)
-    return GripContact(sponge.contact_m + compression, compression, law(compression))
+    return 0.5 * (low + high)
 
 
 def object_contact(x_motor_m: float, t_s: float, sponge: Sponge, state: Any,
@@ -73,13 +82,7 @@ def object_contact(x_motor_m: float, t_s: float, sponge: Sponge, state: Any,
         return scale * force(compression_m)
     law = force if scale == 1.0 else scaled  # one call less per step when undamaged
 
-    low, high = 0.0, x_motor_m - sponge.contact_m
-    for _ in range(MODEL_BISECTION_STEPS):
-        mid = 0.5 * (low + high)
-        if k_g_n_per_m * (x_motor_m - sponge.contact_m - mid) > law(mid):
-            low = mid
-        else:
-            high = mid
-    compression = 0.5 * (low + high)
+    compression = _series_compression(law, x_motor_m - sponge.contact_m, k_g_n_per_m,
+                                      MODEL_BISECTION_STEPS)
     contact = GripContact(sponge.contact_m + compression, compression, law(compression))
     return contact, model.advance(state, t_s, compression)
