@@ -121,9 +121,14 @@ def test_a_bad_hex_file_is_one_line_and_avrdude_never_runs(fake_avrdude, tmp_pat
 
 def test_an_unreadable_hex_file_is_one_line(fake_avrdude, hex_file, monkeypatch,
                                            capsys) -> None:
-    # chmod cannot stop root (who runs the tests in CI) reading a file: the refusal is faked.
-    def refuse(self: Path, *args: object, **kwargs: object) -> None:
-        raise PermissionError(13, "Permission denied", str(self))
+    # chmod cannot stop root (who runs the tests in CI) reading a file: the refusal is faked,
+    # for that file only (the CLI reads its own package files, e.g. the object catalogue).
+    opened = Path.open
+
+    def refuse(self: Path, *args: object, **kwargs: object):
+        if self == hex_file:
+            raise PermissionError(13, "Permission denied", str(self))
+        return opened(self, *args, **kwargs)
 
     monkeypatch.setattr(Path, "open", refuse)
     assert main(["flash", "--port", "/dev/ttyACM0", "--hex", str(hex_file)]) == 2
