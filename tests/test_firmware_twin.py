@@ -155,6 +155,21 @@ def test_t_us_wraps_modulo_2_32() -> None:
     assert t[-1] < t[0]  # it wrapped
 
 
+def test_one_long_advance_sends_the_bytes_of_many_short_ones() -> None:
+    """InProcessTransport.advance moves the twin in one step: the twin runs every event up to
+    the time it is given, so cutting the time finer changes no byte."""
+    def stream(steps: int) -> bytes:
+        twin = FirmwareTwin(force_source=lambda t_s: 2.0 + math.sin(7.0 * t_s))
+        transport = InProcessTransport(twin, step_s=1e-4)
+        for _ in range(steps):
+            transport.advance(0.5 / steps)
+        return transport.read(1 << 20, 0.0)
+
+    once = stream(1)
+    assert len(once) > 5000  # half a second of 1 kHz samples, the HELLO and the STATUS frames
+    assert stream(5000) == once == stream(37)
+
+
 # ------------------------------------------------------------------------- commands
 def test_hello_request(client: Client) -> None:
     ack = client.command("HELLO_REQUEST")

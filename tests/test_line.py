@@ -14,9 +14,14 @@ import pytest
 from browser import console_lines, run_chromium
 from conftest import require_tools
 from stiffgrip.cli.main import main
+from stiffgrip.inspection.online import replay_online
 from stiffgrip.inspection.reference_file import read_reference
 from stiffgrip.line.runner import LineSettings, run_line
 from stiffgrip.line.statistics import GOOD
+from stiffgrip.session.inspecting import SessionInspection
+from stiffgrip.session.part_session import run_part_session
+from stiffgrip.session.record.run_reading import read_run
+from stiffgrip.sim.population import sample_parts
 
 OBJECTS = 8
 LEARN_FROM = 5
@@ -77,23 +82,31 @@ def test_the_database_has_one_row_per_part_with_its_truth_and_verdict(line) -> N
     rows = _rows(folder)
     assert [row["part_index"] for row in rows] == list(range(OBJECTS))
     assert sum(row["learned_from"] for row in rows) == LEARN_FROM
+    reference = read_reference(folder / "reference.toml")
     for row in rows:
         assert row["verdict"] in ("ok", "nok") and row["certain"] in (0, 1)
         assert (folder / row["run_folder"] / "report.html").is_file()
         summary = json.loads((folder / row["run_folder"] / "summary.json").read_text())
         assert summary["part"]["index"] == row["part_index"]
         assert summary["object"]["stiffness_factor"] == pytest.approx(row["stiffness_factor"])
-        assert summary["inspection"]["verdict"] == row["verdict"]
-        assert summary["inspection"]["contact_to_verdict_s"] == pytest.approx(
-            row["contact_to_verdict_s"])
+        if row["learned_from"]:
+            # A learning part is grasped once, plainly: its verdict is its run's replay.
+            assert row["defect"] is None
+            assert row["run_folder"] == f"learning/{row['part_index']:04d}"
+            assert "inspection" not in summary
+            verdict = replay_online(read_run(folder / row["run_folder"]), reference)
+            assert (verdict.verdict, verdict.certain) == (row["verdict"], bool(row["certain"]))
+            assert verdict.t_s - summary["contact_t_s"] == pytest.approx(
+                row["contact_to_verdict_s"])
+        else:
+            assert row["run_folder"] == f"parts/{row['part_index']:04d}"
+            assert summary["inspection"]["verdict"] == row["verdict"]
+            assert summary["inspection"]["contact_to_verdict_s"] == pytest.approx(
+                row["contact_to_verdict_s"])
         if row["verdict"] == "ok":  # an ok needs the squeeze past the feature compression
             assert row["force_at_compression"] > 0 and row["force_at_compression_sigma"] > 0
-    # Each learning part is a good one, and its plain grasp is kept beside the line's.
-    for row in rows:
-        if row["learned_from"]:
-            assert row["defect"] is None
-            assert (folder / "learning" / f"{row['part_index']:04d}" / "summary.json").is_file()
-    reference = read_reference(folder / "reference.toml")
+    assert not any((folder / "parts" / f"{row['part_index']:04d}").exists()
+                   for row in rows if row["learned_from"])
     assert len(reference.runs) == LEARN_FROM and reference.object_name == "sponge"
 
 
@@ -120,6 +133,23 @@ def test_line_json_agrees_with_the_database(line) -> None:
     assert sum(sum(counts.values()) for counts in confusion.values()) == OBJECTS
 
 
+def test_a_learning_parts_replayed_verdict_is_what_a_second_grasp_decides(line,
+                                                                           tmp_path) -> None:
+    """Why the line grasps a learning part once: the same rig seed gives the same samples up
+    to the verdict, so `session --reference` on it decides exactly what the replay does."""
+    rows = {row["part_index"]: row for row in _rows(line)}
+    index = next(index for index, row in rows.items() if row["learned_from"])
+    reference = read_reference(line / "reference.toml")
+    part = sample_parts(1, 0, start=index)[0]
+    second = run_part_session(part, tmp_path / "again",
+                              inspection=SessionInspection(reference, "reference.toml"))
+    entry = second.summary["inspection"]
+    assert entry["certain"] and second.summary["stop_reason"] == "verdict"
+    assert entry["verdict"] == rows[index]["verdict"]
+    assert entry["contact_to_verdict_s"] == rows[index]["contact_to_verdict_s"]
+    assert entry["compression_m"] == rows[index]["verdict_compression_m"]
+
+
 def test_the_results_do_not_depend_on_the_workers(line, line_one_worker) -> None:
     two, one = _rows(line), _rows(line_one_worker[0])
     for row in (*two, *one):
@@ -142,7 +172,7 @@ def test_the_dashboard_opens_in_chromium_with_the_chart_and_the_table(line, tmp_
     width = int(re.search(r'data-chart-width="(\d+)"', body).group(1))
     assert width > 300  # the chart is drawn, not a broken image
     assert dom.count("<path") > 10  # the SVG's lines and markers
-    links = re.findall(r'href="(parts/\d{4}/report.html)"', dom)
+    links = re.findall(r'href="((?:parts|learning)/\d{4}/report.html)"', dom)
     assert len(links) == OBJECTS and all((folder / link).is_file() for link in links)
     assert "Cpk" in dom and "X-bar" in dom
 

@@ -38,8 +38,12 @@ def test_the_default_population_has_its_documented_proportions() -> None:
     harder = np.array([p.object.defect_fraction for p in parts if p.defect == "harder"])
     assert softer.min() >= 0.2 and softer.max() <= 0.4
     assert harder.min() >= 0.25 and harder.max() <= 0.5
-    factor = [p.object.stiffness_factor / p.scale for p in parts if p.defect == "softer"]
-    np.testing.assert_allclose(factor, 1 - softer)
+    # A defect is against the nominal part: the good parts' spread is not on top of it.
+    np.testing.assert_allclose([p.object.stiffness_factor for p in parts
+                                if p.defect == "softer"], 1 - softer)
+    np.testing.assert_allclose([p.object.stiffness_factor for p in parts
+                                if p.defect == "harder"], 1 + harder)
+    assert all(p.scale == 1.0 for p in parts if p.defect is not None)
 
 
 def test_another_object_and_population() -> None:

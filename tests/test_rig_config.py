@@ -442,8 +442,11 @@ def test_the_session_table_gives_the_limits_in_si(tmp_path) -> None:
         zero_tolerance_n = 0.25
         load_check_force_n = 2.5
         load_check_travel_mm = 1.5
+        watchdog_grace_s = 0.6
+        camera_timeout_s = 1.5
         """)))
     s = config.session
+    assert (s.watchdog_grace_s, s.camera_timeout_s) == (0.6, 1.5)
     assert s.force_limit_n == 12.0 and s.torque_limit == pytest.approx(0.4)
     assert s.target_compression_m == pytest.approx(4.5e-3)
     assert s.home_joint_rad == pytest.approx([math.radians(v) for v in (10, 20, 60, -5)])
@@ -490,6 +493,10 @@ def test_a_low_force_limit_brings_the_load_check_with_it(tmp_path) -> None:
                                  "its first move after start, in rpm, above 0 and at most 120"),
     ("first_move_speed_rpm = 'slow'", "session.first_move_speed_rpm = 'slow' has the wrong "
                                       "type"),
+    ("watchdog_grace_s = 9", "session.watchdog_grace_s = 9: give how long a force board that "
+                             "is plugged in but silent may stay so"),
+    ("camera_timeout_s = -1", "session.camera_timeout_s = -1: give how long the front camera "
+                              "may give no frame"),
     ("contact_force_n = 20", "session.contact_force_n = 20 must be below "
                              "session.force_limit_n (15)"),
     ("force_limit_n = 5\ncontact_force_n = 6", "session.contact_force_n = 6 must be below "

@@ -34,6 +34,8 @@ from stiffgrip.sim.rig_faults import Fault, FaultSpecError, parse_fault
 from stiffgrip.sim.rig_world import SimRigParams
 from stiffgrip.simrig.bus_process import CELL_BYTES, AngleCell, BusState
 from stiffgrip.simrig.camera_streams import CameraStream
+from stiffgrip.simrig.rig import PTY_BUS_RETRIES
+from stiffgrip.simrig.rig_files import CAMERA_TIMEOUT_S, WATCHDOG_GRACE_S
 from stiffgrip.simrig.schedule import EventScheduler
 from stiffgrip.vision.detection import RedBlobDetector
 from stiffgrip.vision.sources import LiveCamera
@@ -87,7 +89,9 @@ def test_its_first_line_is_a_rig_config_that_names_every_device(rig) -> None:
     assert path == rig["folder"] / "rig.toml"
     config = load_rig_config(path)
     assert Path(config.force_port).exists() and Path(config.bus.port).exists()
-    assert config.bus.latency_timer_ms == 20.0 and config.bus.retries == 9
+    assert config.bus.latency_timer_ms == 20.0 and config.bus.retries == PTY_BUS_RETRIES == 23
+    assert config.session.watchdog_grace_s == WATCHDOG_GRACE_S == 0.6  # a pty's late bytes
+    assert config.session.camera_timeout_s == CAMERA_TIMEOUT_S == 1.0  # a busy camera process
     assert set(config.cameras) == {"front", "stereo_left", "stereo_right"}
     for camera in config.cameras.values():
         assert str(camera.source).startswith("http://127.0.0.1:")

@@ -5,9 +5,11 @@
 
 Parts are drawn from the default population (host/docs/objects.md). Without --reference a
 reference is learned from the first --learn-from parts the truth flags good, grasped plainly
-(as a person flags known-good parts on a real line); then every part, those included, is
-grasped as a full session with the on-line verdict (`session --reference`), each in its own
-run folder, parts/NNNN. The line writes results.sqlite, line.json and line.html into --out.
+(as a person flags known-good parts on a real line), each in its own run folder,
+learning/NNNN; then every other part is grasped as a full session with the on-line verdict
+(`session --reference`), each in parts/NNNN. A learning part's verdict is replayed from its
+learning run: the same samples a second grasp would give. The line writes results.sqlite,
+line.json and line.html into --out.
 
 --fast is required: each part is a fast session on the simulated clock. The real-time line
 (each part grasped by the rig process on the wall clock) is not built yet.

@@ -43,10 +43,12 @@ class InProcessTransport(Transport):
 
     def advance(self, seconds: float) -> None:
         """Let `seconds` of simulated time pass; what the core sends is kept for later reads."""
-        deadline = Deadline(self.clock, seconds)
-        while (remaining := deadline.remaining()) > 0:
-            self._step(min(self.step_s, remaining))
+        # One step from now: a core runs every event up to the time it is given
+        # (DeviceCore.advance), and nothing is written to it meanwhile, so its bytes do not
+        # depend on how the time is cut. The core sees the start too (a board powers up at
+        # its first advance). A read still steps finely, as it must stop at the first byte.
         self._step(0.0)
+        self._step(max(seconds, 0.0))
 
     def _step(self, seconds: float) -> None:
         self.clock.advance(seconds)

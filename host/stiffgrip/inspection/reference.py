@@ -12,8 +12,11 @@ parts. That is the prediction interval of one more good part. The false-reject r
 by the checks (Bonferroni): a = risk / checks for each scalar feature and for the curve as a
 whole, whose points share theirs (a / points each). Parts are refused when there are fewer
 than min_parts, when they are of different objects or settings, when a needed feature is
-not measured in one, or when one disagrees: a robust z, |x - median| / max(1.4826 MAD, fit
-sigma, resolution), above OUTLIER_Z (3.5, Iglewicz and Hoaglin's) on any feature.
+not measured in one, or when one disagrees: it lies outside the prediction interval of the
+other N - 1 parts (their mean +- k spread, as above) at the risk OUTLIER_RISK / N, on any
+feature. N good parts from a normal spread are then refused with the chance OUTLIER_RISK per
+feature, whatever N (a robust z, |x - median| / 1.4826 MAD, above a fixed 3.5, tried first,
+refused about one set of 30 good parts in eleven, per feature).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from .features import (
 DEFAULT_FALSE_REJECT_RISK = 0.01
 DEFAULT_MIN_PARTS = 5
 SMALLEST_MIN_PARTS = 3  # fewer, and a median and a spread say nothing
-OUTLIER_Z = 3.5
+OUTLIER_RISK = 0.01
 REQUIRED = (FORCE, SLOPE)  # a part without them is refused
 
 # (relative to the mean, absolute in the feature's unit): the larger is the floor.
@@ -108,6 +111,11 @@ def prediction_k(risk: float, parts: int) -> float:
     return float(student_t.ppf(1.0 - risk / 2.0, parts - 1) * math.sqrt(1.0 + 1.0 / parts))
 
 
+def k_outlier(parts: int) -> float:
+    """How many of the other parts' sigmas a part may lie from their mean (module docstring)."""
+    return prediction_k(OUTLIER_RISK / parts, parts - 1)
+
+
 def _check_parts(parts: Sequence[RunFeatures], min_parts: int) -> None:
     if isinstance(min_parts, bool) or min_parts < SMALLEST_MIN_PARTS:
         raise ReferenceRefused(f"--min-parts {min_parts}: give {SMALLEST_MIN_PARTS} or more "
@@ -136,21 +144,23 @@ def _check_parts(parts: Sequence[RunFeatures], min_parts: int) -> None:
 
 
 def _outliers(parts: Sequence[RunFeatures], names: Sequence[str]) -> list[str]:
-    """Each disagreeing part with its features' robust z (module docstring)."""
+    """Each disagreeing part with the features it disagrees on (module docstring)."""
     found: dict[str, list[str]] = {}
+    k = k_outlier(len(parts))
     for name in names:
         values = np.array([part.scalars[name].value for part in parts], float)
         sigmas = np.array([part.scalars[name].sigma or 0.0 for part in parts], float)
-        median = float(np.median(values))
-        scale = max(1.4826 * float(np.median(np.abs(values - median))),
-                    float(np.sqrt(np.mean(sigmas**2))),
-                    float(resolution(RESOLUTION[name], median)))
-        for part, value in zip(parts, values, strict=True):
-            z = abs(value - median) / scale
-            if z > OUTLIER_Z:
+        floor = max(float(np.sqrt(np.mean(sigmas**2))),
+                    float(resolution(RESOLUTION[name], float(np.median(values)))))
+        for index, part in enumerate(parts):
+            others = np.delete(values, index)
+            mean = float(np.mean(others))
+            spread = max(float(np.std(others, ddof=1)), floor)
+            if abs(values[index] - mean) > k * spread:
                 found.setdefault(part.source, []).append(
-                    f"{name} {value:.4g} {UNITS[name]}, {z:.1f} robust sigma from the parts' "
-                    f"median {median:.4g}")
+                    f"{name} {values[index]:.4g} {UNITS[name]}, "
+                    f"{abs(values[index] - mean) / spread:.1f} sigma from the others' mean "
+                    f"{mean:.4g}")
     return [f"{source} ({'; '.join(reasons)})" for source, reasons in found.items()]
 
 
@@ -178,7 +188,8 @@ def learn_reference(parts: Sequence[RunFeatures], *,
     outliers = _outliers(parts, used)
     if outliers:
         raise ReferenceRefused(f"the parts disagree: {'; '.join(outliers)}; leave those runs "
-                               f"out (robust z above {OUTLIER_Z:g}) or check them")
+                               f"out (each is beyond {k_outlier(len(parts)):.2f} sigma, the "
+                               "others' prediction interval) or check them")
     count = len(parts)
     risk_per_check = false_reject_risk / (len(used) + 1)
     k = prediction_k(risk_per_check, count)

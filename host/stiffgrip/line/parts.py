@@ -1,6 +1,8 @@
 """One part of the line, grasped in a worker process (`grasp_part`): a full fast session,
 with the on-line verdict when a reference is given, and its features read back from the run
-folder it wrote.
+folder it wrote. A learning part's verdict is replayed from its plain grasp
+(`replayed_verdict`) instead of a second grasp: the same rig seed gives the same samples up to
+the verdict, so the replay is the second grasp's verdict, bit for bit, at no grasp's cost.
 
 Everything a worker needs travels in a `PartJob` and everything it found comes back in a
 `PartResult`: the worker keeps nothing between parts, so the results do not depend on how
@@ -9,6 +11,8 @@ the parts are split among workers.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -16,6 +20,7 @@ from typing import Any
 from ..inspection.errors import InspectionError
 from ..inspection.features import FeatureSettings, RunFeatures, extract_features
 from ..inspection.measurement import Measurement
+from ..inspection.online import replay_online
 from ..inspection.reference import Reference
 from ..session.inspecting import SessionInspection
 from ..session.part_session import run_part_session
@@ -80,3 +85,17 @@ def grasp_part(job: PartJob) -> PartResult:
                       summary.get("inspection"), float(summary["simulated_time_s"]),
                       float(summary["wall_time_s"]))
 
+
+
+def replayed_verdict(result: PartResult, folder: Path, reference: Reference,
+                     reference_path: str) -> PartResult:
+    """result (a plain grasp, run folder `folder`) with the on-line verdict its squeeze gives
+    against reference, as `session --reference` records it, plus `replayed_from`: the run."""
+    verdict = replay_online(read_run(folder), reference)
+    contact_t_s = json.loads((folder / "summary.json").read_text(encoding="utf-8")).get(
+        "contact_t_s")
+    entry = {"reference": reference_path, "object": reference.object_name,
+             **verdict.to_json(),
+             "contact_to_verdict_s": None if contact_t_s is None else verdict.t_s - contact_t_s,
+             "replayed_from": result.name}
+    return dataclasses.replace(result, inspection=entry)

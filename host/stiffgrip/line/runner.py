@@ -6,8 +6,10 @@
    first `learn_from` parts the truth flags good (as a person flags known-good parts), each
    grasped plainly (a full squeeze, no verdict) into learning/NNNN, and written to
    reference.toml.
-3. Every part, the learning parts included, grasped as a full session with the on-line
-   verdict (`session --reference`), each into parts/NNNN.
+3. Every other part grasped as a full session with the on-line verdict
+   (`session --reference`), each into parts/NNNN. A learning part is not grasped again: its
+   verdict is replayed from its learning run (`parts.replayed_verdict`), which is what a
+   second grasp would decide, bit for bit.
 4. results.sqlite, line.json and line.html.
 
 The grasps run in `workers` processes (1: in this one). Each part's session is seeded by its
@@ -34,10 +36,10 @@ from ..sim.object_catalogue import ObjectSpec, load_object_choice
 from ..sim.population import DEFAULT_POPULATION, PartTruth, Population, sample_parts
 from .dashboard import render_dashboard
 from .database import part_row, write_database
-from .parts import PartJob, PartResult, grasp_part
+from .parts import PartJob, PartResult, grasp_part, replayed_verdict
 from .statistics import GOOD, PartOutcome, control_chart, line_figures
 
-DEFAULT_LEARN_FROM = 12
+DEFAULT_LEARN_FROM = 30  # host/docs/line.md: 12 parts estimate a spread to +-21 %, 30 to +-13 %
 SMALLEST_LEARN_FROM = 5  # the reference's own minimum (`inspection.reference`)
 RESULTS = "results.sqlite"
 FIGURES = "line.json"
@@ -113,22 +115,26 @@ def learning_parts(parts: Sequence[PartTruth], count: int) -> list[PartTruth]:
 
 
 def _learn(grasp: Callable[[Sequence[PartJob]], Iterator[PartResult]],
-           good: Sequence[PartTruth], settings: LineSettings, out_dir: Path) -> Reference:
+           good: Sequence[PartTruth], settings: LineSettings, out_dir: Path
+           ) -> tuple[Reference, dict[int, tuple[PartResult, Path]]]:
+    """The reference, and each learning part's plain grasp with its run folder."""
     jobs = [PartJob(part, out_dir / "learning" / f"{part.index:04d}",
                     f"learning/{part.index:04d}", None, "", settings.features)
             for part in good]
-    features = []
-    for result in grasp(jobs):
+    grasped: dict[int, tuple[PartResult, Path]] = {}
+    for job, result in zip(jobs, grasp(jobs), strict=True):
         if result.features is None:
             raise LineError(f"the learning part {result.part.index} ({result.name}) gave no "
                             f"features: {result.features_why}")
-        features.append(result.features)
+        grasped[result.part.index] = (result, job.folder)
     try:
-        return learn_reference(features, false_reject_risk=settings.false_reject_risk,
-                               min_parts=len(good))
+        reference = learn_reference([result.features for result, _ in grasped.values()],
+                                    false_reject_risk=settings.false_reject_risk,
+                                    min_parts=len(good))
     except InspectionError as error:
         raise LineError(f"no reference from the first {len(good)} good parts: {error}"
                         ) from None
+    return reference, grasped
 
 
 def run_line(settings: LineSettings, out_dir: Path, reference: Reference | None = None,
@@ -148,22 +154,27 @@ def run_line(settings: LineSettings, out_dir: Path, reference: Reference | None 
         except InspectionError as error:
             raise LineError(str(error)) from None
     out_dir = out_dir.resolve()
-    learned: set[int] = set()
+    learning: dict[int, tuple[PartResult, Path]] = {}
     with _grasping(settings.workers) as grasp:
         if reference is None:
             good = learning_parts(parts, settings.learn_from)
-            reference = _learn(grasp, good, settings, out_dir)
+            reference, learning = _learn(grasp, good, settings, out_dir)
             reference_path = REFERENCE
             write_reference(out_dir / REFERENCE, reference)
-            learned = {part.index for part in good}
         jobs = [PartJob(part, out_dir / "parts" / f"{part.index:04d}",
                         f"parts/{part.index:04d}", reference, reference_path,
-                        reference.settings) for part in parts]
+                        reference.settings) for part in parts if part.index not in learning]
+        grasped = iter(grasp(jobs))
         results = []
-        for result in grasp(jobs):
+        for part in parts:
+            if part.index in learning:
+                result = replayed_verdict(*learning[part.index], reference, reference_path)
+            else:
+                result = next(grasped)
             results.append(result)
             if progress is not None:
                 progress(result, settings.objects)
+    learned = set(learning)
     rows = [part_row(result, result.part.index in learned) for result in results]
     figures = line_figures([PartOutcome(row["defect"] or GOOD, row["verdict"],
                                         row["contact_to_verdict_s"]) for row in rows])

@@ -6,6 +6,12 @@ Each part is one catalogue object with its own truth:
 - 10 % are softer defects (stiffness down by 20-40 %), 5 % harder ones (up by 25-50 %): the
   object's `softer` and `harder` ranges.
 
+A defect is softer or harder than the nominal part, as a drawing's tolerance is read: its
+stiffness factor is 1 - fraction (0.6-0.8) or 1 + fraction (1.25-1.5), with no natural scale
+on top (its scale is 1; the fraction's range is its variation). Were the defect applied to a
+part's own scale, a mild softer defect on a high-scale part (0.8 x 1.1 = 0.88) would be as
+stiff as a good part 2.4 sigma below the mean, and no inspector could tell them apart.
+
 Part k is drawn from its own generator, seeded by (seed, k): the same seed gives the same
 parts, however they are later split among workers, and part k is the same in a line of 10
 parts or of 1000.
@@ -97,6 +103,7 @@ def sample_part(index: int, seed: int, spec: ObjectSpec,
     if defect is not None:
         low_d, high_d = spec.softer if defect == SOFTER else spec.harder
         fraction = low_d + (high_d - low_d) * fraction_draw
+        scale = 1.0  # the defect is against the nominal part (module docstring)
     return PartTruth(index, ObjectTruth(spec, scale, size, defect, fraction),
                      low + (high - low) * noise_draw, rig_seed)
 

@@ -54,10 +54,11 @@ from .server import RigServer
 # laptop, whatever else runs, and every byte crosses the kernel's pty: beside two busy
 # processes both were seen to hold a reply back for 50 to 340 ms now and then (the kernel's
 # pty worker starved: host/docs/rigs.md). The driver therefore waits 2 x 20 + 2 = 42 ms for a
-# reply and tries 10 times (420 ms in all) before it calls the bus failed. A real adapter
-# keeps its own 1 ms latency and 3 retries.
+# reply and tries 24 times (about 1 s in all) before it calls the bus failed: with 10 tries
+# (420 ms), 2 of 13 real-time sessions beside a two-worker line failed on one read. A real
+# adapter keeps its own 1 ms latency and 3 retries.
 PTY_BUS_LATENCY_MS = 20.0
-PTY_BUS_RETRIES = 9
+PTY_BUS_RETRIES = 23
 JAW_FEED_PERIOD_S = 0.005  # the cameras learn the jaw's place this often (a frame: 33 ms)
 # The grasp point is sent when it has moved this much, or this long after the last send, so
 # a still arm costs the cameras' pipe nothing while they always hold a recent place.

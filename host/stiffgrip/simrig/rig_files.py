@@ -38,6 +38,15 @@ EXTRINSICS_FILE = "base_from_left.json"
 # slow first move is exercised, and the session's timeline stays that of the docs (the squeeze
 # about 5 s in); hardware's default of 5 rpm would add ~2 s to every simulated session.
 FIRST_MOVE_SPEED_RPM = 30.0
+# The pty rig's force board may be heard late: the kernel's pty worker was seen to hold a
+# live board's bytes back for 50-340 ms beside busy processes (host/docs/rigs.md), and with
+# the default 0.25 s grace 2 of 8 real-time sessions beside a two-worker line stopped on the
+# watchdog at 316-326 ms. The jaws hold still meanwhile; hardware keeps the default.
+WATCHDOG_GRACE_S = 0.6
+# Its cameras are a process that renders and JPEG-encodes three streams on the same CPUs: beside
+# two busy processes 1 of 5 real-time sessions saw no front frame for 0.51 s and stopped at the
+# default 0.5 s limit. A webcam keeps its own pace; hardware keeps the default.
+CAMERA_TIMEOUT_S = 1.0
 # The config's names for the rig's cameras.
 CAMERA_ROLES = {LEFT: "stereo_left", RIGHT: "stereo_right", FRONT: "front"}
 
@@ -78,7 +87,9 @@ def write_rig_files(folder: Path, endpoints: RigEndpoints, estimation: Estimatio
     if target_mm is not None:
         config["target"] = {"position_mm": target_mm}
     config["estimation"] = {"file": ESTIMATION_FILE}
-    config["session"] = {"first_move_speed_rpm": FIRST_MOVE_SPEED_RPM}
+    config["session"] = {"first_move_speed_rpm": FIRST_MOVE_SPEED_RPM,
+                         "watchdog_grace_s": WATCHDOG_GRACE_S,
+                         "camera_timeout_s": CAMERA_TIMEOUT_S}
     config["simulation"] = {"url": endpoints.simulation_url}
     path = folder / RIG_FILE
     header = "".join(f"# {line}\n" for line in comment.splitlines())

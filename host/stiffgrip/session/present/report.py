@@ -40,6 +40,7 @@ REPORT_NAME = "report.html"
 BAND_POINTS = 101
 FIGURE_SIZE_IN = (7.0, 4.2)
 FIGURE_DPI = 100
+FIGURE_MARGINS = {"left": 0.12, "right": 0.98, "bottom": 0.12, "top": 0.92}
 
 
 def _array(values: Any, dtype: type = np.float64) -> np.ndarray:
@@ -256,7 +257,10 @@ def _new_figure() -> tuple[Figure, Any]:
     # Imported here: matplotlib takes ~1 s to import, and only writing a report needs it.
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=FIGURE_SIZE_IN, layout="constrained")
+    figure = Figure(figsize=FIGURE_SIZE_IN)
+    # Fixed margins that fit every figure's labels: matplotlib's constrained layout measured
+    # each text twice per figure, a third of a fast session's report time.
+    figure.subplots_adjust(**FIGURE_MARGINS)
     return figure, figure.add_subplot()
 
 
@@ -337,6 +341,8 @@ def figure_phases(data: ReportData) -> Figure:
     axes.invert_yaxis()  # the first phase on top
     for position, duration in zip(positions, durations, strict=True):
         axes.annotate(f" {duration:.2f} s", (duration, position), va="center")
+    if durations:
+        axes.set_xlim(0.0, 1.15 * max(max(durations), 1e-3))  # room for the longest's label
     axes.set_xlabel("duration (s, session clock)")
     axes.set_title("Phase durations")
     axes.grid(alpha=0.3, axis="x")

@@ -58,6 +58,8 @@
     home_pose_deg = [0.0, 11.5, 68.8, 9.7]  # base_yaw, shoulder, elbow, wrist_pitch, degrees
     # home_speed_rpm = 20        # every joint's speed cap when homing (default: the servos')
     first_move_speed_rpm = 5     # the arm's first move after start (home), every joint, rpm
+    watchdog_grace_s = 0.25      # a silent force board whose port is there: stop this late, s
+    camera_timeout_s = 0.5       # no front camera frame for this long in the grasp: stop, s
     contact_force_n = 0.3        # contact when the force reaches this, N
     zero_tolerance_n = 0.2       # before the close, the open jaws' force must be this near 0
     load_check_force_n = 3.0     # the gripper servo's load and the sensor must agree from
@@ -114,7 +116,8 @@ _SESSION_KEYS = ("force_limit_n", "torque_limit_percent", "target_compression_mm
                  "home_pose_deg", "home_speed_rpm", "first_move_speed_rpm", "contact_force_n",
                  "zero_tolerance_n", "load_check_force_n", "load_check_travel_mm", "hold_s",
                  "hold_compression_mm", "force_hold_s", "force_hold_gain_mm_per_n",
-                 "force_hold_step_mm", "force_hold_settle_s")
+                 "force_hold_step_mm", "force_hold_settle_s", "watchdog_grace_s",
+                 "camera_timeout_s")
 RPM = 2 * math.pi / 60  # rad/s per rpm
 # A rig config's arm makes its first move (home) this slowly unless it says otherwise: at
 # start the arm may be anywhere, and a person beside it should see it coming.
@@ -124,6 +127,8 @@ MAX_FORCE_LIMIT_N = 100.0  # the A201 FlexiForce's range: 111 N
 MAX_COMPRESSION_MM = 50.0  # half the jaws' travel
 MAX_LOAD_CHECK_TRAVEL_MM = 10.0
 MAX_HOLD_S = 60.0
+MAX_WATCHDOG_GRACE_S = 5.0  # beyond, a hung board would hold the jaws closed too long
+MAX_CAMERA_TIMEOUT_S = 5.0  # beyond, the jaw's camera check would say little
 _EXAMPLES = {
     "force.port": 'port = "/dev/ttyACM0" (the force board\'s serial device, or "sim:firmware")',
     "dynamixel.port": 'port = "/dev/ttyUSB0" (the Dynamixel adapter\'s serial device)',
@@ -580,6 +585,12 @@ def _session(path: Path, data: Any, bus: BusConfig) -> SessionConfig:
     load_travel_mm = _bounded(table, "load_check_travel_mm", base.load_check_travel_m * 1000,
                               0, MAX_LOAD_CHECK_TRAVEL_MM, "the jaw travel over which the "
                               "servo's load and the sensor may disagree, in mm", "1.0")
+    grace_s = _bounded(table, "watchdog_grace_s", base.watchdog_grace_s, 0,
+                       MAX_WATCHDOG_GRACE_S, "how long a force board that is plugged in but "
+                       "silent may stay so before the gripper opens, in s", "0.25")
+    camera_s = _bounded(table, "camera_timeout_s", base.camera_timeout_s, 0,
+                        MAX_CAMERA_TIMEOUT_S, "how long the front camera may give no frame "
+                        "during the grasp before the session stops, in s", "0.5")
     holding = _holding(table, base, compression_mm)
     try:
         return dataclasses.replace(
@@ -588,7 +599,8 @@ def _session(path: Path, data: Any, bus: BusConfig) -> SessionConfig:
             home_speed_rad_s=None if home_speed is None else home_speed * RPM,
             first_move_speed_rad_s=first_speed * RPM, contact_force_n=contact_n,
             zero_tolerance_n=zero_n, load_check_force_n=load_n,
-            load_check_travel_m=load_travel_mm / 1000)
+            load_check_travel_m=load_travel_mm / 1000, watchdog_grace_s=grace_s,
+            camera_timeout_s=camera_s)
     except ValueError as error:  # what the checks above missed; SessionConfig says it
         raise table.error(f"[session]: {error}") from None
 
