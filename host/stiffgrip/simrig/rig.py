@@ -55,8 +55,8 @@ from .server import RigServer
 # processes both were seen to hold a reply back for 50 to 340 ms now and then (the kernel's
 # pty worker starved: host/docs/rigs.md). The driver therefore waits 2 x 20 + 2 = 42 ms for a
 # reply and tries 24 times (about 1 s in all) before it calls the bus failed: with 10 tries
-# (420 ms), 2 of 13 real-time sessions beside a two-worker line failed on one read. A real
-# adapter keeps its own 1 ms latency and 3 retries.
+# (420 ms), 4 of 12 real-time sessions beside a two-worker line failed (a read out of tries).
+# A real adapter keeps its own 1 ms latency and 3 retries.
 PTY_BUS_LATENCY_MS = 20.0
 PTY_BUS_RETRIES = 23
 JAW_FEED_PERIOD_S = 0.005  # the cameras learn the jaw's place this often (a frame: 33 ms)
