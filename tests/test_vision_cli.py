@@ -7,6 +7,7 @@ import argparse
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -106,13 +107,18 @@ def board_folders(tmp_path_factory):
     return root, left, right
 
 
-def test_calibrate_camera_and_stereo_commands(board_folders, capsys):
-    root, left, right = board_folders
+def _calibrate_both_cameras(root: Path, out: Path) -> None:
+    """`calibrate camera` on each camera's intrinsics folder under root, into out/SIDE.json."""
     for side in ("left", "right"):
         args = parse(calibrate.register, [
             "calibrate", "camera", "--images", str(root / f"{side}_intrinsics"),
-            "--board", "9x6", "--square", "0.025", "--out", str(root / f"{side}.json")])
+            "--board", "9x6", "--square", "0.025", "--out", str(out / f"{side}.json")])
         assert args.handler(args) == 0
+
+
+def test_calibrate_camera_and_stereo_commands(board_folders, capsys):
+    root, left, right = board_folders
+    _calibrate_both_cameras(root, root)
     out = capsys.readouterr().out
     assert "calibrated from 15 of 15 images" in out and "board00.png:" in out
     estimate = CameraIntrinsics.load(root / "left.json")
@@ -169,11 +175,7 @@ def test_calibrate_stereo_names_its_file_in_the_rig_config(board_folders, tmp_pa
     """`--rig`: the pair's file named in [cameras.stereo_left] calibration, relative to the
     rig config, every other line kept; a rig config that cannot take it, one line first."""
     root, _, _ = board_folders
-    for side in ("left", "right"):
-        args = parse(calibrate.register, [
-            "calibrate", "camera", "--images", str(root / f"{side}_intrinsics"),
-            "--board", "9x6", "--square", "0.025", "--out", str(tmp_path / f"{side}.json")])
-        assert args.handler(args) == 0
+    _calibrate_both_cameras(root, tmp_path)
     rig = tmp_path / "rig" / "rig.toml"
     rig.parent.mkdir()
     rig.write_text(BRING_UP_RIG)

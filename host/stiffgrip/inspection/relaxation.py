@@ -37,12 +37,6 @@ class HoldRelaxation:
     drop_n: float = math.nan
 
 
-def relaxation_features(hold: Samples) -> tuple[Measurement, Measurement]:
-    """(fractional drop over the hold, time constant seen in the force, s)."""
-    relaxation = hold_relaxation(hold)
-    return relaxation.fraction, relaxation.time_s
-
-
 def hold_relaxation(hold: Samples) -> HoldRelaxation:
     """The drop, the time constant and the exponential's amplitude of the hold."""
     count = len(hold)

@@ -12,7 +12,6 @@ the parts are split among workers.
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -91,9 +90,9 @@ def replayed_verdict(result: PartResult, folder: Path, reference: Reference,
                      reference_path: str) -> PartResult:
     """result (a plain grasp, run folder `folder`) with the on-line verdict its squeeze gives
     against reference, as `session --reference` records it, plus `replayed_from`: the run."""
-    verdict = replay_online(read_run(folder), reference)
-    contact_t_s = json.loads((folder / "summary.json").read_text(encoding="utf-8")).get(
-        "contact_t_s")
+    run = read_run(folder)
+    verdict = replay_online(run, reference)
+    contact_t_s = run.contact_t_s
     entry = {"reference": reference_path, "object": reference.object_name,
              **verdict.to_json(),
              "contact_to_verdict_s": None if contact_t_s is None else verdict.t_s - contact_t_s,
