@@ -9,6 +9,7 @@ import pytest
 from inspection_runs import SOFTER_BY, build_runs, good
 from stiffgrip.inspection.errors import InspectionError
 from stiffgrip.inspection.features import (
+    FEATURE_WINDOW_BEYOND_M,
     FORCE,
     HYSTERESIS,
     RELAXATION,
@@ -17,6 +18,7 @@ from stiffgrip.inspection.features import (
     FeatureSettings,
     extract_features,
 )
+from stiffgrip.inspection.loading_fit import LoadingFit
 from stiffgrip.inspection.run_data import RunData, Samples, object_name_of
 from stiffgrip.session.record.run_reading import read_run
 
@@ -38,7 +40,8 @@ def test_a_good_run_gives_force_and_slope_with_their_fit_sigma(runs) -> None:
     assert np.all(np.isfinite(features.curve_force_n)) and np.all(np.diff(features.curve_force_n)
                                                                   > 0)
     index = int(np.argmin(np.abs(grid - features.settings.compression_m)))
-    assert features.curve_force_n[index] == pytest.approx(force.value)
+    # The curve is the whole squeeze's fit, the force the fit up to 2.75 mm: the same curve.
+    assert features.curve_force_n[index] == pytest.approx(force.value, rel=0.01)
 
 
 def test_the_elastic_sponge_barely_relaxes_and_records_no_unloading(runs) -> None:
@@ -86,6 +89,24 @@ def _made_up_run(hold: Samples | None = None, after: Samples | None = None) -> R
                         for key in ("t_s", "compression_m", "force_n")))
     return RunData("made-up", "sponge", samples,
                    ((0.0, "squeeze"), (4.0, "hold"), (6.0, "release"), (8.0, "retreat")))
+
+
+def test_force_and_slope_come_from_the_squeeze_up_to_the_online_lookahead() -> None:
+    run = _made_up_run()
+    features = extract_features(run)
+    squeeze = run.phase_samples("squeeze")
+    target_m = features.settings.compression_m
+    end = int(np.flatnonzero(squeeze.compression_m >= target_m + FEATURE_WINDOW_BEYOND_M)[0])
+    window_fit = LoadingFit.of(squeeze.compression_m[:end + 1], squeeze.force_n[:end + 1])
+    assert features.scalars[FORCE].value == window_fit.force(target_m).value
+    assert features.scalars[SLOPE].value == window_fit.slope(target_m).value
+    assert features.scalars[SLOPE].sigma == window_fit.slope(target_m).sigma
+    whole_fit = LoadingFit.of(squeeze.compression_m, squeeze.force_n)
+    assert features.reached_m == pytest.approx(0.004, abs=1e-5)
+    assert features.curve_force_n[4] == whole_fit.force(target_m).value  # 2.5 mm on the grid
+    # The truth, 2e5 c^2 + 500 c: 2.5 N at 2.5 mm, rising 1.5 N/mm.
+    assert features.scalars[FORCE].value == pytest.approx(2.5, abs=0.01)
+    assert features.scalars[SLOPE].value == pytest.approx(1500.0, rel=0.02)
 
 
 def test_a_relaxing_hold_gives_its_drop_and_time_constant() -> None:

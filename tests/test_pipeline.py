@@ -166,6 +166,33 @@ def test_commands_between_updates_are_summed_into_one_prediction() -> None:
     assert pipeline.counts.commands == 3 and pipeline.counts.position_updates == 2
 
 
+def test_the_zero_is_the_jaw_after_the_step_that_met_the_object() -> None:
+    # The jaw stands a step (150 um) short of the face until 1.0 s, steps onto it and then
+    # squeezes at 1 mm/s; five noise counts just before the step date contact at 0.995 s. The
+    # encoder update at 0.997 s saw the jaw before the step, the one at 1.007 s after it.
+    pipeline = StiffnessPipeline()
+    gripper = pipeline.config.estimation.gripper
+    face_m, step_m = 0.06, 150e-6
+    previous_m = None
+    for k in range(1000):
+        t = 0.8 + k * 0.001
+        jaw_m = face_m - step_m if t < 0.998 else face_m + max(0.0, t - 1.0) * 1e-3
+        if previous_m is not None and jaw_m != previous_m:
+            pipeline.on_command(t, jaw_m - previous_m)
+        previous_m = jaw_m
+        if k % 10 == 7:
+            pipeline.on_encoder(t, float(jaw_to_angle(jaw_m, gripper)))
+        touching = jaw_m >= face_m
+        noise_count = 0.995 <= t < 0.9995
+        force = float(PAPER_EQ7.force_n(jaw_m - face_m)) if touching else (
+            0.098 if noise_count else 0.0)
+        pipeline.on_force(t, force)
+    pipeline.flush()
+    assert pipeline.contact_t_s == pytest.approx(0.995)
+    assert pipeline.contact_x_m == pytest.approx(face_m, abs=2e-5)  # not face_m - step_m
+    assert pipeline.compression_m == pytest.approx((0.8 + 0.999 - 1.0) * 1e-3, abs=3e-5)
+
+
 def test_contact_compression_and_fit_readiness() -> None:
     pipeline = StiffnessPipeline()
     gripper = pipeline.config.estimation.gripper
@@ -180,12 +207,13 @@ def test_contact_compression_and_fit_readiness() -> None:
         pipeline.on_force(t, force)
         if k < 10:
             pipeline.on_force(t + 0.005, 0.0)
-        assert pipeline.in_contact == (k >= 12)  # three readings at or above 0.1 N
+        # Each reading past 0.1 N adds 0.05 N to the CUSUM, which confirms at 1 N (contact.py)
+        assert pipeline.in_contact == (k >= 29)
     pipeline.flush()
     assert pipeline.contact_t_s == pytest.approx(0.10)
     assert pipeline.contact_x_m == pytest.approx(x_contact, abs=5e-5)
     assert pipeline.compression_m == pytest.approx(29 * 1e-4, abs=5e-5)
-    assert pipeline.fit_ready and pipeline.counts.fit_samples == 28
+    assert pipeline.fit_ready and pipeline.counts.fit_samples == 11
 
 
 def test_marker_not_found_and_bad_readings_are_counted() -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,10 @@ from .ekf import JawEstimate
 from .estimators import JawEstimator, make_jaw_estimator
 from .rls import CurveBand, RecursiveLeastSquares, RlsConfig
 from .stiffness import StiffnessCurve
+
+# Updates kept for x_contact: contact is confirmed about 20 ms after its time at the defaults
+# (two or three updates at the rig's ~130 updates a second), longer when the force is noisy.
+RECENT_UPDATES = 64
 
 
 class PipelineConfigError(ValueError):
@@ -49,8 +54,8 @@ class PipelineConfig:
     estimation: the jaw estimator's config (geometry, sensors, filter kind and options).
     rls: the on-line fit of force against compression.
     detector: the change detector; its sample_rate_hz should be the position-update rate.
-    contact_threshold_n, contact_samples: contact at the first of this many consecutive
-        readings at or above the threshold (N).
+    contact_threshold_n, contact_samples: contact by a CUSUM of the force readings over
+        the threshold (N), at contact_samples thresholds of evidence (contact.py).
     initial_sigma_m: the prior sigma of the jaw travel when the estimator starts from the
         first measurement, m.
     """
@@ -58,8 +63,8 @@ class PipelineConfig:
     estimation: EstimationConfig = field(default_factory=EstimationConfig.default)
     rls: RlsConfig = field(default_factory=RlsConfig)
     detector: ChangeDetectorConfig = field(default_factory=ChangeDetectorConfig)
-    contact_threshold_n: float = 0.1
-    contact_samples: int = 3
+    contact_threshold_n: float = 0.07
+    contact_samples: int = 20
     initial_sigma_m: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -162,8 +167,11 @@ class StiffnessPipeline:
         self._command_sum_m = 0.0
         self._force_sum_n = 0.0
         self._force_samples = 0
-        # x of the first update at or after the current contact run's first reading.
-        self._candidate_contact_x_m: float | None = None
+        # The updates before contact, (t_s, x_m, force_n): contact is confirmed some force
+        # readings after its time, and x_contact is the first update at or after that time
+        # whose force reached the threshold (`_contact_x_m`).
+        self._recent_updates: deque[tuple[float, float, float | None]] = deque(
+            maxlen=RECENT_UPDATES)
 
     # ------------------------------------------------------------------------ events
     def on_command(self, t_s: float, u_m: float) -> PipelineUpdate | None:
@@ -216,11 +224,10 @@ class StiffnessPipeline:
         contact = self.contact
         if contact.contact_t_s is not None:
             return completed  # contact is latched: the detector has nothing more to say
-        run_before = contact.run_start_t_s
         if contact.update(float(t_s), force):
-            self.contact_x_m = self._candidate_contact_x_m
-        elif contact.run_start_t_s != run_before:
-            self._candidate_contact_x_m = None  # a run broke or a new one began
+            # None: no such update yet; the next one that qualifies is x_contact.
+            self.contact_x_m = next((x_m for update_t_s, x_m, force_n in self._recent_updates
+                                     if self._touched(update_t_s, force_n)), None)
         return completed
 
     def flush(self) -> PipelineUpdate | None:
@@ -240,6 +247,17 @@ class StiffnessPipeline:
         if self._pending_t_s is not None and t_s > self._pending_t_s:
             return self._complete()
         return None
+
+    def _touched(self, t_s: float, force_n: float | None) -> bool:
+        """Whether an update at t_s (s) with mean force force_n (N) may fix x_contact: at or
+        after the contact time, with its force at the threshold. Why the force too: the jaw
+        moves in the servo's steps (one encoder count, 91 um of jaw at the rig's geometry),
+        and noise just before the touch can date contact a few ms early, before the step that
+        met the object; the update then saw the jaw a step short of it (one good part of 170
+        measured 151 um of compression too many)."""
+        contact_t_s = self.contact.contact_t_s
+        return (contact_t_s is not None and t_s >= contact_t_s and force_n is not None
+                and force_n >= self.config.contact_threshold_n)
 
     def _initial_jaw_m(self, force_n: float | None) -> float:
         """Where the first measurement puts the jaw, in the estimator's motor frame, m.
@@ -284,14 +302,12 @@ class StiffnessPipeline:
         self.latest_estimate = estimate
         self.latest_update_t_s = t_s
 
-        run_start = self.contact.run_start_t_s
-        if (not self.contact.in_contact and run_start is not None and t_s >= run_start
-                and self._candidate_contact_x_m is None):
-            self._candidate_contact_x_m = estimate.x_m
         fitted, alarm = False, None
-        if self.contact.in_contact:
-            if self.contact_x_m is None:  # confirmed before any update at or after the run began
-                self.contact_x_m = estimate.x_m
+        if not self.contact.in_contact:
+            self._recent_updates.append((t_s, estimate.x_m, force_n))
+        elif self.contact_x_m is None and self._touched(t_s, force_n):
+            self.contact_x_m = estimate.x_m  # confirmed before an update fit to fix it
+        if self.contact_x_m is not None:
             self.compression_m = estimate.x_m - self.contact_x_m
             if force_n is None:
                 counts.updates_without_force += 1

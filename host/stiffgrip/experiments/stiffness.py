@@ -9,9 +9,9 @@ FlexiForce (with noise), divider, RC, 10-bit ADC and the firmware's factory cali
 streams (force, quantised gripper encoder and commands at 100 Hz, the webcam's marker pixel at
 30 Hz) are recorded and replayed through `estimation.pipeline.StiffnessPipeline`, the on-line
 path a grasp session runs: `CompressionEKF` fuses encoder and camera with the gripper's
-compliance compensated from the force, contact is the first of `contact_samples` readings at or
-above `contact_threshold_n`, the compression is the fused travel since contact, and the cubic
-is fitted on-line, sample by sample, with forgetting.
+compliance compensated from the force, contact is the pipeline's CUSUM of the readings over
+`contact_threshold_n` (`estimation.contact`), the compression is the fused travel since
+contact, and the cubic is fitted on-line, sample by sample, with forgetting.
 
 Run 2 (damage). The sponge is squeezed in cycles and softens by 30 % halfway through; the CUSUM
 detector (`estimation.change`) must flag it within 1 s without false alarms.
@@ -68,8 +68,9 @@ class StiffnessExperimentConfig:
     rls: the fit of run 1 (window 1/(1 - lambda) = 5 s, the whole squeeze).
     tracking_rls: the on-line fit of run 2 (window 2 s, half a squeeze cycle), which follows
         the softening.
-    contact_threshold_n, contact_samples: contact is declared at the first of this many
-        consecutive force readings at or above the threshold (N).
+    contact_threshold_n, contact_samples: the contact CUSUM's threshold (N) and alarm level
+        in thresholds (`estimation.contact`); the session's 0.05 N and 20 are for 1 kHz
+        readings, these for the experiment's 100 Hz.
     change_factor: the sponge's force scale after the damage (0.7: 30 % softer).
     """
 

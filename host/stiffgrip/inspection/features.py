@@ -10,6 +10,14 @@
 
 plus the loading curve's mean force and sigma on a grid of compressions (the curve window).
 The sigmas of the first two and of the curve come from the fit's covariance.
+
+Force and slope are taken the way the on-line check first sees them (`online.py`): from a
+fit of the squeeze up to its first sample FEATURE_WINDOW_BEYOND_M past the feature
+compression. A reference learned from full squeezes is otherwise judged against a noisier
+estimate than it was learned from: on the simulated line the slope at 2.5 mm from the squeeze
+to 2.75 mm scatters by 3.1-3.3 % from part to part around the truth, from the whole squeeze
+to 5 mm by 1.0-1.1 %, and 30 good parts' limits from the latter rejected good parts on-line.
+The curve, the relaxation and the hysteresis use the whole squeeze.
 """
 
 from __future__ import annotations
@@ -41,6 +49,9 @@ UNITS = {FORCE: "N", SLOPE: "N/m", RELAXATION: "1", RELAXATION_TIME: "s", HYSTER
 DEFAULT_COMPRESSION_M = 0.0025
 DEFAULT_CURVE_WINDOW_M = (0.0005, 0.0045)
 DEFAULT_CURVE_POINTS = 9
+# How far past the feature compression the squeeze's fit for force and slope goes (module
+# docstring): the on-line check's lookahead, so that the fit holds samples on both sides.
+FEATURE_WINDOW_BEYOND_M = 0.00025
 # The squeeze's compression rate (the series correction's v) is taken over its last second:
 # several tau of the catalogue's viscoelastic object, so its memory has settled to the rate.
 SQUEEZE_RATE_WINDOW_S = 1.0
@@ -115,6 +126,13 @@ def loading_fit(run: RunData, degree: int = DEFAULT_DEGREE) -> LoadingFit:
     return fit
 
 
+def feature_window(loading: Samples, compression_m: float) -> Samples:
+    """The squeeze's samples up to and with the first one FEATURE_WINDOW_BEYOND_M (m) past
+    compression_m (m); all of them when the squeeze never got that far."""
+    past = np.flatnonzero(loading.compression_m >= compression_m + FEATURE_WINDOW_BEYOND_M)
+    return loading.head(int(past[0]) + 1) if len(past) else loading
+
+
 def _hold_stiffness(run: RunData) -> float:
     """What holds the jaw in the hold, N/m (series_relaxation.hold_stiffness)."""
     assert run.gripper is not None
@@ -147,8 +165,10 @@ def extract_features(run: RunData, settings: FeatureSettings | None = None) -> R
     reached_m = float(fit.max_compression_m)
     target_m = settings.compression_m
     if fit.min_compression_m <= target_m <= reached_m:
-        force = fit.force(target_m)
-        slope = fit.slope(target_m)
+        window = feature_window(run.phase_samples(SQUEEZE), target_m)
+        window_fit = LoadingFit.of(window.compression_m, window.force_n, settings.degree)
+        force = window_fit.force(target_m)
+        slope = window_fit.slope(target_m)
         scalars = {FORCE: Measurement(force.value, force.sigma),
                    SLOPE: Measurement(slope.value, slope.sigma)}
     else:

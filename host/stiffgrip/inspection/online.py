@@ -25,13 +25,13 @@ from statistics import NormalDist
 import numpy as np
 
 from .errors import InspectionError
-from .features import FORCE, SLOPE
+from .features import FEATURE_WINDOW_BEYOND_M, FORCE, SLOPE
 from .loading_fit import LoadingFit
 from .reference import Reference
 from .run_data import SQUEEZE, RunData
 from .verdict import NOK, OK, check_object
 
-DEFAULT_LOOKAHEAD_M = 0.00025
+DEFAULT_LOOKAHEAD_M = FEATURE_WINDOW_BEYOND_M  # the window the reference's features are from
 UNDECIDED = "undecided"
 
 

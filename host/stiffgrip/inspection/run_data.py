@@ -44,6 +44,10 @@ class Samples:
         keep = (self.t_s >= start_s) & (self.t_s < end_s)
         return Samples(self.t_s[keep], self.compression_m[keep], self.force_n[keep])
 
+    def head(self, count: int) -> Samples:
+        """The first count samples."""
+        return Samples(self.t_s[:count], self.compression_m[:count], self.force_n[:count])
+
 
 @dataclass(frozen=True)
 class ServoSamples:

@@ -39,7 +39,7 @@ from .database import part_row, write_database
 from .parts import PartJob, PartResult, grasp_part, replayed_verdict
 from .statistics import GOOD, PartOutcome, control_chart, line_figures
 
-DEFAULT_LEARN_FROM = 30  # host/docs/line.md: 12 parts estimate a spread to +-21 %, 30 to +-13 %
+DEFAULT_LEARN_FROM = 40  # host/docs/line.md: 12 parts estimate a spread to +-21 %, 40 to +-11 %
 SMALLEST_LEARN_FROM = 5  # the reference's own minimum (`inspection.reference`)
 RESULTS = "results.sqlite"
 FIGURES = "line.json"

@@ -5,12 +5,19 @@ multiprocessing's spawn (a fresh interpreter: forking a threaded process is unsa
 sends ("ready", details...) once it serves, or ("error", text); then the parent sends it
 messages (tuples), and ("stop",) to end it. The child also ends when the pipe closes, so it
 never outlives the rig's process, even after a kill -9.
+
+Each child starts a session of its own (`os.setsid`), as the rig's process and simavr do: on
+Linux with autogroup scheduling (the default of most desktop and server kernels) a session is
+a scheduling group, and the groups share the CPUs fairly. A real-time part of the rig in its
+own group then gets a share as large as a whole busy program beside it, where in the rig's
+group it would share one with the rig's other processes.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
@@ -34,7 +41,7 @@ class ChildProcess:
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
         self._lock = threading.Lock()  # one sender at a time
-        self._process = context.Process(target=target, args=(child, *args),
+        self._process = context.Process(target=_in_own_session, args=(target, child, *args),
                                         name=f"stiffgrip-{what}", daemon=True)
         self._process.start()
         child.close()
@@ -70,6 +77,13 @@ class ChildProcess:
             self._process.kill()
             self._process.join(STOP_TIMEOUT_S)
         self._conn.close()
+
+
+def _in_own_session(target: Callable[..., None], *args: Any) -> None:
+    """The child's start: a session of its own (module docstring), then target(*args)."""
+    with contextlib.suppress(OSError):  # already a session leader: nothing to change
+        os.setsid()
+    target(*args)
 
 
 def serve_messages(conn: Connection, handle: Callable[[str, list[Any]], None]) -> None:
