@@ -169,7 +169,7 @@ class StiffnessPipeline:
         self._force_samples = 0
         # The updates before contact, (t_s, x_m, force_n): contact is confirmed some force
         # readings after its time, and x_contact is the first update at or after that time
-        # whose force reached the threshold (`_contact_x_m`).
+        # whose force reached the threshold (`_touched`).
         self._recent_updates: deque[tuple[float, float, float | None]] = deque(
             maxlen=RECENT_UPDATES)
 
@@ -250,8 +250,8 @@ class StiffnessPipeline:
 
     def _touched(self, t_s: float, force_n: float | None) -> bool:
         """Whether an update at t_s (s) with mean force force_n (N) may fix x_contact: at or
-        after the contact time, with its force at the threshold. Why the force too: the jaw
-        moves in the servo's steps (one encoder count, 91 um of jaw at the rig's geometry),
+        after the contact time, with its force at the threshold. Why the force too: the
+        simulated servo moves the jaw in steps (about 50 ms apart, 75-150 um in the squeeze),
         and noise just before the touch can date contact a few ms early, before the step that
         met the object; the update then saw the jaw a step short of it (one good part of 170
         measured 151 um of compression too many)."""
